@@ -1,0 +1,1 @@
+"""Image filters for light intensity and circle landmark detection (numpy and OpenCV only)."""

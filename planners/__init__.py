@@ -1,0 +1,1 @@
+"""Occupancy grids, graph search (A* and friends) and path following (numpy only)."""
