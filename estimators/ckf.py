@@ -17,7 +17,7 @@ import numpy as np
 from estimators.cubature import cholesky, measurement, motion, new_landmark
 from estimators.gaussian import GaussianFilter
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, add_product, state_capacity
+from estimators.square_buffer import SquareBuffer, state_capacity, subtract_gram
 
 
 def active(offset: int) -> np.ndarray:
@@ -76,7 +76,7 @@ class CKFSLAM(GaussianFilter):
         w = cholesky(z_cov, "CKF innovation covariance")
         g = np.linalg.solve(w, p_xz.T).T  # K = g w^-1, K W K^T = g g^T
         self.x += g @ np.linalg.solve(w, obs.xy - z_mean)
-        add_product(self._p.matrix, -g, g)
+        subtract_gram(self._p.matrix, g)
 
     def _augment(self, obs: Observation) -> int:
         n = self.n

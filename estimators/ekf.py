@@ -10,8 +10,8 @@ E S^-1 E^T, where E = K S - P H^T is the rounding error of the gain, a second-or
 is symmetric by construction and every other block write mirrors its transpose, so P stays
 exactly symmetric; positive semi-definiteness is tested on long runs (tests/test_ekf.py).
 
-P and x are views of buffers whose capacity doubles, so adding a landmark is O(n) amortised
-instead of an O(n^2) reallocation each time.
+P lives in a `SquareBuffer` whose capacity doubles, so adding a landmark is O(n) amortised
+instead of an O(n^2) reallocation each time, and the downdate runs block-wise in place.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 
 from estimators.gaussian import GaussianFilter
 from estimators.messages import Observation, Odometry
+from estimators.square_buffer import SquareBuffer, state_capacity, subtract_gram
 from estimators.models import (
     compose,
     compose_jacobians,
@@ -48,29 +49,16 @@ class EKFSLAM(GaussianFilter):
     """
 
     def __init__(self, *, initial_capacity: int = 16) -> None:
-        is_int = isinstance(initial_capacity, int) and not isinstance(initial_capacity, bool)
-        if not is_int or initial_capacity < 1:
-            raise ValueError(f"EKFSLAM initial_capacity: expected a positive int, got {initial_capacity!r}")
-        self._initial_capacity = initial_capacity
+        self._capacity = state_capacity(initial_capacity, type(self).__name__)
         super().__init__()
 
-    # -- storage ----------------------------------------------------------------------------
-    def _allocate(self, n: int, capacity: int) -> None:
-        """Move x and P (size n) into fresh buffers of `capacity` and point the views at them."""
-        x_buf = np.zeros(capacity)
-        p_buf = np.zeros((capacity, capacity))
-        x_buf[:n] = self.x[:n]
-        p_buf[:n, :n] = self.P[:n, :n]
-        self._x_buf, self._p_buf = x_buf, p_buf
-        self._set_size(n)
-
-    def _set_size(self, n: int) -> None:
-        self.x = self._x_buf[:n]
-        self.P = self._p_buf[:n, :n]
+    @property
+    def P(self) -> np.ndarray:
+        """The full covariance of [pose, landmarks] (a view)."""
+        return self._p.matrix
 
     def _init_cov(self, cov: np.ndarray) -> None:
-        self.P = cov
-        self._allocate(3, 3 + 2 * self._initial_capacity)
+        self._p = SquareBuffer(cov, self._capacity)
 
     def _cov_block(self, start: int, stop: int) -> np.ndarray:
         return self.P[start:stop, start:stop].copy()
@@ -96,7 +84,7 @@ class EKFSLAM(GaussianFilter):
         l_inv = _inverse_cholesky_2x2(0.5 * (s + s.T))
         m = pht @ l_inv.T  # K = M L^-1, K S K^T = M M^T
         self.x += m @ (l_inv @ innovation)
-        self.P -= m @ m.T
+        subtract_gram(self.P, m)
 
     def _augment(self, obs: Observation) -> int:
         n = self.n
@@ -104,11 +92,9 @@ class EKFSLAM(GaussianFilter):
         g_pose, g_z = inverse_observe_jacobians(pose, obs.xy)
         cross = g_pose @ self.P[:3, :]  # 2 x n
         p_ll = g_pose @ self.P[:3, :3] @ g_pose.T + g_z @ obs.cov @ g_z.T
-        if n + 2 > self._x_buf.shape[0]:
-            self._allocate(n, 2 * self._x_buf.shape[0])
-        self._set_size(n + 2)
-        self.x[n:] = inverse_observe(pose, obs.xy)
-        self.P[n:, :n] = cross
-        self.P[:n, n:] = cross.T
-        self.P[n:, n:] = 0.5 * (p_ll + p_ll.T)
+        p = self._p.grow(2)
+        self.x = np.concatenate([self.x, inverse_observe(pose, obs.xy)])
+        p[n:, :n] = cross
+        p[:n, n:] = cross.T
+        p[n:, n:] = 0.5 * (p_ll + p_ll.T)
         return n

@@ -45,3 +45,16 @@ def add_product(target: np.ndarray, a: np.ndarray, b: np.ndarray, rows: int = 25
     without an n x n temporary (which would cost a fresh allocation per update)."""
     for i in range(0, target.shape[0], rows):
         target[i : i + rows] += a[i : i + rows] @ b.T
+
+
+def subtract_gram(target: np.ndarray, g: np.ndarray, rows: int = 256) -> None:
+    """target -= g @ g^T for a symmetric target, in place, keeping it exactly symmetric: each
+    block of rows is computed up to the diagonal and mirrored, so rounding cannot make
+    target[i, j] and target[j, i] differ (no n x n temporary either)."""
+    n = target.shape[0]
+    for i in range(0, n, rows):
+        j = min(i + rows, n)
+        target[i:j, :j] -= g[i:j] @ g[:j].T
+        target[:i, i:j] = target[i:j, :i].T
+        block = target[i:j, i:j]
+        block[...] = np.tril(block) + np.tril(block, -1).T

@@ -1,0 +1,131 @@
+"""The full MAP optimum of every factor so far: GTSAM Levenberg-Marquardt on the factors of
+`estimators.factors`, the reference wherever a data set has no ground truth.
+
+Started from dead reckoning, LM on Victoria Park stops in local minima tens of metres away, so
+it starts from an incremental solution: an `ISAM2SLAM` fed the same calls (run coarsely, since
+LM finishes the job). The optimisation runs on the first query after new input and is cached;
+a run that does not converge raises `ConvergenceError` instead of passing off a wrong optimum.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from estimators.factors import landmark_key, pose_array, pose_cov_from_gtsam, pose_key, time_series
+from estimators.isam2 import ISAM2SLAM
+from estimators.messages import Observation, Odometry
+
+
+class ConvergenceError(ValueError):
+    """Levenberg-Marquardt stopped before converging; the message says how far it got."""
+
+
+@dataclass(frozen=True)
+class Optimum:
+    """One LM solve. cost is GTSAM's 0.5 * sum of squared whitened residuals."""
+
+    values: gtsam.Values
+    initial_cost: float
+    cost: float
+    iterations: int
+
+
+class BatchSLAM:
+    """Batch smoothing and mapping: the optimum of all factors, by Levenberg-Marquardt.
+
+    max_iterations, relative_tolerance, absolute_tolerance: LM's stopping rules (it converged
+    if it stopped on a tolerance, not on the iteration cap nor on a diverging damping);
+    update_every, relinearize_threshold, relinearize_skip: the incremental initialiser's
+    settings (see `ISAM2SLAM`).
+    """
+
+    def __init__(
+        self,
+        *,
+        max_iterations: int = 100,
+        relative_tolerance: float = 1e-9,
+        absolute_tolerance: float = 1e-9,
+        update_every: int = 20,
+        relinearize_threshold: float = 0.1,
+        relinearize_skip: int = 10,
+    ) -> None:
+        self.params = gtsam.LevenbergMarquardtParams()
+        self.params.setMaxIterations(int(max_iterations))
+        self.params.setRelativeErrorTol(float(relative_tolerance))
+        self.params.setAbsoluteErrorTol(float(absolute_tolerance))
+        self.initializer = ISAM2SLAM(
+            update_every=update_every,
+            relinearize_threshold=relinearize_threshold,
+            relinearize_skip=relinearize_skip,
+            settle_iterations=0,
+        )
+        self.reset(self.initializer.graph.prior_pose, self.initializer.graph.prior_cov)
+
+    # -- the Estimator protocol -------------------------------------------------------------
+    def reset(self, pose, cov) -> None:
+        self.initializer.reset(pose, cov)
+        self._forget()
+
+    def predict(self, odometry: Odometry) -> None:
+        self.initializer.predict(odometry)
+        self._forget()
+
+    def update(self, observations: Sequence[Observation]) -> None:
+        self.initializer.update(observations)
+        if observations:
+            self._forget()
+
+    def pose(self) -> tuple[np.ndarray, np.ndarray]:
+        key = pose_key(self.initializer.graph.step)
+        mean = pose_array(self.optimum().values.atPose2(key))
+        return mean, pose_cov_from_gtsam(mean, self._marginals().marginalCovariance(key))
+
+    def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        values, marginals = self.optimum().values, self._marginals()
+        out = {}
+        for lid in sorted(self.initializer.graph.landmark_ids):
+            key = landmark_key(lid)
+            cov = marginals.marginalCovariance(key)
+            out[lid] = np.array(values.atPoint2(key), dtype=float), 0.5 * (cov + cov.T)
+        return out
+
+    def trajectory(self) -> np.ndarray:
+        return time_series(self.initializer.graph.pose_keys(), self.optimum().values)
+
+    # -- beyond the protocol --------------------------------------------------------------
+    @property
+    def factors(self) -> gtsam.NonlinearFactorGraph:
+        """Every factor so far (prior, odometry, observations)."""
+        return self.initializer.graph.all_factors
+
+    def optimum(self) -> Optimum:
+        """The converged LM solution of every factor so far (cached until new input)."""
+        if self._optimum is None:
+            self._optimum = self._solve()
+        return self._optimum
+
+    def _solve(self) -> Optimum:
+        graph, start = self.factors, self.initializer.estimate()
+        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, start, self.params)
+        values = optimizer.optimize()
+        out = Optimum(values, graph.error(start), graph.error(values), optimizer.iterations())
+        if out.iterations >= self.params.getMaxIterations() or optimizer.lambda_() >= self.params.getlambdaUpperBound():
+            raise ConvergenceError(
+                f"BatchSLAM: Levenberg-Marquardt did not converge on {graph.size()} factors after "
+                f"{out.iterations} iterations (cost {out.initial_cost:.6g} -> {out.cost:.6g}, "
+                f"damping {optimizer.lambda_():.3g}); raise max_iterations or check the data"
+            )
+        return out
+
+    def _marginals(self) -> gtsam.Marginals:
+        if self._marginals_cache is None:
+            self._marginals_cache = gtsam.Marginals(self.factors, self.optimum().values)
+        return self._marginals_cache
+
+    def _forget(self) -> None:
+        self._optimum: Optimum | None = None
+        self._marginals_cache: gtsam.Marginals | None = None

@@ -1,0 +1,166 @@
+"""The factor graph shared by iSAM2 and the batch optimum: keys, noise models, the exact xy
+factor, and the bookkeeping that turns reset / predict / update into new factors and guesses.
+
+The measurement factor is gtsam_unstable's `DeltaFactor` (shipped in the same gtsam wheel): its
+error is `Pose2.transformTo(l) - z = R(theta)^T (l - t) - z`, i.e. exactly `models.observe - z`,
+whitened by the observation's own 2x2 covariance, with analytic Jacobians in C++. Rejected
+alternatives, measured (results/perf.md): `BearingRangeFactor2D` with a polar-transformed
+covariance is a different model (it moves the optimum), and `gtsam.CustomFactor` is exact but
+slow inside GTSAM's optimisers.
+
+Frames: GTSAM perturbs a Pose2 in its own frame (translation in the body frame), while the
+framework's pose covariances are in world (x, y, theta). `pose_cov_to_gtsam` and
+`pose_cov_from_gtsam` convert between the two.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gtsam
+import gtsam_unstable
+import numpy as np
+from gtsam.symbol_shorthand import L, X
+
+from estimators.messages import Observation, Odometry, _covariance, _vector
+from estimators.models import compose, inverse_observe, rotation, wrap_angle
+
+DEFAULT_PRIOR_COV = np.diag([1e-6, 1e-6, 1e-8])
+
+
+def pose_key(step: int) -> int:
+    """The key of the pose after `step` odometry steps (X(0) is the reset pose)."""
+    return X(step)
+
+
+def landmark_key(landmark: int) -> int:
+    """The key of a landmark id; ids must be non-negative (GTSAM symbol indices are unsigned)."""
+    if landmark < 0:
+        raise ValueError(f"Observation.landmark: GTSAM estimators need ids >= 0, got {landmark}")
+    return L(landmark)
+
+
+def noise(cov: np.ndarray) -> gtsam.noiseModel.Gaussian:
+    """A Gaussian noise model with exactly this covariance."""
+    return gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=float))
+
+
+def _frame(theta: float) -> np.ndarray:
+    """d(world pose) / d(GTSAM tangent) at heading theta: blockdiag(R(theta), 1)."""
+    j = np.eye(3)
+    j[:2, :2] = rotation(theta)
+    return j
+
+
+def pose_cov_to_gtsam(pose: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """A world-frame pose covariance expressed in GTSAM's Pose2 tangent space at `pose`."""
+    j = _frame(pose[2])
+    return j.T @ cov @ j
+
+
+def pose_cov_from_gtsam(pose: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """A GTSAM Pose2 tangent-space covariance at `pose` expressed in world (x, y, theta)."""
+    j = _frame(pose[2])
+    out = j @ cov @ j.T
+    return 0.5 * (out + out.T)
+
+
+def pose_array(pose: gtsam.Pose2) -> np.ndarray:
+    return np.array([pose.x(), pose.y(), wrap_angle(pose.theta())])
+
+
+def xy_factor(step: int, obs: Observation) -> gtsam.NoiseModelFactor:
+    """The exact measurement factor: error R(theta)^T (l - t) - obs.xy, noise obs.cov."""
+    return gtsam_unstable.DeltaFactor(pose_key(step), landmark_key(obs.landmark), obs.xy, noise(obs.cov))
+
+
+def odometry_factor(step: int, odometry: Odometry) -> gtsam.BetweenFactorPose2:
+    """The motion factor from pose step - 1 to pose step.
+
+    odometry.cov is additive noise on (dx, dy, dtheta) in the frame of the pose before the step,
+    as the filters use it; GTSAM perturbs the delta in its own frame, so the covariance is
+    rotated by dtheta (for Victoria Park's steps a tiny rotation, but exact)."""
+    delta = odometry.delta
+    return gtsam.BetweenFactorPose2(
+        pose_key(step - 1), pose_key(step), gtsam.Pose2(*delta), noise(pose_cov_to_gtsam(delta, odometry.cov))
+    )
+
+
+def prior_factor(pose: np.ndarray, cov: np.ndarray) -> gtsam.PriorFactorPose2:
+    """The prior on X(0); `cov` is in world (x, y, theta)."""
+    return gtsam.PriorFactorPose2(pose_key(0), gtsam.Pose2(*pose), noise(pose_cov_to_gtsam(pose, cov)))
+
+
+def time_series(keys: Sequence[int], estimate: gtsam.Values) -> np.ndarray:
+    """The Pose2 values of `keys` as an (N, 3) array with wrapped headings."""
+    out = np.array([[p.x(), p.y(), p.theta()] for p in map(estimate.atPose2, keys)], dtype=float)
+    out = out.reshape(-1, 3)
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+class GraphBuilder:
+    """The factors and initial guesses that the Estimator calls add, held until a solver takes
+    them; it also keeps every factor so far, for a batch solver or a check."""
+
+    def __init__(self) -> None:
+        self.reset(np.zeros(3), DEFAULT_PRIOR_COV)
+
+    def reset(self, pose, cov) -> None:
+        pose = np.array(_vector("reset pose", pose, 3))
+        cov = np.array(_covariance("reset cov", cov, 3))
+        pose[2] = wrap_angle(pose[2])
+        self.prior_pose, self.prior_cov = pose, cov
+        self.step = 0
+        self.landmark_ids: set[int] = set()
+        self.all_factors = gtsam.NonlinearFactorGraph()
+        self._factors = gtsam.NonlinearFactorGraph()
+        self._values = gtsam.Values()
+        self._observed_steps = 0  # steps with observations among the pending ones
+        self.guess = pose
+        self._add(prior_factor(pose, cov))
+        self._values.insert(pose_key(0), gtsam.Pose2(*pose))
+
+    def add_odometry(self, odometry: Odometry) -> None:
+        if not isinstance(odometry, Odometry):
+            raise TypeError(f"predict expects an Odometry, got {type(odometry).__name__}")
+        self.step += 1
+        self._add(odometry_factor(self.step, odometry))
+        self.guess = compose(self.guess, odometry.delta)
+        self._values.insert(pose_key(self.step), gtsam.Pose2(*self.guess))
+
+    def add_observations(self, observations: Sequence[Observation]) -> None:
+        for obs in observations:
+            if not isinstance(obs, Observation):
+                raise TypeError(f"update expects Observations, got {type(obs).__name__}")
+            landmark_key(obs.landmark)  # validates the id before anything is added
+        for obs in observations:
+            self._add(xy_factor(self.step, obs))
+            if obs.landmark not in self.landmark_ids:
+                self.landmark_ids.add(obs.landmark)
+                self._values.insert(landmark_key(obs.landmark), inverse_observe(self.guess, obs.xy))
+        self._observed_steps += bool(observations)
+
+    @property
+    def pending(self) -> bool:
+        """Whether factors await a solver."""
+        return self._factors.size() > 0
+
+    @property
+    def pending_observed_steps(self) -> int:
+        """How many of the pending steps carry observations."""
+        return self._observed_steps
+
+    def take(self) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+        """The pending factors and the initial guesses of their new variables; clears them."""
+        out = self._factors, self._values
+        self._factors, self._values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        self._observed_steps = 0
+        return out
+
+    def pose_keys(self) -> list[int]:
+        return [pose_key(k) for k in range(self.step + 1)]
+
+    def _add(self, factor: gtsam.NonlinearFactor) -> None:
+        self._factors.add(factor)
+        self.all_factors.add(factor)
