@@ -14,7 +14,8 @@ from bench.errors import ConfigError
 
 DATASETS = {
     "victoria-park": "gtsam's Data/victoria_park.txt (6968 steps, 151 landmarks, no ground truth)",
-    "dlr:PATH": "a DLR Spatial Cognition data set file (STEP / LANDMARK / LANDMARK_C lines)",
+    "dlr:PATH": "a DLR Spatial Cognition data set file (STEP / LANDMARK / LANDMARK_C lines; "
+    "ground truth from PATH.truth if present)",
 }
 
 

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +26,8 @@ class Dataset:
 
     truth: (T + 1, 3) true poses (x, y, theta) or None; landmarks_truth: id -> (2,) or None;
     initial_observations: made at the first pose, before any step.
+    meta: what a loader keeps beyond the stream (e.g. DLR image names, observation quality,
+    counts of skipped lines); never seen by an estimator, not part of `stream_hash`.
     """
 
     name: str
@@ -33,6 +37,7 @@ class Dataset:
     prior_pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
     prior_cov: np.ndarray = field(default_factory=lambda: np.diag([1e-6, 1e-6, 1e-8]))
     initial_observations: tuple[Observation, ...] = ()
+    meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.truth is not None and np.shape(self.truth) != (len(self.steps) + 1, 3):

@@ -29,19 +29,37 @@ def read_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
             yield lineno, line.split()
 
 
+def _require(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str) -> None:
+    """A DataError for a line with fewer fields than `names` after its tag."""
+    have = len(tokens) - 1
+    if have < len(names):
+        missing = ", ".join(names[have:])
+        raise DataError(
+            f"{tag}: truncated line, {have} of {len(names)} fields (missing: {missing})",
+            path=path,
+            line=line,
+        )
+
+
+def expect_fields(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str) -> None:
+    """A DataError unless the line has exactly the fields `names` after its tag."""
+    _require(tokens, names, path=path, line=line, tag=tag)
+    extra = tokens[1 + len(names) :]
+    if extra:
+        raise DataError(
+            f"{tag}: {len(extra)} field(s) too many after {names[-1]}: {' '.join(extra)!r}",
+            path=path,
+            line=line,
+        )
+
+
 def numbers(
     tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str
 ) -> dict[str, float]:
     """The fields `names` after the tag, as finite floats; a short line or a bad number is a
     DataError naming the field."""
+    _require(tokens, names, path=path, line=line, tag=tag)
     values = tokens[1 : 1 + len(names)]
-    if len(values) < len(names):
-        missing = ", ".join(names[len(values) :])
-        raise DataError(
-            f"{tag}: truncated line, {len(values)} of {len(names)} fields (missing: {missing})",
-            path=path,
-            line=line,
-        )
     out = {}
     for name, token in zip(names, values):
         try:

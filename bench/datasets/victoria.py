@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.datasets.base import Dataset, Step
-from bench.datasets.parsing import integer, message, numbers, read_lines
+from bench.datasets.parsing import expect_fields, integer, message, numbers, read_lines
 from bench.errors import DataError
 from estimators import Observation, Odometry
 
@@ -44,6 +44,7 @@ def read_g2d(path: str | Path, name: str) -> Dataset:
         tag = tokens[0]
         where = dict(path=path, line=lineno, tag=tag)
         if tag == "ODOMETRY":
+            expect_fields(tokens, ODOMETRY_FIELDS, **where)
             ids = [integer(t, n, **where) for t, n in zip(tokens[1:3], ODOMETRY_FIELDS[:2])]
             v = numbers(tokens[2:], ODOMETRY_FIELDS[2:], **where)
             a, b = ids
@@ -63,6 +64,7 @@ def read_g2d(path: str | Path, name: str) -> Dataset:
             )
             pose_index[b] = len(steps_odometry)
         elif tag == "LANDMARK":
+            expect_fields(tokens, LANDMARK_FIELDS, **where)
             ids = [integer(t, n, **where) for t, n in zip(tokens[1:3], LANDMARK_FIELDS[:2])]
             v = numbers(tokens[2:], LANDMARK_FIELDS[2:], **where)
             pose_id, lid = ids

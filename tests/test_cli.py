@@ -1,0 +1,151 @@
+"""The command line on small data: `list`, `run` on a generated DLR file with truth and on the
+real excerpt, the files it writes, and the exit codes for failures and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
+import numpy as np
+import pytest
+from evo.core import metrics as evo_metrics
+from evo.tools import file_interface
+
+import estimators
+import estimators.registry
+from bench.cli import main
+from bench.datasets import DATASETS
+from bench.datasets.dlr import read_dlr, write_dlr
+from bench.metrics import position_rmse
+from bench.report import JSON_FIELDS
+from bench.tum import read_tum
+from test_runner import simulated
+
+PLUGINS = {"dead-reckoning": "DeadReckoning", "fails-at-3": "FailsAtStep3"}
+
+
+@pytest.fixture
+def plugins(monkeypatch) -> list[str]:
+    """Two test estimators installed as entry-point plug-ins, as a third party would."""
+    eps = [EntryPoint(n, f"test_runner:{attr}", estimators.ENTRY_POINT_GROUP) for n, attr in PLUGINS.items()]
+    monkeypatch.setattr(estimators.registry, "entry_points", lambda group: eps if group == estimators.ENTRY_POINT_GROUP else [])
+    return list(PLUGINS)
+
+
+@pytest.fixture
+def sim_file(tmp_path: Path) -> Path:
+    path = tmp_path / "sim.txt"
+    write_dlr(simulated(n_steps=40), path)
+    return path
+
+
+def run(argv: list[str], capsys) -> tuple[int, str, str]:
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_list_shows_estimators_plugins_and_datasets(plugins, capsys) -> None:
+    code, out, _ = run(["list"], capsys)
+    assert code == 0
+    for name in estimators.available():
+        assert f"  {name}" in out
+    assert "dead-reckoning  (plug-in)" in out and "fails-at-3  (plug-in)" in out
+    assert all(spec in out for spec in DATASETS)
+
+
+def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys) -> None:
+    out_dir = tmp_path / "out"
+    argv = ["run", "--dataset", f"dlr:{sim_file}", "--estimator", "dead-reckoning", "--out", str(out_dir)]
+    code, out, err = run(argv, capsys)
+    assert code == 0, err
+    dataset = read_dlr(sim_file)
+    metrics = json.loads((out_dir / "metrics.json").read_text())
+    assert list(metrics) == ["dead-reckoning"]
+    assert tuple(metrics["dead-reckoning"]) == JSON_FIELDS
+    _, reference = read_tum(out_dir / "reference.tum")
+    np.testing.assert_allclose(reference[:, :2], dataset.truth[:, :2], rtol=0, atol=0)
+    _, estimate = read_tum(out_dir / "dead-reckoning.tum")
+    assert metrics["dead-reckoning"]["rmse"] == pytest.approx(position_rmse(estimate, reference), rel=1e-12)
+    # ... and the same number as `evo_ape tum reference.tum dead-reckoning.tum` (no alignment).
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data(tuple(file_interface.read_tum_trajectory_file(str(out_dir / f)) for f in
+                           ("reference.tum", "dead-reckoning.tum")))
+    assert metrics["dead-reckoning"]["rmse"] == pytest.approx(ape.get_statistic(evo_metrics.StatisticsType.rmse), rel=1e-9)
+    table = (out_dir / "table.md").read_text()
+    assert table == out  # printed as written
+    assert f"`{dataset.stream_hash()}`" in table and "reference: ground truth" in table
+    assert f"command: `vslam-bench run --dataset dlr:{sim_file}" in table
+    assert "| dead-reckoning | ok |" in table
+    csv_lines = (out_dir / "table.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("name,status,rmse,") and csv_lines[1].startswith("dead-reckoning,ok,")
+
+
+def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_path: Path, capsys) -> None:
+    argv = ["run", "--dataset", f"dlr:{sim_file}", "--estimator", "fails-at-3", "--estimator", "dead-reckoning",
+            "--out", str(tmp_path / "o")]
+    code, out, err = run(argv, capsys)
+    assert code == 1
+    assert "| fails-at-3 | failed: step 3: RuntimeError: boom |" in out
+    assert "fails-at-3 failed: step 3" in err
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["fails-at-3"] == dict.fromkeys(JSON_FIELDS)
+    assert metrics["dead-reckoning"]["rmse"] > 0
+    assert not (tmp_path / "o" / "fails-at-3.tum").exists()
+
+
+def test_run_defaults_to_every_estimator_and_results_runs(plugins, sim_file: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.setattr(estimators.registry, "BUILTINS", {})  # keep to the two small plug-ins
+    monkeypatch.chdir(tmp_path)
+    code, _, _ = run(["run", "--dataset", f"dlr:{sim_file}"], capsys)
+    assert code == 1  # fails-at-3 is among "all"
+    metrics = json.loads((tmp_path / "results" / "runs" / "sim" / "metrics.json").read_text())
+    assert set(metrics) == set(PLUGINS)
+
+
+def test_real_excerpt_runs_with_the_ekf(shared_data: Path, tmp_path: Path, capsys) -> None:
+    excerpt = shared_data / "dlr" / "real_excerpt.txt"
+    code, out, err = run(["run", "--dataset", f"dlr:{excerpt}", "--estimator", "ekf", "--out", str(tmp_path)], capsys)
+    assert code == 0, err
+    assert "| ekf | ok |" in out
+    assert read_tum(tmp_path / "ekf.tum")[1].shape == (4, 3)
+
+
+BAD = {
+    "truncated": "STEP im 0.1 0.2\n",
+    "non-finite": "STEP im 0.1 0.2 inf 1e-4 0 1e-4 0 0 1e-4\n",
+    "not PSD": "STEP im 0.1 0.2 0.0 1e-4 0 -1e-4 0 0 1e-4\n",
+    "unknown tag": "STEP im 0.1 0.2 0.0 1e-4 0 1e-4 0 0 1e-4\nCIRCLE 1 2\n",
+    "empty": "",
+}
+
+
+@pytest.mark.parametrize("case", BAD)
+def test_bad_input_exits_2_naming_file_and_line(tmp_path: Path, capsys, case: str) -> None:
+    path = tmp_path / "bad.txt"
+    path.write_text(BAD[case])
+    code, out, err = run(["run", "--dataset", f"dlr:{path}", "--estimator", "ekf", "--out", str(tmp_path / "o")], capsys)
+    assert code == 2
+    assert err.startswith(f"vslam-bench: error: {path}:") and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "argv, pattern",
+    [
+        (["run", "--dataset", "dlr:/no/such/file.txt"], "/no/such/file.txt: no such file"),
+        (["run", "--dataset", "kitti"], "unknown data set 'kitti'"),
+        (["run", "--estimator", "nope"], "unknown estimator 'nope'"),
+    ],
+)
+def test_bad_options_exit_2(capsys, argv: list[str], pattern: str) -> None:
+    code, _, err = run(argv, capsys)
+    assert code == 2 and pattern in err and "Traceback" not in err
+
+
+def test_python_dash_m_bench_is_the_command() -> None:
+    proc = subprocess.run([sys.executable, "-m", "bench", "list"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "data sets:" in proc.stdout

@@ -1,0 +1,220 @@
+"""Rerun recordings: written with bench.recording, read back with Rerun's own chunk reader."""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+import rerun.chunk as rc  # noqa: E402
+
+from bench.recording import (  # noqa: E402
+    COLOURS,
+    CameraFrame,
+    EstimatorTrack,
+    PlanLayer,
+    cell_centres,
+    colour_for,
+    ellipse_polygons,
+    thinned,
+    write_recording,
+)
+
+T = 30
+FAILED_AT = 10
+SNAPSHOT_STEPS = (0, 25, 30)
+
+
+def _poses(rng: np.random.Generator, n: int) -> np.ndarray:
+    return np.cumsum(rng.normal(0.0, 0.2, (n, 3)), axis=0)
+
+
+def _snapshots(rng: np.random.Generator) -> dict[int, dict[int, tuple[np.ndarray, np.ndarray]]]:
+    out = {}
+    for k in SNAPSHOT_STEPS:
+        ids = range(1, 2 + k // 10)
+        out[k] = {i: (rng.normal(size=2), np.diag(rng.uniform(0.01, 0.1, 2))) for i in ids}
+    return out
+
+
+def _frames(rng: np.random.Generator):
+    for k in range(T + 1):
+        raw = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+        yield CameraFrame(k, raw, raw[..., 0] > 200, raw // 2, rng.uniform(0, 24, (2, 2)),
+                          np.array([2.0, 3.0]), np.array([True, False]))
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> dict:
+    rng = np.random.default_rng(7)
+    truth = _poses(rng, T + 1)
+    ekf = EstimatorTrack("ekf", truth + rng.normal(0, 0.05, truth.shape),
+                         np.tile(np.diag([0.04, 0.02, 0.01]), (T + 1, 1, 1)), _snapshots(rng))
+    ckf = EstimatorTrack("ckf", truth[:FAILED_AT], None, None, failed="covariance not positive definite")
+    plan = PlanLayer(rng.random((8, 12)) < 0.2, 0.5, (-1.0, -2.0), np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 2.5]]))
+    path = write_recording(
+        tmp_path_factory.mktemp("rrd") / "run.rrd", name="unit test run", truth=truth,
+        landmarks_truth={i: rng.normal(size=2) for i in range(1, 6)},
+        walls=np.array([[[0.0, 0.0], [5.0, 0.0]], [[5.0, 0.0], [5.0, 4.0]]]),
+        tracks=[ekf, ckf], frames=_frames(rng), plan=plan, frame_every=5)
+    return {"path": path, "truth": truth, "ekf": ekf, "ckf": ckf}
+
+
+def _rows(path: Path) -> tuple[dict[str, int], dict[str, list[dict]], set[str]]:
+    """Rows on the step timeline per entity, each entity's chunks as Python dicts, and the
+    entities holding static data."""
+    rows: dict[str, int] = defaultdict(int)
+    chunks: dict[str, list[dict]] = defaultdict(list)
+    static: set[str] = set()
+    for chunk in rc.RrdReader(path).stream():
+        entity = chunk.entity_path.lstrip("/")
+        chunks[entity].append(chunk.to_record_batch().to_pydict())
+        if chunk.is_static:
+            static.add(entity)
+        elif "step" in chunk.timeline_names:
+            rows[entity] += chunk.num_rows
+    return rows, chunks, static
+
+
+def _column(chunks: list[dict], name: str) -> list:
+    """One component column over an entity's chunks, sorted by step when it has one."""
+    pairs = [(s, v) for c in chunks if name in c for s, v in zip(c.get("step", [0] * len(c[name])), c[name])]
+    return [v for _, v in sorted(pairs, key=lambda p: p[0])]
+
+
+def test_every_entity_of_the_layout_is_in_the_file(run):
+    paths = {p.lstrip("/") for p in rc.RrdReader(run["path"]).store().schema().entity_paths()}
+    expected = {
+        "world/walls", "world/truth", "world/truth/path", "world/landmarks",
+        "world/ekf/pose", "world/ekf/pose/ellipse", "world/ekf/path", "world/ekf/landmarks", "world/ekf/ellipses",
+        "world/ckf", "world/ckf/pose", "world/ckf/path",
+        "camera/raw", "camera/mask", "camera/filtered", "camera/detections",
+        "plan/grid", "plan/path", "errors/ekf", "errors/ckf",
+    }
+    assert expected <= paths, f"missing: {sorted(expected - paths)}"
+    assert "world/ckf/landmarks" not in paths  # it logged none
+
+
+def test_per_step_entities_have_one_row_per_step(run):
+    rows, chunks, _ = _rows(run["path"])
+    assert rows["world/truth"] == T + 1
+    assert rows["world/ekf/pose"] == T + 1
+    assert rows["world/ekf/pose/ellipse"] == T + 1
+    assert rows["world/ckf/pose"] == FAILED_AT
+    assert rows["errors/ekf"] == T + 1
+    assert _column(chunks["world/ekf/pose"], "step") == list(range(T + 1))
+    frames = list(range(0, T + 1, 5))
+    for entity in ("camera/raw", "camera/mask", "camera/filtered", "camera/detections"):
+        assert rows[entity] == len(frames), entity
+    assert _column(chunks["camera/raw"], "step") == frames
+    assert _column(chunks["world/ekf/path"], "step") == [0, 10, 20, 30]  # every 10 steps and the last
+    assert _column(chunks["world/ckf/path"], "step") == [0, FAILED_AT - 1]
+    assert rows["world/ekf/landmarks"] == len(SNAPSHOT_STEPS)
+
+
+def test_logged_values_are_the_given_ones(run):
+    _, chunks, _ = _rows(run["path"])
+    ekf = run["ekf"]
+    positions = np.array(_column(chunks["world/ekf/pose"], "Points2D:positions"))[:, 0]
+    np.testing.assert_allclose(positions, ekf.poses[:, :2], atol=1e-5)
+    last_path = np.array(_column(chunks["world/ekf/path"], "LineStrips2D:strips")[-1][0])
+    np.testing.assert_allclose(last_path, ekf.poses[:, :2], atol=1e-5)
+    for k, labels, points in zip(SNAPSHOT_STEPS, _column(chunks["world/ekf/landmarks"], "Points2D:labels"),
+                                 _column(chunks["world/ekf/landmarks"], "Points2D:positions")):
+        snapshot = ekf.landmark_snapshots[k]
+        assert labels == [str(i) for i in sorted(snapshot)]
+        np.testing.assert_allclose(points, [snapshot[i][0] for i in sorted(snapshot)], atol=1e-5)
+    errors = np.array(_column(chunks["errors/ekf"], "Scalars:scalars"))[:, 0]
+    np.testing.assert_allclose(errors, np.hypot(*(ekf.poses[:, :2] - run["truth"][:, :2]).T), atol=1e-9)
+    jpeg = bytes(_column(chunks["camera/raw"], "EncodedImage:blob")[0][0])
+    assert jpeg[:2] == b"\xff\xd8"  # JPEG start-of-image marker
+
+
+def test_failed_estimator_is_logged_as_an_error(run):
+    _, chunks, static = _rows(run["path"])
+    assert "world/ckf" in static
+    (text,) = _column(chunks["world/ckf"], "TextLog:text")
+    assert "ckf failed" in text[0] and "positive definite" in text[0]
+    assert _column(chunks["world/ckf"], "TextLog:level") == [["ERROR"]]
+
+
+def test_blueprint_is_stored_with_map_camera_and_plot_views(run):
+    reader = rc.RrdReader(run["path"])
+    (store,) = reader.blueprints()
+    views = defaultdict(list)
+    for chunk in reader.stream(store=store):
+        data = chunk.to_record_batch().to_pydict()
+        for key in ("ViewBlueprint:class_identifier", "ViewBlueprint:space_origin", "ViewContents:query"):
+            views[key] += [v for row in data.get(key, []) for v in row]
+    assert set(views["ViewBlueprint:class_identifier"]) >= {"2D", "TimeSeries", "TextLog"}
+    assert views["ViewBlueprint:space_origin"].count("camera") == 3
+    assert {"/world/**", "/plan/**", "$origin/detections"} <= set(views["ViewContents:query"])
+
+
+def test_ellipse_budget_thins_snapshot_steps_but_keeps_the_last(tmp_path):
+    rng = np.random.default_rng(3)
+    snapshots = {k: {i: (rng.normal(size=2), 0.01 * np.eye(2)) for i in range(10)} for k in range(0, 41, 5)}
+    track = EstimatorTrack("ekf", _poses(rng, 41), None, snapshots)
+    path = write_recording(tmp_path / "thin.rrd", name="thin", truth=None, landmarks_truth=None, walls=None,
+                           tracks=[track], ellipse_budget=30)
+    rows, chunks, _ = _rows(path)
+    assert rows["world/ekf/landmarks"] == 9
+    steps = _column(chunks["world/ekf/ellipses"], "step")
+    assert steps[-1] == 40 and len(steps) < 9
+    assert "world/truth" not in rows
+
+
+def test_ellipse_polygons_lie_on_the_sigma_contour():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(5, 2, 2))
+    covs = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(2)
+    means = rng.normal(size=(5, 2))
+    poly = ellipse_polygons(means, covs, sigma=2.0, vertices=24)
+    assert poly.shape == (5, 25, 2)
+    np.testing.assert_allclose(poly[:, 0], poly[:, -1])
+    d = poly - means[:, None]
+    mahalanobis = np.einsum("nvi,nij,nvj->nv", d, np.linalg.inv(covs), d)
+    np.testing.assert_allclose(mahalanobis, 4.0, rtol=1e-9)
+
+
+def test_thinned_keeps_within_budget_plus_the_last():
+    steps, counts = list(range(0, 100, 10)), [5] * 10
+    assert thinned(steps, counts, 1000) == steps
+    kept = thinned(steps, counts, 20)
+    assert kept[-1] == 90 and 5 * len(kept) <= 20 + 5
+    assert thinned([], [], 10) == []
+
+
+def test_cell_centres_follow_the_occupancy_grid_convention():
+    occupied = np.zeros((3, 4), bool)
+    occupied[1, 2] = True  # row 1 is along y, column 2 along x
+    np.testing.assert_allclose(cell_centres(occupied, 0.5, (10.0, 20.0)), [[11.25, 20.75]])
+
+
+def test_colours_are_fixed_and_distinct():
+    assert colour_for("ekf") == COLOURS["ekf"]
+    assert len({colour_for(n) for n in ("truth", "ekf", "ckf", "srckf", "isam2", "batch")}) == 6
+    assert colour_for("my-plugin") == colour_for("my-plugin")
+
+
+def test_bad_inputs_name_what_is_wrong(tmp_path):
+    raw = np.zeros((4, 6, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"step 3: mask must have shape \(4x6\)"):
+        CameraFrame(3, raw, np.zeros((4, 5), bool), raw, np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool))
+    with pytest.raises(ValueError, match="ekf: pose_covs"):
+        EstimatorTrack("ekf", np.zeros((3, 3)), np.zeros((2, 3, 3)))
+    with pytest.raises(ValueError, match="reserved"):
+        EstimatorTrack("truth", np.zeros((3, 3)))
+    track = EstimatorTrack("ekf", np.zeros((3, 3)), None, {2: {7: (np.array([np.nan, 0.0]), np.eye(2))}})
+    with pytest.raises(ValueError, match="ekf: landmark snapshot at step 2: landmark 7 is not finite"):
+        write_recording(tmp_path / "bad.rrd", name="bad", truth=None, landmarks_truth=None, walls=None,
+                        tracks=[track])
+    assert not (tmp_path / "bad.rrd").exists()
+    with pytest.raises(ValueError, match="unique"):
+        write_recording(tmp_path / "dup.rrd", name="dup", truth=None, landmarks_truth=None, walls=None,
+                        tracks=[EstimatorTrack("ekf", np.zeros((1, 3)))] * 2)
