@@ -7,9 +7,9 @@ which is what its initial guess already is); `update_every` (default 10) batches
 observations too. A query (pose, landmarks, trajectory) hands over what is pending, then runs
 forced-relinearisation updates until no pose moves (`settle_iterations`), so the final answer
 does not depend on the batching: with relinearize_threshold 0 it is the batch optimum to 1e-7,
-with GTSAM's default 0.1 it stays within a few mm of it (Victoria Park: about 2 mm RMSE, while
-update_every 1 costs 10x the time; results/perf.md). Marginal covariances are computed only
-when asked for.
+with GTSAM's default 0.1 it stays within a few mm of it (tests/test_gtsam_estimators.py), and
+batching is what keeps a Victoria Park run within seconds. Marginal covariances are computed
+only when asked for.
 """
 
 from __future__ import annotations
