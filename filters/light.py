@@ -1,0 +1,111 @@
+"""The paper's light-intensity filter: dark channel (eq. 1), valley-emphasis threshold (eq. 2),
+light mask (eq. 3) and, end to end, specular-to-diffuse on the masked pixels (eq. 4).
+
+A specular highlight adds the same white light to every channel, so it lifts the weakest
+channel: the dark channel (the minimum over the channels and a square patch) is high where
+light falls, and a threshold chosen automatically on its histogram separates those pixels.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from filters.specular import Settings, channel_min, specular_to_diffuse
+from filters.validation import check_patch, check_rgb, check_signal, to_float
+
+
+def dark_channel(image: np.ndarray, patch: int = 15) -> np.ndarray:
+    """Eq. 1: I_dark(x) = min over the patch x patch window at x of min over c of I_c (H x W,
+    the image's dtype). Outside the image counts as +infinity (the window shrinks)."""
+    image = check_rgb(image)
+    patch = check_patch(patch)
+    darkest = channel_min(image)
+    if patch == 1:
+        return darkest
+    return cv2.erode(darkest, np.ones((patch, patch), np.uint8), borderType=cv2.BORDER_REPLICATE)
+
+
+def valley_emphasis_threshold(values: np.ndarray, bins: int = 256) -> float:
+    """Eq. 2 (Ng 2006): t* = argmax_t (1 - p(t)) (w1(t) mu1(t)^2 + w2(t) mu2(t)^2) over a
+    `bins`-bin histogram spanning [min, max] of `values` (bin of v: floor((v - min) bins /
+    (max - min)), the maximum in the last); class 1 is the bins up to t. Returns the upper
+    edge of bin t*, so `values > t*` is exactly class 2. A class with no weight contributes
+    zero; constant values return that value (nothing lies above it)."""
+    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 2:
+        raise ValueError(f"bins must be an integer >= 2, got {bins!r}")
+    values = np.asarray(values)
+    if values.size == 0:
+        raise ValueError("valley_emphasis_threshold needs at least one value, got none")
+    if values.dtype != np.uint8 and not np.all(np.isfinite(values)):
+        raise ValueError("valley_emphasis_threshold got NaN or infinite values")
+    low, high = float(values.min()), float(values.max())
+    if high <= low:
+        return high
+    span = high - low
+
+    def bin_of(v: np.ndarray) -> np.ndarray:
+        return np.minimum(((v - low) / span * bins).astype(np.intp), bins - 1)
+
+    if values.dtype == np.uint8:  # count the 256 levels once, then fold them into bins
+        levels = np.bincount(values.ravel(), minlength=256)[int(low) : int(high) + 1]
+        counts = np.bincount(bin_of(np.arange(int(low), int(high) + 1.0)), weights=levels, minlength=bins)
+    else:
+        counts = np.bincount(bin_of(values.ravel().astype(np.float64)), minlength=bins).astype(np.float64)
+    edges = low + span * (np.arange(bins + 1) / bins)
+    p = counts / values.size
+    level = 0.5 * (edges[:-1] + edges[1:])
+    w1 = np.cumsum(p)
+    w2 = np.clip(1.0 - w1, 0.0, None)
+    m1 = np.cumsum(p * level)  # w1 * mu1
+    m2 = np.sum(p * level) - m1  # w2 * mu2
+    # w mu^2 = (w mu)^2 / w, and zero for an empty class
+    between = _weighted_square(m1, w1) + _weighted_square(m2, w2)
+    score = (1.0 - p) * between
+    score[-1] = -np.inf  # class 2 would be empty: not a split
+    return float(edges[int(np.argmax(score)) + 1])
+
+
+def _weighted_square(weighted_mean: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """w mu^2 from w mu and w; zero where w (nearly) vanishes."""
+    present = weight > 1e-12
+    return np.where(present, weighted_mean**2 / np.where(present, weight, 1.0), 0.0)
+
+
+def light_mask(image: np.ndarray, patch: int = 15) -> np.ndarray:
+    """Eq. 3: the bool H x W mask of light-affected pixels, dark channel > t*."""
+    dark = dark_channel(image, patch)
+    return dark > valley_emphasis_threshold(dark)
+
+
+def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.ndarray:
+    """A soft eq. 3: float32 H x W weights in [0, 1] rising linearly from 0 at
+    dark = t* (1 - ramp / 2) to 1 at t* (1 + ramp / 2), t* the valley-emphasis threshold of
+    the dark channel. Used as `specular_to_diffuse`'s mask, it spares the pixels the light
+    does not reach without a hard seam at the threshold (measured in `bench.filters_eval`)."""
+    if not ramp > 0:
+        raise ValueError(f"ramp must be positive, got {ramp!r}")
+    dark = to_float(dark_channel(image, patch)[..., None])[..., 0]
+    threshold = valley_emphasis_threshold(dark)
+    if threshold <= 0:
+        return (dark > 0).astype(np.float32)
+    return np.clip((dark - threshold * (1.0 - ramp / 2.0)) / (threshold * ramp), 0.0, 1.0).astype(np.float32)
+
+
+REMOVE_LIGHT = Settings(
+    sigma_space=None, noise=0.01, min_chroma=10 / 255, ratio=2.0, guide_blur=1, scale=4, max_iterations=2
+)
+"""The per-frame settings of `remove_light` (measured in `bench.filters_eval`): the fast path
+(the specular part estimated at a quarter of the resolution, where 4 x 4 averaging already
+quiets the guide, with a global range-only filter and two iterations) for the simulated
+camera, whose sensor noise is 0.01 of full scale (so the noise margin is 0.01, and chroma
+below 10 levels is no colour); a frame's walls are pale and share the floor's hue, hence the
+ratio cap of 2."""
+
+
+def remove_light(image: np.ndarray, patch: int = 15, settings: Settings = REMOVE_LIGHT) -> np.ndarray:
+    """The paper's filter end to end: dark channel -> threshold -> mask -> specular-to-diffuse on
+    the masked pixels. Same dtype out as in; ValueError on malformed, all-black or
+    all-saturated images."""
+    image = check_signal(check_rgb(image))
+    return specular_to_diffuse(image, light_mask(image, patch), settings)

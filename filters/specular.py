@@ -1,0 +1,272 @@
+"""Specular-to-diffuse (the paper's eq. 4) in the maximum-chromaticity form of Yang, Wang and
+Ahuja 2010, "Real-time specular highlight removal using bilateral filtering" (ECCV).
+
+Dichromatic model under a white light: I = D + s, with s the same in every channel. With
+sigma_c = I_c / sum(I) the chromaticity and Lambda the maximum diffuse chromaticity of the
+pixel, the specular part is s = (max_c I_c - Lambda sum_c I_c) / (1 - 3 Lambda) and
+I_D = I - s. Lambda is unknown at a highlight: Yang estimates it by repeatedly replacing
+max_c sigma_c by its joint bilateral average over pixels of the same specular-free
+chromaticity, keeping the larger value, until nothing rises by more than a tolerance.
+
+What we change, each measured on the four standard images (see `bench.filters_eval`):
+- the range guide is the specular-free *hue* (where a pixel sits on the boundary of the
+  chromaticity triangle, a circular coordinate) rather than Yang's lambda_max, which maps a
+  pure red and a pure green to the same value and so mixes their chromaticities;
+- a noise margin: Lambda may rise only by more than `noise / sum(I)` (the chromaticity noise of
+  a pixel grows as it gets darker), so diffuse pixels darker than their neighbourhood's mean
+  are no longer stripped of their noise as if it were a highlight;
+- the achromatic guard: eq. 4 divides by 1 - 3 Lambda, zero for grey, black and white. A
+  pixel whose chroma max_c I_c - min_c I_c (invariant to a white highlight) is below
+  `min_chroma` has no usable chromaticity: it is left as it is and lends nothing to others,
+  so black and white landmarks keep their contrast; Lambda within 1e-4 of 1/3 also removes
+  nothing; s is clipped to [0, min_c I_c], since no diffuse channel is negative;
+- spike suppression: s is cut to its Gaussian-smoothed value where it exceeds it
+  (`suppress_spikes`), since a highlight is smooth and inference errors are not.
+For noisy cameras (the front-end's frames, `filters.light.REMOVE_LIGHT`): s may be capped at
+`ratio` times the chroma (a pale wall of the floor's hue is not a lit floor), and the fast path
+(`scale` > 1) estimates s on the shrunk image and interpolates it back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from filters.bilateral import BilateralGrid
+from filters.validation import check_mask, check_rgb, check_signal, like, to_float
+
+GUIDES = ("hue", "lambda")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Parameters of the specular filter; the defaults are the ones measured in
+    `bench.filters_eval`, the same for every image."""
+
+    sigma_space: float | None = 0.25  # spatial sigma, fraction of min(H, W) (Yang: 0.25); None: global
+    sigma_range: float = 0.02  # range sigma in guide units (Yang: 0.04 on lambda_max)
+    guide: str = "hue"  # "hue" (ours) or "lambda" (Yang's lambda_max)
+    noise: float = 0.003  # chromaticity noise times sum(I): the margin a rise must clear
+    min_chroma: float = 2.0 / 255.0  # below this max - min a pixel counts as achromatic
+    tolerance: float = 0.03  # stop once no Lambda rises by more (Yang: 0.03)
+    max_iterations: int = 10
+    stride: int = 1  # splat every stride-th pixel (a fast path)
+    scale: int = 1  # estimate the specular part on the image shrunk by this factor (a fast path)
+    smooth: float = 0.8  # sigma (px) of `suppress_spikes`; 0 turns it off
+    guide_blur: int = 1  # box (px) over which the specular-free image is averaged for the guide
+    ratio: float = np.inf  # the specular part may not exceed ratio * (max_c I_c - min_c I_c)
+
+    def __post_init__(self) -> None:
+        if self.guide not in GUIDES:
+            raise ValueError(f"guide must be one of {GUIDES}, got {self.guide!r}")
+        if self.sigma_space is not None and not self.sigma_space > 0:
+            raise ValueError(f"sigma_space must be positive or None, got {self.sigma_space!r}")
+        for name in ("sigma_range", "tolerance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("noise", "min_chroma", "smooth", "ratio"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
+        for name in ("max_iterations", "stride", "scale", "guide_blur"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+YANG = Settings(sigma_range=0.04, guide="lambda", noise=0.0, min_chroma=0.0, max_iterations=50, smooth=0.0)
+"""Plain Yang 2010 as SIHR runs it (lambda_max guide, no noise margin, no achromatic guard)."""
+
+
+def specular_free_hue(rgb: np.ndarray) -> np.ndarray:
+    """Position of each pixel's specular-free chromaticity (I - min_c I_c, normalised) on the
+    boundary of the chromaticity triangle: 0..1 from red to green, 1..2 green to blue, 2..3
+    blue to red; circular with period 3 and unchanged by adding white light. Grey (no hue)
+    maps to 1. `rgb` is (..., 3)."""
+    free = rgb - channel_min(rgb)[..., None]
+    free = free / _safe(channel_sum(free))[..., None]
+    weakest = rgb.argmin(axis=-1)
+    hue = np.choose(weakest, [1.0 + free[..., 2], 2.0 + free[..., 0], free[..., 1]])
+    return np.mod(hue, 3.0).astype(np.float32)
+
+
+def lambda_max(rgb: np.ndarray) -> np.ndarray:
+    """Yang's approximate maximum diffuse chromaticity max_c (sigma_c - sigma_min) /
+    (1 - 3 sigma_min); 1/3 for grey, where it is undefined."""
+    low = channel_min(rgb)
+    spread = channel_sum(rgb) - 3.0 * low
+    return np.where(spread > 0, (channel_max(rgb) - low) / _safe(spread), 1.0 / 3.0).astype(np.float32)
+
+
+def max_chromaticity(rgb: np.ndarray) -> np.ndarray:
+    """max_c I_c / sum_c I_c, 1/3 where the pixel is black."""
+    total = channel_sum(rgb)
+    return np.where(total > 0, channel_max(rgb) / _safe(total), 1.0 / 3.0).astype(np.float32)
+
+
+def channel_min(rgb: np.ndarray) -> np.ndarray:
+    """min_c I_c of a (..., 3) array (channel slices: numpy's axis reduction is slow here)."""
+    return np.minimum(np.minimum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
+
+
+def channel_max(rgb: np.ndarray) -> np.ndarray:
+    """max_c I_c of a (..., 3) array."""
+    return np.maximum(np.maximum(rgb[..., 0], rgb[..., 1]), rgb[..., 2])
+
+
+def chroma(rgb: np.ndarray) -> np.ndarray:
+    """max_c I_c - min_c I_c, the colour a white highlight leaves unchanged."""
+    return channel_max(rgb) - channel_min(rgb)
+
+
+def channel_sum(rgb: np.ndarray) -> np.ndarray:
+    """sum_c I_c of a (..., 3) array."""
+    return rgb[..., 0] + rgb[..., 1] + rgb[..., 2]
+
+
+def _safe(denominator: np.ndarray) -> np.ndarray:
+    """`denominator` with its non-positive entries replaced by 1 (their result is discarded)."""
+    return np.where(denominator > 0, denominator, 1.0)
+
+
+def _strided(shape: tuple[int, int], stride: int) -> np.ndarray:
+    """Flat indices of every stride-th pixel in each direction."""
+    rows = np.arange(0, shape[0], stride)[:, None] * shape[1]
+    return (rows + np.arange(0, shape[1], stride)[None, :]).ravel()
+
+
+def estimate_lambda(
+    pixels: np.ndarray, shape: tuple[int, int], receivers: np.ndarray, settings: Settings
+) -> np.ndarray:
+    """The maximum diffuse chromaticity Lambda at `receivers` (flat indices into the H x W
+    image `shape` whose (H*W, 3) float `pixels` are given), by Yang's iterative joint
+    bilateral scheme with our guide, noise margin and achromatic guard (module docstring).
+    Achromatic receivers keep their own max chromaticity; achromatic and clipped pixels lend
+    nothing; with `settings.stride` > 1 only every stride-th pixel lends."""
+    top = channel_max(pixels)
+    reliable = top - channel_min(pixels) >= max(settings.min_chroma, 1e-6)
+    current = max_chromaticity(pixels)
+    candidates = _strided(shape, settings.stride) if settings.stride > 1 else np.arange(len(pixels))
+    sources = candidates[reliable[candidates] & (top[candidates] < 1.0)]
+    targets = receivers[reliable[receivers]]
+    if len(targets) == 0 or len(sources) == 0:
+        return current[receivers]
+    free = pixels
+    if settings.guide_blur > 1:  # the specular-free image, averaged: a less noisy guide
+        free = pixels - channel_min(pixels)[..., None]
+        free = cv2.blur(free.reshape(*shape, 3), (settings.guide_blur,) * 2).reshape(-1, 3)
+    guide = (specular_free_hue if settings.guide == "hue" else lambda_max)(free)
+    grid = BilateralGrid(
+        shape,
+        None if settings.sigma_space is None else settings.sigma_space * min(shape),
+        settings.sigma_range,
+        (sources, guide[sources]),
+        (targets, guide[targets]),
+        period=3.0 if settings.guide == "hue" else None,
+    )
+    margin = settings.noise / np.maximum(channel_sum(pixels[targets]), 1e-6)
+    weight = np.ones(len(sources), np.float32)
+    for _ in range(settings.max_iterations):
+        before = current[targets]
+        after = np.maximum(before, grid.filter(current[sources], weight, before) - margin)
+        current[targets] = after
+        if not np.any(after - before > settings.tolerance):
+            break
+    return current[receivers]
+
+
+def specular_part(rgb: np.ndarray, estimate: np.ndarray, ratio: float = np.inf) -> np.ndarray:
+    """Eq. 4's specular term s = (max_c I_c - Lambda sum_c I_c) / (1 - 3 Lambda), so that
+    I_D = I - s; clipped to [0, min_c I_c] and zero where Lambda is within 1e-4 of 1/3
+    (achromatic). `rgb` is (..., 3), `estimate` the matching (...)."""
+    denominator = 1.0 - 3.0 * estimate
+    chromatic = denominator < -3e-4
+    specular = (channel_max(rgb) - estimate * channel_sum(rgb)) / np.where(chromatic, denominator, -1.0)
+    return np.clip(np.where(chromatic, specular, 0.0), 0.0, ceiling(rgb, ratio)).astype(np.float32)
+
+
+def ceiling(rgb: np.ndarray, ratio: float = np.inf, min_chroma: float = 0.0) -> np.ndarray:
+    """The most specular light a pixel can hold: min_c I_c (no diffuse channel is negative),
+    at most `ratio` times its chroma max_c I_c - min_c I_c (which a white highlight leaves
+    unchanged: the less colour a pixel has, the less its chromaticity can tell), and none
+    when the chroma is below `min_chroma` (achromatic). In the units of `rgb`."""
+    top = channel_min(rgb)
+    spread = chroma(rgb)
+    if np.isfinite(ratio):
+        top = np.minimum(top, np.float32(ratio) * spread)
+    return np.where(spread < min_chroma, 0, top)
+
+
+def suppress_spikes(specular: np.ndarray, sigma: float) -> np.ndarray:
+    """min(s, G_sigma * s) on an H x W specular image: a highlight is smooth across a surface,
+    so a removal far above its neighbours' (a mixed edge pixel, a noisy desaturated one) is
+    cut back to their level, while a highlight's interior keeps its own."""
+    if sigma <= 0:
+        return specular
+    return np.minimum(specular, cv2.GaussianBlur(specular, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE))
+
+
+def specular_image(rgb: np.ndarray, receivers: np.ndarray, settings: Settings) -> np.ndarray:
+    """The specular part (H x W float32) of an H x W x 3 float image at the `receivers` (flat
+    indices; zero elsewhere), spikes suppressed."""
+    shape = rgb.shape[:2]
+    pixels = rgb.reshape(-1, 3)
+    specular = np.zeros(len(pixels), np.float32)
+    own = pixels[receivers]
+    specular[receivers] = specular_part(own, estimate_lambda(pixels, shape, receivers, settings), settings.ratio)
+    return suppress_spikes(specular.reshape(shape), settings.smooth)
+
+
+def specular_to_diffuse(
+    image: np.ndarray, mask: np.ndarray | None = None, settings: Settings = Settings()
+) -> np.ndarray:
+    """The diffuse part of `image` (uint8 or float RGB, H x W x 3; same dtype out). With a
+    bool H x W `mask` only masked pixels change; a float mask in [0, 1] weighs the specular
+    part removed from each pixel (a soft mask, see `filters.light.light_weight`). With
+    `settings.scale` > 1 the specular part is estimated on the image shrunk by that factor and
+    interpolated back (a highlight is smooth), the fast path. All-black or all-saturated
+    images, and any malformed input, raise ValueError."""
+    image = check_signal(check_rgb(image))
+    weight = None if mask is None else check_mask(mask, image.shape)
+    if settings.scale > 1:
+        return _fast(image, weight, settings)
+    receivers = np.arange(image.shape[0] * image.shape[1]) if weight is None else np.flatnonzero(weight)
+    result = image.copy()
+    if len(receivers) == 0:
+        return result
+    flat = image.reshape(-1, 3)
+    specular = specular_image(to_float(image), receivers, settings).ravel()[receivers]
+    if weight is not None and weight.dtype != np.bool_:
+        specular = specular * weight.ravel()[receivers]
+    base = to_float(flat[receivers]) if image.dtype == np.uint8 else flat[receivers]
+    result.reshape(-1, 3)[receivers] = like(base - specular[:, None], image)
+    return result
+
+
+def _fast(image: np.ndarray, weight: np.ndarray | None, settings: Settings) -> np.ndarray:
+    """The fast path of `specular_to_diffuse`: the specular part estimated on the image
+    shrunk by `settings.scale` and interpolated back (a highlight is smooth); at full
+    resolution only whole-frame operations run."""
+    height, width = image.shape[:2]
+    size = (max(width // settings.scale, 1), max(height // settings.scale, 1))
+    small = to_float(cv2.resize(image, size, interpolation=cv2.INTER_AREA))
+    specular = specular_image(small, np.arange(size[0] * size[1]), settings)
+    specular = cv2.resize(specular, (width, height), interpolation=cv2.INTER_LINEAR)
+    if image.dtype == np.uint8:  # in 8-bit levels with OpenCV: a frame's budget is 2 ms
+        red, green, blue = cv2.split(image)
+        top = cv2.min(cv2.min(red, green), blue)
+        spread = cv2.subtract(cv2.max(cv2.max(red, green), blue), top)
+        if np.isfinite(settings.ratio):
+            top = cv2.min(top, cv2.convertScaleAbs(spread, alpha=settings.ratio))
+        top[spread < settings.min_chroma * 255.0] = 0
+        if weight is not None and weight.dtype != np.bool_:
+            specular *= weight
+        step = cv2.min(cv2.convertScaleAbs(specular, alpha=255.0), top)
+        if weight is not None and weight.dtype == np.bool_:
+            step *= weight
+        return cv2.subtract(image, cv2.merge([step, step, step]))
+    specular = np.minimum(specular, ceiling(image, settings.ratio, settings.min_chroma))
+    if weight is not None:
+        specular *= weight
+    return np.clip(image - specular[..., None], 0.0, 1.0).astype(image.dtype)
