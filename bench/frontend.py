@@ -1,0 +1,312 @@
+"""The camera front-end: rendered frames -> light filter -> circles -> floor positions -> ids.
+
+frame -> `filters.light.remove_light` (or nothing, for ablations) -> `detect_circles` ->
+the circle's centre on the floor in the robot frame (the floor conic of the detected ellipse,
+exact for a circle on a plane; the ellipse's own centre would be biased towards the camera)
+-> the nearest true landmark within a gate, like the DLR set's ground-truth ids (detections
+left over are clutter, counted and reported) -> `Observation`s whose covariance is the pixel
+noise, measured on rendered frames, pushed through the back-projection's Jacobian.
+
+The whole stream is materialised once per configuration, cached on disk under the SHA-256 of
+everything that shapes it (world, route, odometry, light, filter, seed, camera, settings and
+CODE_VERSION) and reported with that hash, so two runs are comparable only when it matches.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import sys
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from bench.camera import DEFAULT_CAMERA, Camera
+from bench.datasets.base import Dataset, Step
+from bench.errors import ConfigError, DataError
+from bench.sim.render import World, render
+from estimators import Observation, Odometry
+from estimators.models import inverse_observe_many
+from filters.detection import Detection, Limits, detect_circles
+
+CODE_VERSION = "frontend-2"  # bump when anything that changes a stream's numbers changes
+# Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
+# (px, px per m of range from the camera): the RMS error measured per range bin by
+# bench.frontend_eval (results/filters.md, "Range and pixel noise"), fitted, rounded up.
+PIXEL_SIGMA = (0.04, 0.04)
+GATE = 0.3  # m: a detection farther than this from every true landmark is clutter
+DEFAULT_CACHE = Path(".cache") / "streams"
+
+
+@lru_cache(maxsize=4)
+def floor_roi(camera: Camera) -> np.ndarray:
+    """Where detections may lie: the floor ahead of the robot's body within sensor range."""
+    return camera.floor_roi()
+
+
+def remove_light(image: np.ndarray) -> np.ndarray:
+    """The paper's light filter (filters.light); imported on use so the rest runs without it."""
+    try:
+        from filters.light import remove_light as light_filter
+    except ImportError as exc:
+        raise ConfigError(f"the light filter is not available (filters.light): {exc}") from None
+    return light_filter(image)
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """What the front-end made of one frame: every detection, where each lies on the floor
+    (robot frame, NaN if above the horizon), its landmark id (-1 for clutter), and the
+    observations of the matched ones."""
+
+    detections: tuple[Detection, ...]
+    floor_xy: np.ndarray
+    ids: np.ndarray
+    observations: tuple[Observation, ...]
+    missed: int
+
+
+def floor_positions(detections: list[Detection] | tuple[Detection, ...], camera: Camera
+                    ) -> np.ndarray:
+    """The perspective-correct floor point (robot frame) of each detected circle (N, 2); NaN
+    where the ellipse has no floor circle in view (across the horizon, degenerate)."""
+    out = np.full((len(detections), 2), np.nan)
+    for i, d in enumerate(detections):
+        try:
+            xy = camera.ellipse_centre_on_floor(d.centre, d.axes, d.angle)
+        except np.linalg.LinAlgError:
+            continue
+        _, ok = camera.project(xy)
+        if ok[0]:
+            out[i] = xy
+    return out
+
+
+def associate(world_xy: np.ndarray, world: World, gate: float = GATE) -> np.ndarray:
+    """The id of the nearest true landmark within `gate` of each point (N, 2), -1 if none;
+    when two points claim one landmark the nearer keeps it and the other becomes clutter."""
+    ids = np.full(len(world_xy), -1, dtype=int)
+    if len(world_xy) == 0 or len(world.landmarks) == 0:
+        return ids
+    d = np.linalg.norm(world_xy[:, None, :] - world.landmarks[None, :, :], axis=2)
+    d = np.where(np.isfinite(d), d, np.inf)
+    nearest = np.argmin(d, axis=1)
+    best = d[np.arange(len(world_xy)), nearest]
+    taken: set[int] = set()
+    for i in np.argsort(best):
+        if best[i] <= gate and nearest[i] not in taken:
+            taken.add(int(nearest[i]))
+            ids[i] = int(world.ids[nearest[i]])
+    return ids
+
+
+def pixel_sigma(xy: np.ndarray, camera: Camera, model: tuple[float, float] = PIXEL_SIGMA
+                ) -> np.ndarray:
+    """The centre error (px, 1-sigma per image axis) of circles at floor points xy (N, 2):
+    model (a, b) is a + b * their range from the camera's foot point."""
+    reach = np.hypot(xy[:, 0] - camera.mount_forward, xy[:, 1])
+    return model[0] + model[1] * reach
+
+
+def observation_covariance(xy: np.ndarray, camera: Camera,
+                           model: tuple[float, float] = PIXEL_SIGMA) -> np.ndarray:
+    """(N, 2, 2) covariance of floor points xy (N, 2) in the robot frame: the isotropic pixel
+    error of `pixel_sigma` at their image, through the back-projection's Jacobian."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    uv, _ = camera.project(xy)
+    var = pixel_sigma(xy, camera, model) ** 2
+    return camera.backproject_covariance(uv, var[:, None, None] * np.eye(2))
+
+
+def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
+                  camera: Camera = DEFAULT_CAMERA, use_filter: bool = True,
+                  limits: Limits = Limits(), gate: float = GATE,
+                  pixel_model: tuple[float, float] = PIXEL_SIGMA) -> FrameResult:
+    """One frame through the front-end; `pose` is the true pose (for the ground-truth ids)
+    and `visible_ids` the circles truly in view (to count the missed ones)."""
+    if use_filter:
+        image = remove_light(image)
+    detections = tuple(detect_circles(image, limits, roi=floor_roi(camera)))
+    xy = floor_positions(detections, camera)
+    ok = np.all(np.isfinite(xy), axis=1)
+    world_xy = np.full_like(xy, np.nan)
+    if ok.any():
+        world_xy[ok] = inverse_observe_many(np.broadcast_to(pose, (int(ok.sum()), 3)), xy[ok])
+    ids = associate(world_xy, world, gate)
+    matched = np.flatnonzero(ids >= 0)
+    covs = observation_covariance(xy[matched], camera, pixel_model) if len(matched) else []
+    observations = tuple(
+        Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs)
+    )
+    missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
+    return FrameResult(detections, xy, ids, observations, missed)
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Everything besides the world, route and odometry that shapes an observation stream."""
+
+    light: float = 1.0
+    use_filter: bool = True
+    seed: int = 0
+    exposure_sd: float = 0.08  # log-exposure standard deviation (slow AR(1) drift)
+    camera: Camera = DEFAULT_CAMERA
+    limits: Limits = field(default_factory=Limits)
+    gate: float = GATE
+    pixel_model: tuple[float, float] = PIXEL_SIGMA
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.light) and self.light >= 0):
+            raise ConfigError(f"StreamConfig.light: must be >= 0, got {self.light}")
+        if not (np.isfinite(self.exposure_sd) and self.exposure_sd >= 0):
+            raise ConfigError(f"StreamConfig.exposure_sd: must be >= 0, got {self.exposure_sd}")
+
+
+@dataclass(frozen=True, eq=False)
+class Stream:
+    """Per pose (T + 1) the observations made there; per pose the counts (detections,
+    matched, clutter, missed); the configuration hash; whether it came from the cache."""
+
+    observations: tuple[tuple[Observation, ...], ...]
+    counts: np.ndarray
+    config_hash: str
+    cached: bool = False
+
+    def totals(self) -> dict[str, int]:
+        names = ("detections", "matched", "clutter", "missed")
+        return {n: int(v) for n, v in zip(names, self.counts.sum(axis=0))}
+
+
+def exposures(n: int, sd: float, rng: np.random.Generator) -> np.ndarray:
+    """A slowly drifting global exposure per frame: exp of an AR(1) with stationary sd."""
+    phi = 0.95
+    a = np.zeros(n)
+    if sd > 0 and n:
+        steps = rng.normal(0.0, sd * np.sqrt(1 - phi**2), n)
+        a[0] = rng.normal(0.0, sd)
+        for i in range(1, n):
+            a[i] = phi * a[i - 1] + steps[i]
+    return np.exp(a)
+
+
+def _check_route(poses: np.ndarray, odometry: list[Odometry] | tuple[Odometry, ...]
+                 ) -> np.ndarray:
+    poses = np.asarray(poses, float)
+    if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) < 1:
+        raise DataError(f"route: poses must have shape (T + 1, 3), got {poses.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(poses), axis=1))
+    if len(bad):
+        raise DataError(f"route: pose {bad[0]} is not finite: {poses[bad[0]].tolist()}")
+    if len(odometry) != len(poses) - 1:
+        raise DataError(f"route: {len(poses)} poses need {len(poses) - 1} odometry steps, "
+                        f"got {len(odometry)}")
+    return poses
+
+
+def config_hash(world: World, poses: np.ndarray, odometry, config: StreamConfig) -> str:
+    """SHA-256 (hex) of everything that shapes the stream."""
+    h = hashlib.sha256()
+    h.update(CODE_VERSION.encode())
+    h.update(world.digest())
+    h.update(np.ascontiguousarray(poses, float).tobytes())
+    for o in odometry:
+        h.update(o.delta.tobytes())
+        h.update(o.cov.tobytes())
+    h.update(repr(config).encode())
+    return h.hexdigest()
+
+
+def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig = StreamConfig(),
+                 cache_dir: Path | str | None = DEFAULT_CACHE, quiet: bool = False) -> Stream:
+    """Render every pose of the route, run the front-end, cache and return the stream.
+
+    poses (T + 1, 3) are the true poses, odometry the T steps between them (only hashed here;
+    `to_dataset` pairs them with the observations). cache_dir None disables the cache.
+    """
+    poses = _check_route(poses, odometry)
+    digest = config_hash(world, poses, odometry, config)
+    path = None if cache_dir is None else Path(cache_dir) / f"{digest[:32]}.npz"
+    if path is not None and path.is_file():
+        stream = _load(path, digest, len(poses))
+    else:
+        stream = _compute(world, poses, config, digest)
+        if path is not None:
+            _save(stream, path)
+    if not quiet:
+        t = stream.totals()
+        print(f"observation stream {digest[:16]} ({'cached' if stream.cached else 'built'}): "
+              f"{len(poses)} frames, {t['matched']} observations, {t['clutter']} clutter, "
+              f"{t['missed']} missed", file=sys.stderr)
+    return stream
+
+
+def frames(world: World, poses: np.ndarray, config: StreamConfig):
+    """The rendered frames of a route under a configuration (a generator, seeded)."""
+    rng = np.random.default_rng(config.seed)
+    for pose, e in zip(poses, exposures(len(poses), config.exposure_sd, rng)):
+        yield render(world, pose, config.light, rng, exposure=float(e), camera=config.camera)
+
+
+def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str) -> Stream:
+    observations = []
+    counts = np.zeros((len(poses), 4), dtype=np.int64)
+    for t, (pose, frame) in enumerate(zip(poses, frames(world, poses, config))):
+        result = process_frame(frame.image, pose, world, frame.landmark_ids, config.camera,
+                               config.use_filter, config.limits, config.gate,
+                               config.pixel_model)
+        n_det = len(result.detections)
+        n_obs = len(result.observations)
+        counts[t] = (n_det, n_obs, n_det - n_obs, result.missed)
+        observations.append(result.observations)
+    return Stream(tuple(observations), counts, digest)
+
+
+def _save(stream: Stream, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    step = [t for t, obs in enumerate(stream.observations) for _ in obs]
+    flat = [o for obs in stream.observations for o in obs]
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(
+        tmp,
+        step=np.array(step, dtype=np.int64),
+        landmark=np.array([o.landmark for o in flat], dtype=np.int64),
+        xy=np.array([o.xy for o in flat], float).reshape(-1, 2),
+        cov=np.array([o.cov for o in flat], float).reshape(-1, 2, 2),
+        counts=stream.counts,
+        config_hash=np.array(stream.config_hash),
+    )
+    tmp.replace(path)
+
+
+def _load(path: Path, digest: str, n_poses: int) -> Stream:
+    try:
+        with np.load(path) as z:
+            step, landmark, xy, cov = z["step"], z["landmark"], z["xy"], z["cov"]
+            counts, stored = z["counts"], str(z["config_hash"])
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataError(f"unreadable stream cache ({exc}); delete it", path=str(path)) from None
+    if stored != digest or len(counts) != n_poses:
+        raise DataError(f"stream cache is for another configuration ({stored[:16]}); delete it",
+                        path=str(path))
+    per_step: list[list[Observation]] = [[] for _ in range(n_poses)]
+    for t, lid, p, c in zip(step, landmark, xy, cov):
+        per_step[int(t)].append(Observation(int(lid), p, c))
+    return Stream(tuple(tuple(o) for o in per_step), counts, digest, cached=True)
+
+
+def to_dataset(stream: Stream, poses: np.ndarray, odometry, world: World,
+               name: str = "simulated") -> Dataset:
+    """The stream as a Dataset for the runner: observations at pose 0 are the initial ones,
+    step t pairs odometry t with the observations at pose t + 1."""
+    poses = _check_route(poses, odometry)
+    steps = tuple(Step(o, obs) for o, obs in zip(odometry, stream.observations[1:]))
+    return Dataset(
+        name=f"{name} [{stream.config_hash[:16]}]",
+        steps=steps,
+        truth=poses,
+        landmarks_truth={int(i): p for i, p in zip(world.ids, world.landmarks)},
+        prior_pose=poses[0].copy(),
+        initial_observations=stream.observations[0],
+    )
+

@@ -1,0 +1,213 @@
+"""Black and white floor circles found in an image, with sub-pixel centres and a quality.
+
+A pure function of the image (numpy and OpenCV only, no camera): the perspective-correct
+centre needs the floor homography, so the caller back-projects the ellipse returned here
+(`bench.frontend` does, exactly, through the conic).
+
+Method ("moments", the default): a black-hat (closing minus image) and a top-hat (image
+minus opening) with a square larger than any circle's image give each pixel's contrast against
+its surroundings; they vanish along straight edges (walls, skirting boards, the robot's body),
+so those never seed. Seeds are pixels whose hat and whose offset from the local mean both pass
+a threshold (texture flecks pass the first, rarely the second). Each seed component, grown by
+one pixel to take in its partly covered edge, is measured at once with coverage weights (the
+hat over the component's peak, above the floor's own hat level): the weighted first moments
+give the sub-pixel centre, the second moments plus the 1/12 px^2 of the pixel box give the
+ellipse, semi-axes 2 sqrt(eigenvalue). Blobs too faint, too small or large, too elongated or
+too empty for their ellipse are dropped; the quality (0 bad .. 1 good, as in the DLR set)
+combines fill, contrast and size. Everything after the four image filters is vectorised over
+all blobs, so the cost hardly depends on how many there are.
+"cv-blob" runs OpenCV's SimpleBlobDetector with matching limits, the baseline it was chosen
+against (results/filters.md measures both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from filters.validation import check_mask, check_rgb
+
+METHODS = ("moments", "cv-blob")
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """One circle's image: centre (u, v) px (sub-pixel, the centre of the imaged ellipse, not
+    the image of the circle's centre); axes (major, minor) semi-axes px; angle rad of the
+    major axis from the u axis; white (True) or black; quality 0..1; area px (weighted);
+    contrast grey levels against the local background."""
+
+    centre: np.ndarray
+    axes: np.ndarray
+    angle: float
+    white: bool
+    quality: float
+    area: float
+    contrast: float
+
+
+@dataclass(frozen=True)
+class Limits:
+    """What counts as a circle: thresholds in grey levels (0..255) and pixels."""
+
+    contrast: float = 28.0  # top-hat / black-hat grey levels to seed a blob
+    min_contrast: float = 70.0  # a blob's peak hat; texture flecks rarely reach it
+    window: int = 15  # px, side of the top-hat's square (larger than any circle's image);
+    # the local mean is taken over twice that side
+    min_area: float = 2.0  # px, weighted
+    max_area: float = 400.0
+    max_elongation: float = 4.0  # major / minor semi-axis
+    min_fill: float = 0.4  # weighted area / ellipse area
+    max_fill: float = 1.45
+    min_quality: float = 0.0
+
+
+def grey_levels(image: np.ndarray) -> np.ndarray:
+    """Luma (ITU-R 601) of a checked RGB image as float32 grey levels 0..255."""
+    image = check_rgb(image)
+    if image.dtype != np.uint8:
+        image = (image * 255.0).astype(np.float32)
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+
+
+def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray | None = None,
+                   method: str = "moments") -> list[Detection]:
+    """The black and white circles in an RGB image (uint8, or float in [0, 1]) whose centre
+    lies inside `roi` (bool H x W; None: everywhere), e.g. the floor the camera sees in range
+    and not the robot's own body."""
+    if method not in METHODS:
+        raise ValueError(f"detect_circles: unknown method {method!r}; known: {METHODS}")
+    grey = grey_levels(image)
+    origin = (0, 0)
+    if roi is not None:
+        roi = check_mask(roi, grey.shape, "roi")
+        rows, cols = np.flatnonzero(roi.any(axis=1)), np.flatnonzero(roi.any(axis=0))
+        if len(rows) == 0:
+            return []
+        m = limits.window  # work on the region's bounding box, with room for the filters
+        r0, c0 = max(rows[0] - m, 0), max(cols[0] - m, 0)
+        grey = grey[r0 : rows[-1] + m + 1, c0 : cols[-1] + m + 1]
+        origin = (c0, r0)
+    if method == "cv-blob":
+        return _inside(_cv_blob(grey, limits, origin), roi)
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (limits.window, limits.window))
+    side = 2 * limits.window - 1
+    offset = grey - cv2.blur(grey, (side, side), borderType=cv2.BORDER_REPLICATE)
+    found: list[Detection] = []
+    for white in (False, True):
+        # top-hat (white) or black-hat: the contrast of structures smaller than the window
+        # against their surroundings, zero along straight edges (walls, skirting); seeds must
+        # also stand out from the local mean, which texture flecks do not
+        if white:
+            hat = grey - cv2.morphologyEx(grey, cv2.MORPH_OPEN, kernel)
+            seed = (hat > limits.contrast) & (offset > limits.contrast)
+        else:
+            hat = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, kernel) - grey
+            seed = (hat > limits.contrast) & (offset < -limits.contrast)
+        found.extend(_blobs(hat, seed, white, limits, origin))
+    return _inside(found, roi)
+
+
+def _inside(found: list[Detection], roi: np.ndarray | None) -> list[Detection]:
+    if roi is None:
+        return found
+    h, w = roi.shape
+    return [d for d in found
+            if roi[min(max(int(round(d.centre[1])), 0), h - 1),
+                   min(max(int(round(d.centre[0])), 0), w - 1)]]
+
+
+def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
+           origin: tuple[int, int]) -> list[Detection]:
+    """Every blob of one polarity: components of the seed mask, grown by one pixel to take in
+    their partly covered edge, measured all at once with coverage weights from the hat.
+    Centres are in the full image, whose pixel `origin` (u, v) is the hat's first."""
+    w = hat.shape[1]
+    n, labels = cv2.connectedComponents(seed.view(np.uint8), connectivity=8)
+    if n <= 1:
+        return []
+    grown = cv2.dilate(labels.astype(np.float32), np.ones((3, 3), np.uint8))
+    idx = np.flatnonzero(grown)
+    lab = grown.ravel()[idx].astype(np.int64)
+    small = np.bincount(lab, minlength=n)[lab] <= limits.max_area
+    idx, lab = idx[small], lab[small]  # large regions (glare, walls) are no circle
+    val = hat.ravel()[idx].astype(np.float64)
+    peak = np.zeros(n)
+    np.maximum.at(peak, lab, val)
+    level = 0.5 * limits.contrast  # the hat of bare textured floor stays mostly below this
+    wgt = np.clip((val - level) / np.maximum(peak[lab] - level, 1e-9), 0.0, 1.0)
+    u = (idx % w + origin[0]).astype(np.float64)
+    v = (idx // w + origin[1]).astype(np.float64)
+
+    def total(x: np.ndarray) -> np.ndarray:
+        return np.bincount(lab, x, n)
+
+    m00 = total(wgt)
+    ok = m00 > 0
+    m00 = np.where(ok, m00, 1.0)
+    cu, cv_ = total(wgt * u) / m00, total(wgt * v) / m00
+    du, dv = u - cu[lab], v - cv_[lab]
+    a = total(wgt * du * du) / m00 + 1.0 / 12.0  # + the variance of the pixel box
+    b = total(wgt * du * dv) / m00
+    c = total(wgt * dv * dv) / m00 + 1.0 / 12.0
+    half_sum, half_diff = 0.5 * (a + c), np.sqrt((0.5 * (a - c)) ** 2 + b * b)
+    major = 2.0 * np.sqrt(half_sum + half_diff)
+    minor = 2.0 * np.sqrt(np.maximum(half_sum - half_diff, 1e-12))
+    angle = 0.5 * np.arctan2(2.0 * b, a - c)
+    fill = m00 / (np.pi * major * minor)
+    quality = _quality(fill, peak, m00, limits)
+    keep = (
+        ok
+        & (np.arange(n) > 0)
+        & (peak >= limits.min_contrast)
+        & (m00 >= limits.min_area)
+        & (m00 <= limits.max_area)
+        & (major <= limits.max_elongation * minor)
+        & (fill >= limits.min_fill)
+        & (fill <= limits.max_fill)
+        & (quality >= limits.min_quality)
+    )
+    return [
+        Detection(centre=np.array([cu[k], cv_[k]]), axes=np.array([major[k], minor[k]]),
+                  angle=float(angle[k]), white=white, quality=float(quality[k]),
+                  area=float(m00[k]), contrast=float(peak[k]))
+        for k in np.flatnonzero(keep)
+    ]
+
+
+def _quality(fill: np.ndarray, contrast: np.ndarray, area: np.ndarray, limits: Limits
+             ) -> np.ndarray:
+    """0..1: near 1 for a well-filled, high-contrast blob of several pixels; each factor falls
+    off smoothly towards the limits."""
+    shape = np.exp(-np.abs(1.0 - fill) / 0.25)
+    strength = 1.0 - np.exp(-np.maximum(contrast - 0.5 * limits.contrast, 0.0)
+                            / (2.0 * limits.contrast))
+    size = 1.0 - np.exp(-area / 4.0)
+    return np.clip(shape * strength * size, 0.0, 1.0)
+
+
+def _cv_blob(grey: np.ndarray, limits: Limits, origin: tuple[int, int]) -> list[Detection]:
+    """OpenCV's SimpleBlobDetector with the same area and elongation limits (the baseline; it
+    gives no ellipse, contrast or quality, so those are a circle, 0 and 1)."""
+    found = []
+    for white in (False, True):
+        params = cv2.SimpleBlobDetector_Params()
+        params.filterByColor = True
+        params.blobColor = 255 if white else 0
+        params.minArea = limits.min_area
+        params.maxArea = limits.max_area
+        params.filterByCircularity = False
+        params.filterByInertia = True
+        params.minInertiaRatio = 1.0 / limits.max_elongation**2
+        params.filterByConvexity = False
+        params.minThreshold, params.maxThreshold, params.thresholdStep = 20, 240, 10
+        params.minDistBetweenBlobs = 2.0
+        detector = cv2.SimpleBlobDetector_create(params)
+        for kp in detector.detect(np.clip(grey, 0, 255).astype(np.uint8)):
+            r = kp.size / 2.0
+            found.append(Detection(centre=np.array(kp.pt, float) + origin, axes=np.array([r, r]),
+                                   angle=0.0, white=white, quality=1.0, area=np.pi * r * r,
+                                   contrast=0.0))
+    return found
