@@ -50,14 +50,20 @@ def configure_run(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+def estimator_names(requested: list[str] | None) -> list[str]:
+    """The requested estimators (default: every available one), checked against the registry."""
     known = estimators.available()
-    names = list(dict.fromkeys(args.estimators or known))
+    names = list(dict.fromkeys(requested or known))
     unknown = [n for n in names if n not in known]
     if unknown:
         raise ConfigError(f"unknown estimator {unknown[0]!r}; known: {', '.join(known) or '(none)'}")
     if not names:
         raise ConfigError("no estimator is available")
+    return names
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    names = estimator_names(args.estimators)
     dataset = load(args.dataset)
     out = args.out if args.out is not None else Path("results") / "runs" / dataset.name
     benchmark = run_estimators(dataset, names, progress=args.progress)
@@ -69,11 +75,123 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_FAILED if benchmark.failed else EXIT_OK
 
 
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _light(text: str) -> float:
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"light must be >= 0, got {text}")
+    return value
+
+
+def configure_table2(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--seeds", type=_positive_int, default=5, help="Monte Carlo seeds (default 5)")
+    parser.add_argument("--light", type=_light, default=1.0,
+                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
+    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+    parser.add_argument(
+        "--estimator", action="append", dest="estimators", metavar="NAME",
+        help="an estimator to run (repeatable; default: all available, plug-ins included)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
+    parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
+    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
+    parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
+    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
+                        help="observation stream cache directory (default .cache/streams)")
+    parser.add_argument("--steps", type=_positive_int,
+                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+
+
+def cmd_table2(args: argparse.Namespace) -> int:
+    from bench.simulation import Scenario
+    from bench.table2 import run_table2
+    from bench.table2_report import figures, markdown as table_markdown, write_table2
+
+    names = estimator_names(args.estimators)
+    scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=args.cache,
+                        max_steps=args.steps)
+    table, benchmarks, _ = run_table2(names, args.seeds, scenario, victoria=not args.no_victoria,
+                                      workers=args.workers)
+    written = write_table2(table, args.out, args.command)
+    if benchmarks:
+        seed0 = benchmarks[0][1]
+        b = scenario.building
+        written += figures(seed0, scenario.route.truth, b.landmarks, b.walls, args.out / "figures")
+        written += write_outputs(seed0, args.out / "runs" / "table2-seed0", args.command)
+        if not args.no_rerun:
+            from bench.table2_recording import record_table2
+
+            written.append(record_table2(scenario, seed0, args.out / "table2.rrd"))
+    print(table_markdown(table, args.command), end="")
+    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    sections = [table.simulated] + ([table.victoria_park] if table.victoria_park else [])
+    failed = [r for sec in sections for r in sec.rows if not r.ok]
+    for r in failed:
+        print(f"{PROG}: {r.name} failed: {'; '.join(r.failures)}", file=sys.stderr)
+    return EXIT_FAILED if failed or not benchmarks else EXIT_OK
+
+
+def configure_sweep(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--lights", type=_light, nargs="+", default=[0.0, 0.5, 1.0, 2.0],
+                        help="light intensities (default 0 0.5 1 2)")
+    parser.add_argument("--seeds", type=_positive_int, default=2, help="Monte Carlo seeds per cell (default 2)")
+    parser.add_argument(
+        "--estimator", action="append", dest="estimators", metavar="NAME",
+        help="an estimator to run (repeatable; default: all available)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
+    parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
+    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
+                        help="observation stream cache directory (default .cache/streams)")
+    parser.add_argument("--steps", type=_positive_int,
+                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from bench.simulation import Scenario
+    from bench.sweep import markdown as sweep_markdown, run_sweep, write_sweep
+
+    names = estimator_names(args.estimators)
+    cells = run_sweep(names, args.lights, args.seeds, Scenario(cache_dir=args.cache, max_steps=args.steps),
+                      args.workers)
+    written = write_sweep(cells, names, args.seeds, args.out, args.command)
+    print(sweep_markdown(cells, names, args.seeds, args.command), end="")
+    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    return EXIT_FAILED if any(not r.ok for c in cells for r in c.rows) else EXIT_OK
+
+
+def _delegate(module: str) -> tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]:
+    """A subcommand that hands its arguments to `module.main(argv)` (a benchmark script)."""
+
+    def configure(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("rest", nargs=argparse.REMAINDER, help=f"options of python -m {module}")
+
+    def handler(args: argparse.Namespace) -> int:
+        import importlib
+
+        return importlib.import_module(module).main(args.rest)
+
+    return configure, handler
+
+
 Handler = Callable[[argparse.Namespace], int]
 SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Handler]] = {
     "list": ("list estimators (plug-ins included) and data sets", configure_list, cmd_list),
     "run": ("run estimators on one data set and write trajectories, metrics and a table",
             configure_run, cmd_run),
+    "table2": ("the paper's Table 2 on the simulated building (Monte Carlo) and Victoria Park, with "
+               "figures and a Rerun recording", configure_table2, cmd_table2),
+    "sweep": ("the light ablation: RMSE against light intensity with the filter on and off",
+              configure_sweep, cmd_sweep),
+    "filters": ("the light filter and detector evaluation (results/filters.md)", *_delegate("bench.filters_report")),
+    "perf": ("speed and memory benchmark (results/perf.md)", *_delegate("bench.perf")),
+    "planning": ("A* against Dijkstra, BFS and DFS (results/planning.md)", *_delegate("bench.planning_eval")),
 }
 
 

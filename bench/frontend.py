@@ -30,11 +30,17 @@ from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
 
-CODE_VERSION = "frontend-2"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-3"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
 # (px, px per m of range from the camera): the RMS error measured per range bin by
 # bench.frontend_eval (results/filters.md, "Range and pixel noise"), fitted, rounded up.
 PIXEL_SIGMA = (0.04, 0.04)
+# Detections below this quality are dropped before association (0 keeps all). Measured on the
+# building's frames (light 1, filter on), all detections give a mean squared Mahalanobis error
+# of 67 against the truth, from a heavy tail (~1.7 % beyond 50: circles cut by glare or by the
+# image edge, centres off by centimetres); keeping quality >= 0.5 brings it to 2.0 but drops 84 %
+# of the observations, all beyond ~3 m. The filters' innovation gate handles the tail instead.
+MIN_QUALITY = 0.0
 GATE = 0.3  # m: a detection farther than this from every true landmark is clutter
 DEFAULT_CACHE = Path(".cache") / "streams"
 
@@ -122,12 +128,14 @@ def observation_covariance(xy: np.ndarray, camera: Camera,
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
                   camera: Camera = DEFAULT_CAMERA, use_filter: bool = True,
                   limits: Limits = Limits(), gate: float = GATE,
-                  pixel_model: tuple[float, float] = PIXEL_SIGMA) -> FrameResult:
+                  pixel_model: tuple[float, float] = PIXEL_SIGMA,
+                  min_quality: float = MIN_QUALITY) -> FrameResult:
     """One frame through the front-end; `pose` is the true pose (for the ground-truth ids)
     and `visible_ids` the circles truly in view (to count the missed ones)."""
     if use_filter:
         image = remove_light(image)
-    detections = tuple(detect_circles(image, limits, roi=floor_roi(camera)))
+    detections = tuple(d for d in detect_circles(image, limits, roi=floor_roi(camera))
+                       if d.quality >= min_quality)
     xy = floor_positions(detections, camera)
     ok = np.all(np.isfinite(xy), axis=1)
     world_xy = np.full_like(xy, np.nan)
@@ -155,6 +163,7 @@ class StreamConfig:
     limits: Limits = field(default_factory=Limits)
     gate: float = GATE
     pixel_model: tuple[float, float] = PIXEL_SIGMA
+    min_quality: float = MIN_QUALITY
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.light) and self.light >= 0):
@@ -254,7 +263,7 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str)
     for t, (pose, frame) in enumerate(zip(poses, frames(world, poses, config))):
         result = process_frame(frame.image, pose, world, frame.landmark_ids, config.camera,
                                config.use_filter, config.limits, config.gate,
-                               config.pixel_model)
+                               config.pixel_model, config.min_quality)
         n_det = len(result.detections)
         n_obs = len(result.observations)
         counts[t] = (n_det, n_obs, n_det - n_obs, result.missed)

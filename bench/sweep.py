@@ -1,0 +1,125 @@
+"""The light ablation: every estimator's RMSE against light intensity, with the paper's light
+filter on and off. The paper only speculates that its filter lowers the RMSE; this measures
+whether and by how much.
+
+Each (light, filter) pair is its own observation stream (built in parallel processes, cached by
+hash); each stream is run over the same Monte Carlo odometry seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+from bench.machine import machine_line
+from bench.simulation import Scenario
+from bench.table2 import Row, simulated_section
+
+DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (light, filter) configuration's rows and the stream it ran on."""
+
+    light: float
+    use_filter: bool
+    stream: str
+    totals: dict
+    rows: tuple[Row, ...]
+
+
+def _build(scenario: Scenario) -> tuple[str, dict]:
+    stream = scenario.stream(quiet=True)
+    return stream.config_hash[:16], stream.totals()
+
+
+def run_sweep(names: list[str], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
+              workers: int | None = None) -> list[Cell]:
+    base = base or Scenario()
+    scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
+    workers = workers or min(len(scenarios), os.cpu_count() or 1)
+    if workers > 1 and base.cache_dir is not None:
+        with ProcessPoolExecutor(max_workers=workers) as pool:  # cold streams, in parallel
+            list(pool.map(_build, scenarios))
+    cells = []
+    for sc in scenarios:
+        stream = sc.stream()
+        section, _ = simulated_section(sc, stream, names, list(range(seeds)), workers)
+        cells.append(Cell(sc.light, sc.use_filter, stream.config_hash[:16], stream.totals(), section.rows))
+        print(f"sweep: light {sc.light:g}, filter {'on' if sc.use_filter else 'off'} done", file=sys.stderr)
+    return cells
+
+
+def markdown(cells: list[Cell], names: list[str], seeds: int, command: str) -> str:
+    lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
+             f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
+             f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
+             "against ground truth (m). Each cell names its observation stream.", ""]
+    lines.append("| light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (5 + len(names)))
+    for c in cells:
+        by = {r.name: r for r in c.rows}
+        vals = []
+        for n in names:
+            r = by.get(n)
+            if r is None or r.rmse_mean is None:
+                vals.append("failed" if r is not None and r.failures else "n/a")
+            else:
+                vals.append(f"{r.rmse_mean:.3f} ± {r.rmse_std:.3f}")
+        lines.append(f"| {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
+                     f"{c.totals.get('matched', 0)} | {c.totals.get('clutter', 0)} | " + " | ".join(vals) + " |")
+    lines.append("")
+    lines.append("Effect of the filter (RMSE off minus on, m; positive means the filter helped):")
+    lines.append("")
+    lines.append("| light | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (1 + len(names)))
+    for light in sorted({c.light for c in cells}):
+        on = {r.name: r for c in cells if c.light == light and c.use_filter for r in c.rows}
+        off = {r.name: r for c in cells if c.light == light and not c.use_filter for r in c.rows}
+        diffs = []
+        for n in names:
+            a, b = on.get(n), off.get(n)
+            ok = a is not None and b is not None and a.rmse_mean is not None and b.rmse_mean is not None
+            diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
+        lines.append(f"| {light:g} | " + " | ".join(diffs) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(cells: list[Cell], names: list[str], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, n in enumerate(names):
+        colour = f"C{i}"
+        for use_filter, style in ((True, "-"), (False, "--")):
+            pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter
+                         for r in c.rows if r.name == n and r.rmse_mean is not None)
+            if pts:
+                ax.plot(*zip(*pts), style, marker="o", color=colour,
+                        label=f"{n} ({'filter' if use_filter else 'no filter'})")
+    ax.set_xlabel("light intensity (0 none, 1 strong office lighting, 2 glare)")
+    ax.set_ylabel("RMSE (m)")
+    ax.set_title("RMSE against light intensity")
+    ax.legend(fontsize=7, ncol=2)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def write_sweep(cells: list[Cell], names: list[str], seeds: int, out: Path, command: str) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "light_ablation.md"
+    md.write_text(markdown(cells, names, seeds, command))
+    js = out / "light_ablation.json"
+    js.write_text(json.dumps({"command": command, "machine": machine_line(), "seeds": seeds,
+                              "cells": [asdict(c) for c in cells]}, indent=2, default=float) + "\n")
+    return [md, js, plot(cells, names, out / "light_ablation.png")]

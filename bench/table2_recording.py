@@ -1,0 +1,67 @@
+"""The Rerun recording of a Table 2 run: the building, the A* plan, the truth, every estimator of
+seed 0 and, every few steps, the camera (raw, light mask, filtered, detections).
+
+Camera frames are re-rendered for display at the selected steps, with a generator seeded per
+step, so the recording never holds the whole image sequence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from bench.frontend import floor_roi, remove_light
+from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
+from bench.runner import Benchmark
+from bench.sim.render import render
+from bench.simulation import Scenario
+from filters.detection import detect_circles
+from filters.light import light_mask
+
+
+def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
+    truth = scenario.route.truth
+    config = scenario.stream_config
+    roi = floor_roi(config.camera)
+    for k in range(0, len(truth), every):
+        frame = render(scenario.world, truth[k], config.light, np.random.default_rng((config.seed, k)),
+                       camera=config.camera)
+        filtered = remove_light(frame.image) if scenario.use_filter else frame.image
+        found = [d for d in detect_circles(filtered, config.limits, roi=roi) if d.quality >= config.min_quality]
+        yield CameraFrame(
+            step=k,
+            raw=frame.image,
+            mask=light_mask(frame.image),
+            filtered=filtered,
+            detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
+            detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),
+            polarity=np.array([d.white for d in found], bool),
+        )
+
+
+def tracks(benchmark: Benchmark) -> list[EstimatorTrack]:
+    out = []
+    for r in benchmark.results:
+        if r.ok:
+            covs = r.pose_covariances
+            out.append(EstimatorTrack(r.name, r.trajectory, covs, {r.n_steps: r.landmarks}, None))
+        else:
+            out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
+    return out
+
+
+def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5) -> Path:
+    grid = scenario.route.grid
+    return write_recording(
+        path,
+        name=f"vslam-bench table2 {benchmark.stream_hash}",
+        truth=scenario.route.truth,
+        landmarks_truth=scenario.building.landmark_map,
+        walls=scenario.building.walls,
+        tracks=tracks(benchmark),
+        frames=camera_frames(scenario, frame_every),
+        plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, scenario.route.plan),
+        frame_every=1,
+    )
