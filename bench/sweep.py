@@ -17,7 +17,7 @@ from pathlib import Path
 
 from bench.machine import machine_line
 from bench.simulation import Scenario
-from bench.table2 import Row, simulated_section
+from bench.table2 import EstimatorSpec, Row, simulated_section, spec_name
 
 DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
 
@@ -38,7 +38,7 @@ def _build(scenario: Scenario) -> tuple[str, dict]:
     return stream.config_hash[:16], stream.totals()
 
 
-def run_sweep(names: list[str], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
+def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
               workers: int | None = None) -> list[Cell]:
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
@@ -55,7 +55,8 @@ def run_sweep(names: list[str], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Sce
     return cells
 
 
-def markdown(cells: list[Cell], names: list[str], seeds: int, command: str) -> str:
+def markdown(cells: list[Cell], specs: list[EstimatorSpec], seeds: int, command: str) -> str:
+    names = [spec_name(s) for s in specs]
     lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
              f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
              f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
@@ -90,7 +91,8 @@ def markdown(cells: list[Cell], names: list[str], seeds: int, command: str) -> s
     return "\n".join(lines) + "\n"
 
 
-def plot(cells: list[Cell], names: list[str], path: Path) -> Path:
+def plot(cells: list[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
+    names = [spec_name(s) for s in specs]
     import matplotlib
 
     matplotlib.use("Agg")

@@ -10,20 +10,21 @@ from __future__ import annotations
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from bench.datasets import load
 from bench.frontend import Stream
 from bench.metrics import nees_bounds
-from bench.runner import Benchmark, evaluate, run_estimators
+from bench.runner import Benchmark, Factory, evaluate, run_estimators
 from bench.simulation import Scenario
 
 # Table 2 of the paper (m). The CKF and SRCKF values come from another paper (Li et al. 2017,
 # an underwater robot), so the paper itself says the conditions differ.
 PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
 DEFAULT_SEEDS = 5
+EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
 
 
 @dataclass(frozen=True)
@@ -104,7 +105,11 @@ def summarise(name: str, benchmarks: list[tuple[int, Benchmark]]) -> Row:
     )
 
 
-def _run_seed(scenario: Scenario, stream: Stream, names: list[str], seed: int) -> tuple[int, Benchmark | str]:
+def spec_name(spec: EstimatorSpec) -> str:
+    return spec if isinstance(spec, str) else spec[0]
+
+
+def _run_seed(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seed: int) -> tuple[int, Benchmark | str]:
     """One Monte Carlo seed (in a worker process); an unexpected crash becomes its reason."""
     try:
         return seed, run_estimators(scenario.dataset(seed, stream), names, progress=False)
@@ -112,7 +117,7 @@ def _run_seed(scenario: Scenario, stream: Stream, names: list[str], seed: int) -
         return seed, f"{type(exc).__name__}: {exc}"
 
 
-def monte_carlo(scenario: Scenario, stream: Stream, names: list[str], seeds: list[int],
+def monte_carlo(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seeds: list[int],
                 workers: int | None = None) -> tuple[list[tuple[int, Benchmark]], list[str]]:
     """Every seed's benchmark on the shared stream, `workers` processes at a time."""
     workers = workers or min(len(seeds), os.cpu_count() or 1)
@@ -133,15 +138,12 @@ def monte_carlo(scenario: Scenario, stream: Stream, names: list[str], seeds: lis
     return sorted(done, key=lambda p: p[0]), crashed
 
 
-def simulated_section(scenario: Scenario, stream: Stream, names: list[str], seeds: list[int],
+def simulated_section(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seeds: list[int],
                       workers: int | None = None) -> tuple[Section, list[tuple[int, Benchmark]]]:
     benchmarks, crashed = monte_carlo(scenario, stream, names, seeds, workers)
-    rows = tuple(summarise(n, benchmarks) for n in names)
+    rows = tuple(summarise(spec_name(n), benchmarks) for n in names)
     if crashed:
-        rows = tuple(
-            Row(r.name, r.runs, r.failures + tuple(crashed), *[getattr(r, f) for f in Row.__dataclass_fields__][3:])
-            for r in rows
-        )
+        rows = tuple(replace(r, failures=r.failures + tuple(crashed)) for r in rows)
     return (
         Section(
             title=f"simulated DLR-like building, light {scenario.light:g}, filter "
@@ -155,14 +157,14 @@ def simulated_section(scenario: Scenario, stream: Stream, names: list[str], seed
     )
 
 
-def victoria_section(names: list[str]) -> tuple[Section, Benchmark]:
+def victoria_section(names: list[EstimatorSpec]) -> tuple[Section, Benchmark]:
     bench = run_estimators(load("victoria-park"), names, progress=False)
-    rows = tuple(summarise(n, [(0, bench)]) for n in names)
+    rows = tuple(summarise(spec_name(n), [(0, bench)]) for n in names)
     reference = bench.reference.source if bench.reference is not None else bench.reference_note
     return Section("Victoria Park (gtsam's Data/victoria_park.txt)", (bench.stream_hash,), reference, (0,), rows), bench
 
 
-def run_table2(names: list[str], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
+def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
                victoria: bool = True, workers: int | None = None):
     """Table 2 and the benchmarks behind it (seed 0's feeds the figures and the recording)."""
     scenario = scenario or Scenario()

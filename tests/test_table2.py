@@ -1,0 +1,139 @@
+"""The main job on a short stretch of the route: one stream shared by every estimator and seed,
+Monte Carlo rows, a failing estimator's row, the files, figures and Rerun recording, the sweep."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from bench.cli import main
+from bench.runner import run_estimators
+from bench.simulation import Scenario
+from bench.table2 import run_table2
+from estimators.models import compose
+
+STEPS = 40
+
+
+class Spy:
+    """Dead reckoning that keeps every message it was given."""
+
+    def __init__(self):
+        self.seen = []
+        self.reset(np.zeros(3), np.eye(3))
+
+    def reset(self, pose, cov):
+        self._poses = [np.array(pose, float)]
+        self._cov = np.array(cov, float)
+        self._landmarks = {}
+
+    def predict(self, odometry):
+        self.seen.append(("odometry", odometry.delta.tobytes()))
+        self._poses.append(compose(self._poses[-1], odometry.delta))
+
+    def update(self, observations):
+        for o in observations:
+            self.seen.append((o.landmark, o.xy.tobytes(), o.cov.tobytes()))
+            self._landmarks.setdefault(o.landmark, (o.xy.copy(), o.cov.copy()))
+
+    def pose(self):
+        return self._poses[-1].copy(), self._cov.copy()
+
+    def landmarks(self):
+        return dict(self._landmarks)
+
+    def trajectory(self):
+        return np.array(self._poses)
+
+
+class Broken(Spy):
+    def update(self, observations):
+        if len(self._poses) > 10:
+            raise RuntimeError("deliberate failure")
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory) -> Scenario:
+    return Scenario(max_steps=STEPS, cache_dir=tmp_path_factory.mktemp("streams"))
+
+
+def test_every_estimator_sees_the_same_stream(scenario):
+    stream = scenario.stream(quiet=True)
+    again = scenario.stream(quiet=True)
+    assert again.cached and again.config_hash == stream.config_hash
+    spies = {}
+
+    def factory(key):
+        def make():
+            spies[key] = Spy()
+            return spies[key]
+        return make
+
+    data = scenario.dataset(0, stream)
+    bench = run_estimators(data, [("spy-a", factory("a")), ("spy-b", factory("b"))], progress=False)
+    assert all(r.ok for r in bench.results)
+    assert spies["a"].seen == spies["b"].seen
+    n_obs = data.n_observations  # the initial ones included
+    assert n_obs > 3 * STEPS  # the camera really saw circles
+    assert sum(1 for item in spies["a"].seen if item[0] != "odometry") == n_obs
+    # another seed: the same observations, other odometry, so another stream hash
+    other = scenario.dataset(1, stream)
+    assert other.stream_hash() != data.stream_hash()
+    assert [s.observations for s in other.steps] == [s.observations for s in data.steps]
+
+
+def test_table2_rows_over_seeds_with_a_failed_estimator(scenario):
+    table, benchmarks, vp = run_table2(["ekf", ("broken", Broken)], seeds=2, scenario=scenario,
+                                       victoria=False, workers=1)
+    assert vp is None and len(benchmarks) == 2
+    assert len(set(table.simulated.stream_hashes)) == 2
+    rows = {r.name: r for r in table.simulated.rows}
+    ekf = rows["ekf"]
+    assert ekf.ok and ekf.runs == 2 and ekf.paper_rmse == 0.13
+    assert 0 < ekf.rmse_mean < 0.5 and ekf.rmse_std >= 0
+    low, high = ekf.nees_bounds
+    assert low < 3 < high and ekf.nees > 0
+    broken = rows["broken"]
+    assert not broken.ok and broken.runs == 0 and len(broken.failures) == 2
+    assert all("deliberate failure" in f and "step 10:" in f for f in broken.failures), broken.failures
+
+
+def test_table2_command_writes_the_table_figures_and_recording(scenario, tmp_path: Path, capsys):
+    out = tmp_path / "results"
+    code = main(["table2", "--steps", str(STEPS), "--seeds", "2", "--estimator", "ekf", "--estimator", "ckf",
+                 "--no-victoria", "--workers", "2", "--out", str(out), "--cache", str(scenario.cache_dir)])
+    assert code == 0
+    printed = capsys.readouterr().out
+    data = json.loads((out / "table2.json").read_text())
+    assert [r["name"] for r in data["simulated"]["rows"]] == ["ekf", "ckf"]
+    assert data["observation_stream"] in printed
+    assert "| ekf | 2 |" in (out / "table2.md").read_text()
+    assert (out / "table2.csv").read_text().count("\n") == 3
+    for name in ("fig4_map", "fig5_x", "fig6_y", "fig7_sqerr_x", "fig8_sqerr_y"):
+        assert (out / "figures" / f"{name}.png").stat().st_size > 10_000
+    assert (out / "runs" / "table2-seed0" / "ekf.tum").is_file()
+    import rerun.chunk as rc  # the recording's layout is checked in depth in test_recording
+
+    rrd = out / "table2.rrd"
+    paths = {p.lstrip("/") for p in rc.RrdReader(rrd).store().schema().entity_paths()}
+    for entity in ("world/truth", "world/ekf/pose", "world/ckf/path", "camera/raw", "camera/mask",
+                   "camera/filtered", "plan/grid", "plan/path"):
+        assert any(p == entity or p.startswith(entity + "/") for p in paths), entity
+
+
+def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, tmp_path: Path, capsys):
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--lights", "0", "2", "--seeds", "1", "--steps", "20", "--estimator", "ekf",
+                 "--workers", "1", "--out", str(out), "--cache", str(scenario.cache_dir)])
+    assert code == 0
+    data = json.loads((out / "light_ablation.json").read_text())
+    cells = {(c["light"], c["use_filter"]): c for c in data["cells"]}
+    assert set(cells) == {(0.0, True), (0.0, False), (2.0, True), (2.0, False)}
+    assert len({c["stream"] for c in cells.values()}) == 4  # four distinct streams
+    assert all(c["rows"][0]["rmse_mean"] is not None for c in cells.values())
+    assert (out / "light_ablation.png").stat().st_size > 10_000
+    text = (out / "light_ablation.md").read_text()
+    assert "positive means the filter helped" in text and "| 2 |" in text
