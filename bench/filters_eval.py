@@ -23,8 +23,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bench.camera import DEFAULT_CAMERA
+from bench.frontend import floor_roi
 from bench.sim.render import demo_world, render
-from filters.light import REMOVE_LIGHT, light_mask, light_weight, remove_light
+from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT, light_mask, light_weight, remove_light
 from filters.quality import psnr, ssim
 from filters.specular import YANG, Settings, specular_to_diffuse
 
@@ -179,9 +181,10 @@ def _frames() -> list[str]:
     rng = np.random.default_rng(7)
     frames = [render(world, pose, 1.0, rng) for pose in FRAME_POSES]
     full = dataclasses.replace(REMOVE_LIGHT, scale=1, sigma_space=0.25, guide_blur=5, max_iterations=10)
+    roi = floor_roi(DEFAULT_CAMERA)
     rows, black, white, before, after, after_full = [], [], [], [], [], []
     for frame in frames:
-        out, out_full = remove_light(frame.image), remove_light(frame.image, settings=full)
+        out, out_full = remove_light(frame.image, roi), remove_light(frame.image, roi, settings=full)
         rows.append((psnr(frame.image, frame.diffuse), psnr(out, frame.diffuse), psnr(out_full, frame.diffuse)))
         centres = [(int(round(v)), int(round(u))) for u, v in frame.landmark_px]
         for (r, c), landmark in zip(centres, frame.landmark_ids.tolist()):
@@ -196,15 +199,19 @@ def _frames() -> list[str]:
         return _michelson(stack, [(r + i * height, c) for r, c, i in black], [(r + i * height, c) for r, c, i in white])
 
     frame = frames[-1]
-    seconds = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image), FRAME_RUNS))
-    seconds_full = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image, settings=full), 20))
-    mask_seconds = _one_core(lambda: _median_seconds(lambda: light_mask(frame.image), FRAME_RUNS))
-    _save("frame", [frame.image, np.repeat(light_mask(frame.image)[..., None] * 255, 3, 2).astype(np.uint8),
+    def mask() -> np.ndarray:
+        return light_mask(frame.image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True)
+
+    seconds = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image, roi), FRAME_RUNS))
+    seconds_full = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image, roi, settings=full), 20))
+    mask_seconds = _one_core(lambda: _median_seconds(mask, FRAME_RUNS))
+    _save("frame", [frame.image, np.repeat(mask()[..., None] * 255, 3, 2).astype(np.uint8),
                     after[-1], frame.diffuse])
     return [
         f"Rendered 320x240 frames (bench.sim.render, demo_world(0), light 1, poses {FRAME_POSES}, "
-        f"rng seed 7). PSNR against the renderer's true diffuse image, raw -> remove_light (fast "
-        f"path, the default) / full iterative scheme: "
+        f"rng seed 7), filtered on the front-end's ROI (bench.frontend.floor_roi): "
+        f"`remove_light(image, roi)`. PSNR against the renderer's true diffuse image, raw -> "
+        f"remove_light (fast path, the default) / full iterative scheme: "
         + "; ".join(f"{a:.2f} -> {b:.2f} / {c:.2f}" for a, b, c in rows)
         + ".",
         "",
@@ -247,7 +254,8 @@ def highlight_section() -> str:
         "achromatic guard and the spike suppression stop near-grey and mixed edge pixels from "
         "being read as highlights; the soft light mask spares the pixels the light does not reach. "
         "The front-end's remove_light runs settings made for the simulated camera (noise 0.01, "
-        "hard mask with a 15 px patch, fast path), not for these images.",
+        f"hard mask with a {FRAME_PATCH} px patch, chroma >= {FRAME_MIN_CHROMA * 255:.0f} levels, reopened, "
+        "fast path), not for these images.",
         "",
         "### remove_light on rendered frames",
         "",

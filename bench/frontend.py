@@ -30,7 +30,7 @@ from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
 
-CODE_VERSION = "frontend-3"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-4"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
 # (px, px per m of range from the camera): the RMS error measured per range bin by
 # bench.frontend_eval (results/filters.md, "Range and pixel noise"), fitted, rounded up.
@@ -51,13 +51,13 @@ def floor_roi(camera: Camera) -> np.ndarray:
     return camera.floor_roi()
 
 
-def remove_light(image: np.ndarray) -> np.ndarray:
+def remove_light(image: np.ndarray, roi: np.ndarray | None = None) -> np.ndarray:
     """The paper's light filter (filters.light); imported on use so the rest runs without it."""
     try:
         from filters.light import remove_light as light_filter
     except ImportError as exc:
         raise ConfigError(f"the light filter is not available (filters.light): {exc}") from None
-    return light_filter(image)
+    return light_filter(image, roi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,7 +133,7 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     """One frame through the front-end; `pose` is the true pose (for the ground-truth ids)
     and `visible_ids` the circles truly in view (to count the missed ones)."""
     if use_filter:
-        image = remove_light(image)
+        image = remove_light(image, floor_roi(camera))
     detections = tuple(d for d in detect_circles(image, limits, roi=floor_roi(camera))
                        if d.quality >= min_quality)
     xy = floor_positions(detections, camera)

@@ -16,7 +16,9 @@ import itertools
 import os
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -144,52 +146,100 @@ def pooled_iou(counts: list[np.ndarray]) -> float:
 
 
 def light_filter():
-    """(light_mask, remove_light) of filters.light, or None if it is not there yet."""
+    """The module filters.light, or None if it is not there yet."""
     try:
-        from filters.light import light_mask, remove_light
+        from filters import light
     except ImportError:
         return None
-    return light_mask, remove_light
+    return light
+
+
+def mask_variants(light) -> dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+    """The light masks scored against the truth, (image, roi) -> mask: the paper's eq. 3 on
+    the whole frame, then one addition at a time up to the front-end's mask, and that mask
+    without the ROI."""
+    chroma = light.FRAME_MIN_CHROMA
+    return {
+        "eq. 3 on the whole frame, 15 px patch (the paper)": lambda im, roi: light.light_mask(im),
+        "+ ROI: t* from the ROI's histogram, nothing outside masked":
+            lambda im, roi: light.light_mask(im, 15, roi),
+        f"+ chroma >= {chroma * 255:.0f} levels or saturated":
+            lambda im, roi: light.light_mask(im, 15, roi, min_chroma=chroma),
+        "+ reopened (dilated) by the patch":
+            lambda im, roi: light.light_mask(im, 15, roi, min_chroma=chroma, reopen=True),
+        f"+ {light.FRAME_PATCH} px patch: the front-end's mask": partial(front_end_mask, light),
+        "the front-end's mask without the ROI":
+            lambda im, roi: front_end_mask(light, im, None),
+    }
+
+
+def front_end_mask(light, image: np.ndarray, roi: np.ndarray | None) -> np.ndarray:
+    """The mask `remove_light(image, roi)` works on (its defaults, filters.light)."""
+    return light.light_mask(image, light.FRAME_PATCH, roi, min_chroma=light.FRAME_MIN_CHROMA,
+                            reopen=True)
 
 
 @dataclass
 class LevelResult:
     light: float
     highlight_share: float
-    iou_frame: float
-    iou_floor: float
-    mask_off_floor: float  # share of light_mask pixels that do not see the floor
+    iou_frame: dict[str, float]  # per mask variant, pooled over the frames
+    iou_floor: dict[str, float]  # the same over the pixels that see the floor
+    mask_off_floor: dict[str, float]  # share of each mask's pixels that do not see the floor
+    psnr_floor: tuple[float, float]  # raw, remove_light: against the true diffuse image
+    removed_share: float  # of the true specular light on the floor's highlights, the share removed
     raw: Tally
     filtered: Tally | None
 
 
 def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAMERA
                    ) -> LevelResult:
+    """Scores at one light level; the filter runs as the front-end runs it, on its ROI."""
     world = demo_world(SEED)
     filt = light_filter()
+    variants = mask_variants(filt) if filt else {}
     roi = frontend.floor_roi(camera)
     raw = Tally()
     filtered = Tally() if filt else None
-    shares, ious, ious_floor, off_floor = [], [], [], []
+    shares = []
+    ious = {k: [] for k in variants}
+    ious_floor = {k: [] for k in variants}
+    off_floor = {k: [] for k in variants}
+    squares = np.zeros(3)  # sum of squared errors raw, filtered; count
+    light_sums = np.zeros(2)  # over the floor's true highlights: removed, true specular
     rng = np.random.default_rng(SEED + int(100 * light))
     for pose, e in zip(poses, frontend.exposures(len(poses), 0.08, rng)):
         frame = render(world, pose, light, rng, exposure=float(e), camera=camera)
         shares.append(frame.highlight_mask.mean())
         raw.add(frame, pose, detect_circles(frame.image, roi=roi), world, camera)
-        if filt:
-            light_mask, remove_light = filt
-            mask = light_mask(frame.image)
-            ious.append(overlap(mask, frame.highlight_mask))
-            ious_floor.append(overlap(mask & frame.floor, frame.highlight_mask & frame.floor))
-            off_floor.append((mask & ~frame.floor).sum() / max(int(mask.sum()), 1))
-            cleaned = remove_light(frame.image)
-            filtered.add(frame, pose, detect_circles(cleaned, roi=roi), world, camera)
+        if not filt:
+            continue
+        for name, make in variants.items():
+            mask = make(frame.image, roi)
+            ious[name].append(overlap(mask, frame.highlight_mask))
+            ious_floor[name].append(overlap(mask & frame.floor, frame.highlight_mask & frame.floor))
+            off_floor[name].append((mask & ~frame.floor).sum() / max(int(mask.sum()), 1))
+        cleaned = filt.remove_light(frame.image, roi)
+        truth = frame.diffuse[frame.floor].astype(np.float64)
+        squares += [np.sum((frame.image[frame.floor] - truth) ** 2),
+                    np.sum((cleaned[frame.floor] - truth) ** 2), truth.size]
+        lit = frame.floor & frame.highlight_mask
+        image = frame.image[lit].astype(np.float64)
+        light_sums += [np.sum(image - cleaned[lit]), np.sum(image - frame.diffuse[lit])]
+        filtered.add(frame, pose, detect_circles(cleaned, roi=roi), world, camera)
+
     def mean(values: list) -> float:
         return float(np.mean(values)) if values else float("nan")
 
-    return LevelResult(light, mean(shares), pooled_iou(ious), pooled_iou(ious_floor),
-                       mean(off_floor), raw,
-                       filtered)
+    def psnr(sse: float) -> float:
+        return 10 * np.log10(255.0**2 * squares[2] / sse) if sse > 0 else float("inf")
+
+    return LevelResult(light, mean(shares), {k: pooled_iou(v) for k, v in ious.items()},
+                       {k: pooled_iou(v) for k, v in ious_floor.items()},
+                       {k: mean(v) for k, v in off_floor.items()},
+                       (psnr(squares[0]), psnr(squares[1])) if filt else (float("nan"),) * 2,
+                       light_sums[0] / light_sums[1] if light_sums[1] > 0 else float("nan"),
+                       raw, filtered)
 
 
 def median_ms(fn, repeats: int = 7, inner: int = 20) -> float:
@@ -229,8 +279,10 @@ def speeds(camera: Camera = DEFAULT_CAMERA) -> tuple[dict[str, float], str]:
     out["render building"], building = _render_building_ms(camera)
     filt = light_filter()
     if filt:
-        out["light_mask"] = median_ms(lambda: filt[0](next_frame()), repeats=5, inner=5)
-        out["remove_light"] = median_ms(lambda: filt[1](next_frame()), repeats=5, inner=5)
+        out["light_mask"] = median_ms(lambda: front_end_mask(filt, next_frame(), roi), repeats=5,
+                                      inner=5)
+        out["remove_light"] = median_ms(lambda: filt.remove_light(next_frame(), roi), repeats=5,
+                                        inner=5)
     return out, building
 
 
@@ -364,8 +416,8 @@ def _figure_frames(camera: Camera, path: Path) -> None:
         panels = [("image + detections", frame.image), ("true highlight mask",
                                                         frame.highlight_mask)]
         if filt:
-            panels += [("light_mask", filt[0](frame.image)),
-                       ("remove_light + detections", filt[1](frame.image))]
+            panels += [("light_mask (front-end, ROI)", front_end_mask(filt, frame.image, roi)),
+                       ("remove_light(image, roi) + detections", filt.remove_light(frame.image, roi))]
         for c, (title, img) in enumerate(panels):
             ax = axes[r, c]
             ax.imshow(img, cmap="gray" if img.ndim == 2 else None, interpolation="nearest")
@@ -462,29 +514,39 @@ def rendered_section(camera: Camera = DEFAULT_CAMERA, figures: Path = FIGURES) -
         f"within {PIXEL_GATE:g} px of a true circle centre's image found that circle (one each). "
         f"Recall counts the circles in view at most {RECALL_RANGE:g} m from the camera; centre "
         "errors are over the found ones (pixels: median / 90th percentile; floor: median, "
-        "in the robot frame). IoU compares `light_mask` with the renderer's highlight mask "
+        "in the robot frame). IoU compares a light mask with the renderer's highlight mask "
         "(specular term above 5 % of full scale), pooled over the frames, over the whole frame "
-        "and over the pixels that see the floor.",
+        "and over the pixels that see the floor. The filtered columns run `remove_light(image, "
+        "roi)` with the front-end's ROI (`bench.frontend.floor_roi(camera)`: the floor ahead "
+        "of the robot within sensor range, a fixed region of the image that also holds the "
+        "lower walls); PSNR compares the image with the renderer's diffuse image over the "
+        "floor pixels (8-bit, peak 255).",
         "",
-        "| light | highlight px | IoU frame | IoU floor | precision raw | recall raw "
+        "| light | highlight px | IoU frame / floor (front-end mask) | PSNR floor raw -> "
+        "filtered (dB) | light removed | precision raw | recall raw "
         "| centre px raw | floor cm raw | precision filtered | recall filtered "
         "| centre px filtered | floor cm filtered |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    chosen = next((k for k in results[0].iou_floor if "front-end's mask" in k and "ROI" not in k),
+                  None)
     for res in results:
+        iou = (f"{_fmt(res.iou_frame[chosen])} / {_fmt(res.iou_floor[chosen])}" if chosen
+               else "not available")
         lines.append(
-            f"| {res.light:g} | {100 * res.highlight_share:.1f} % | {_fmt(res.iou_frame)} "
-            f"| {_fmt(res.iou_floor)} | " + " | ".join(_scores(res.raw)) + " | "
+            f"| {res.light:g} | {100 * res.highlight_share:.1f} % | {iou} "
+            f"| {_fmt(res.psnr_floor[0])} -> {_fmt(res.psnr_floor[1])} "
+            f"| {_fmt(100 * res.removed_share, 0)} % | " + " | ".join(_scores(res.raw)) + " | "
             + " | ".join(_scores(res.filtered)) + " |"
         )
-    off = ", ".join(f"{100 * r.mask_off_floor:.0f} %" for r in results)
     lines += [
         "",
-        f"Share of `light_mask` pixels off the floor (walls, ceiling, the robot), light "
-        f"{', '.join(f'{x:g}' for x in LIGHTS)}: {off}. Off-white walls have a high dark "
-        "channel, so the automatic threshold separates walls from floor rather than highlights "
-        "from the rest; on the floor the mask also takes in the sunlit patch, whose light is "
-        "diffuse (not in the true mask) at light 0.",
+        "Light removed: of the true specular light on the floor's highlight pixels, the share "
+        "`remove_light` takes away (summed over the frames).",
+        "",
+        *_mask_table(results),
+        "",
+        *_verdict_lines(results),
     ]
     ellipse = float(np.median(base.px_ellipse)) if base.px_ellipse else float("nan")
     corrected = float(np.median(base.px_norm())) if len(px) else float("nan")
@@ -571,6 +633,60 @@ def rendered_section(camera: Camera = DEFAULT_CAMERA, figures: Path = FIGURES) -
         "",
     ]
     return "\n".join(lines)
+
+
+def _mask_table(results: list[LevelResult]) -> list[str]:
+    """IoU (floor / whole frame) and the share off the floor of each light mask, per level."""
+    if not results[0].iou_floor:
+        return ["Light masks: the light filter is not available."]
+    lines = [
+        "Light masks against the true highlights, one addition at a time (IoU over the floor "
+        "pixels / over the whole frame; in brackets the share of the mask's pixels off the "
+        "floor: walls, ceiling, the robot):",
+        "",
+        "| mask | " + " | ".join(f"light {r.light:g}" for r in results) + " |",
+        "|---|" + "---|" * len(results),
+    ]
+    for name in results[0].iou_floor:
+        lines.append(f"| {name} | " + " | ".join(
+            f"{_fmt(r.iou_floor[name])} / {_fmt(r.iou_frame[name])} "
+            f"({100 * r.mask_off_floor[name]:.0f} %)" for r in results) + " |")
+    lines += [
+        "",
+        "At light 0 nothing is a highlight, so every IoU is 0 (anything masked is a false "
+        "alarm; the sunlit patch's light is diffuse then). The whole-frame threshold of eq. 3 "
+        "splits the pale walls and ceiling (high dark channel) from the floor; the ROI drops "
+        "the ceiling but keeps the lower walls, which fill much of the ROI; the chroma "
+        "condition removes them (walls and ceiling are nearly grey, the beige floor keeps its "
+        "chroma under a white highlight; clipped pixels are kept since clipping erases "
+        "chroma); reopening gives back the border the patch's minimum erodes; a smaller "
+        "patch keeps the lamps' small highlights.",
+    ]
+    return lines
+
+
+def _verdict_lines(results: list[LevelResult]) -> list[str]:
+    """Whether the filter helps detection: filtered minus raw, per light level."""
+    rows = [r for r in results if r.filtered is not None]
+    if not rows:
+        return []
+    def delta(get) -> str:
+        return ", ".join(f"{get(r.filtered) - get(r.raw):+.3f}" for r in rows)
+
+    levels = ", ".join(f"{r.light:g}" for r in rows)
+    best = max(rows, key=lambda r: r.filtered.precision - r.raw.precision)
+    return [
+        f"Does the filter help detection? Filtered minus raw at light {levels}: precision "
+        f"{delta(lambda t: t.precision)}; recall {delta(lambda t: t.recall)}; median centre "
+        f"error {delta(lambda t: float(np.median(t.px_norm())))} px. The largest precision "
+        f"gain is {best.filtered.precision - best.raw.precision:+.3f} at light {best.light:g}. "
+        "The mask now finds the highlights on the floor, but `remove_light` takes away only "
+        "the share of their light given in the table above: the maximum diffuse "
+        "chromaticity is estimated a little low at the highlights (their own, lower "
+        "chromaticity enters the range-only average, and the specular part is very "
+        "sensitive to it), and clipped pixels cannot be restored; that bounds what it can do "
+        "for detection.",
+    ]
 
 
 def _verdict(ms: float, target: float) -> str:

@@ -18,7 +18,7 @@ from bench.runner import Benchmark
 from bench.sim.render import render
 from bench.simulation import Scenario
 from filters.detection import detect_circles
-from filters.light import light_mask
+from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, light_mask
 
 
 def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
@@ -28,12 +28,12 @@ def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
     for k in range(0, len(truth), every):
         frame = render(scenario.world, truth[k], config.light, np.random.default_rng((config.seed, k)),
                        camera=config.camera)
-        filtered = remove_light(frame.image) if scenario.use_filter else frame.image
+        filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
         found = [d for d in detect_circles(filtered, config.limits, roi=roi) if d.quality >= config.min_quality]
         yield CameraFrame(
             step=k,
             raw=frame.image,
-            mask=light_mask(frame.image),
+            mask=light_mask(frame.image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True),
             filtered=filtered,
             detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
             detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),

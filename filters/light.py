@@ -4,6 +4,8 @@ light mask (eq. 3) and, end to end, specular-to-diffuse on the masked pixels (eq
 A specular highlight adds the same white light to every channel, so it lifts the weakest
 channel: the dark channel (the minimum over the channels and a square patch) is high where
 light falls, and a threshold chosen automatically on its histogram separates those pixels.
+On a camera frame the threshold is taken over a region of interest (the floor) and two measured
+additions keep pale walls out and highlights whole (`light_mask`, `remove_light`).
 """
 
 from __future__ import annotations
@@ -11,8 +13,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from filters.specular import Settings, channel_min, specular_to_diffuse
-from filters.validation import check_patch, check_rgb, check_signal, to_float
+from filters.specular import Settings, channel_max, channel_min, chroma, specular_to_diffuse
+from filters.validation import check_patch, check_rgb, check_roi, check_signal, to_float
 
 
 def dark_channel(image: np.ndarray, patch: int = 15) -> np.ndarray:
@@ -72,10 +74,58 @@ def _weighted_square(weighted_mean: np.ndarray, weight: np.ndarray) -> np.ndarra
     return np.where(present, weighted_mean**2 / np.where(present, weight, 1.0), 0.0)
 
 
-def light_mask(image: np.ndarray, patch: int = 15) -> np.ndarray:
-    """Eq. 3: the bool H x W mask of light-affected pixels, dark channel > t*."""
+def light_mask(
+    image: np.ndarray,
+    patch: int = 15,
+    roi: np.ndarray | None = None,
+    *,
+    min_chroma: float = 0.0,
+    reopen: bool = False,
+) -> np.ndarray:
+    """Eq. 3: the bool H x W mask of light-affected pixels, dark channel > t*.
+
+    With a bool H x W `roi` (the floor region) t* is the threshold of the histogram of the
+    ROI's dark channel only, and no pixel outside the ROI is masked. Two optional additions,
+    each measured on rendered frames (`bench.frontend_eval`): `min_chroma` > 0 (fraction of
+    full scale) leaves unmasked every pixel whose chroma max_c I_c - min_c I_c is below it
+    unless it is saturated (see `colourful`): pale walls, the ceiling and grey landmarks have a
+    high dark channel but little colour, while a white highlight leaves the floor's chroma as
+    it is; `reopen` dilates the mask by the patch, giving back what the patch's minimum eroded
+    (dark channel then dilation: an opening), so a highlight keeps its full extent."""
     dark = dark_channel(image, patch)
-    return dark > valley_emphasis_threshold(dark)
+    if roi is None:
+        mask = dark > valley_emphasis_threshold(dark)
+    else:
+        roi = check_roi(roi, image.shape)
+        if not roi.any():
+            return np.zeros(roi.shape, bool)
+        mask = (dark > valley_emphasis_threshold(dark[roi])) & roi
+    if reopen and patch > 1:
+        mask = cv2.dilate(mask.view(np.uint8), np.ones((patch, patch), np.uint8)).view(np.bool_)
+        if roi is not None:
+            mask &= roi
+    if min_chroma != 0:  # colourful refuses a negative or NaN one
+        mask &= colourful(image, min_chroma)
+    return mask
+
+
+SATURATED = 0.98
+"""A channel at or above this fraction of full scale is clipped: its pixel's chroma is lost."""
+
+
+def colourful(image: np.ndarray, min_chroma: float) -> np.ndarray:
+    """bool H x W: pixels whose chroma max_c I_c - min_c I_c is at least `min_chroma`
+    (fraction of full scale), or whose brightest channel is saturated (clipping erases the
+    chroma a highlight would otherwise keep)."""
+    image = check_rgb(image)
+    if not min_chroma >= 0:
+        raise ValueError(f"min_chroma must be non-negative, got {min_chroma!r}")
+    if image.dtype != np.uint8:
+        return (chroma(image) >= min_chroma) | (channel_max(image) >= SATURATED)
+    red, green, blue = cv2.split(image)  # in 8-bit levels with OpenCV: a frame's budget is 2 ms
+    top = cv2.max(cv2.max(red, green), blue)
+    spread = cv2.subtract(top, cv2.min(cv2.min(red, green), blue))
+    return (spread >= min_chroma * 255.0) | (top >= SATURATED * 255.0)
 
 
 def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.ndarray:
@@ -103,9 +153,27 @@ below 10 levels is no colour); a frame's walls are pale and share the floor's hu
 ratio cap of 2."""
 
 
-def remove_light(image: np.ndarray, patch: int = 15, settings: Settings = REMOVE_LIGHT) -> np.ndarray:
+FRAME_PATCH = 7
+FRAME_MIN_CHROMA = 30 / 255
+"""The light mask `remove_light` uses on camera frames (measured in `bench.frontend_eval`):
+a 7 px patch (the paper's 15 px erodes the lamps' small highlights away), pixels with less
+chroma than 30 levels (the pale walls and ceiling; the floor has 45 and more) never masked,
+and the mask reopened by the patch."""
+
+
+def remove_light(
+    image: np.ndarray,
+    roi: np.ndarray | None = None,
+    patch: int = FRAME_PATCH,
+    settings: Settings = REMOVE_LIGHT,
+    *,
+    min_chroma: float = FRAME_MIN_CHROMA,
+    reopen: bool = True,
+) -> np.ndarray:
     """The paper's filter end to end: dark channel -> threshold -> mask -> specular-to-diffuse on
-    the masked pixels. Same dtype out as in; ValueError on malformed, all-black or
-    all-saturated images."""
+    the masked pixels; `roi`, `patch`, `min_chroma` and `reopen` go to `light_mask` (the
+    threshold from the ROI's pixels, nothing outside it changed). Same dtype out as in;
+    ValueError on malformed, all-black or all-saturated images."""
     image = check_signal(check_rgb(image))
-    return specular_to_diffuse(image, light_mask(image, patch), settings)
+    mask = light_mask(image, patch, roi, min_chroma=min_chroma, reopen=reopen)
+    return specular_to_diffuse(image, mask, settings)

@@ -61,6 +61,18 @@ def check_mask(mask: object, shape: tuple[int, ...], name: str = "mask") -> np.n
     return mask
 
 
+def check_roi(roi: object, shape: tuple[int, ...], name: str = "roi") -> np.ndarray:
+    """`roi` if it is a bool H x W array matching the image `shape` (a region of interest);
+    a ValueError otherwise."""
+    if not isinstance(roi, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array, got {type(roi).__name__}")
+    if roi.shape != tuple(shape[:2]):
+        raise ValueError(f"{name} must have shape {tuple(shape[:2])} (the image's H x W), got {roi.shape}")
+    if roi.dtype != np.bool_:
+        raise ValueError(f"{name} must be a bool array, got dtype {roi.dtype}")
+    return roi
+
+
 def check_patch(patch: object) -> int:
     """`patch` if it is a positive odd integer (a square window centred on its pixel)."""
     if isinstance(patch, bool) or not isinstance(patch, (int, np.integer)) or patch < 1 or patch % 2 == 0:

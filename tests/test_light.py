@@ -10,7 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from filters.light import dark_channel, light_mask, light_weight, remove_light, valley_emphasis_threshold
+from filters.light import (
+    FRAME_MIN_CHROMA,
+    FRAME_PATCH,
+    colourful,
+    dark_channel,
+    light_mask,
+    light_weight,
+    remove_light,
+    valley_emphasis_threshold,
+)
 
 
 def _uniform(height: int, width: int, rgb) -> np.ndarray:
@@ -121,13 +130,89 @@ def test_light_mask_marks_the_lit_square():
     np.testing.assert_array_equal(weight[expected], 1.0)
 
 
+# -- the region of interest and the additions ------------------------------------------------
+def _three_levels() -> tuple[np.ndarray, np.ndarray]:
+    """Rows 0-8 (45 %) at 30, rows 9-10 (10 %) at 100, rows 11-19 (45 %) at 220 (grey: chroma
+    plays no part), and an ROI holding the first two bands."""
+    image = _uniform(20, 10, (30, 30, 30))
+    image[9:11] = 100
+    image[11:] = 220
+    roi = np.zeros((20, 10), bool)
+    roi[:11] = True
+    return image, roi
+
+
+def test_the_roi_threshold_comes_from_the_roi_pixels_only():
+    image, roi = _three_levels()
+    # Whole frame: the split above 100 gives w1 mu1^2 + w2 mu2^2 = .55 * 42.7^2 + .45 * 220^2 =
+    # 22783 at p = 0 (an empty bin), the split above 30 only .55 * 22010: the 100 band stays
+    # below t*. Inside the ROI only 30 and 100 remain, so t* falls between them.
+    whole = np.zeros((20, 10), bool)
+    whole[11:] = True
+    np.testing.assert_array_equal(light_mask(image, patch=1), whole)
+    inside = np.zeros((20, 10), bool)
+    inside[9:11] = True
+    np.testing.assert_array_equal(light_mask(image, patch=1, roi=roi), inside)
+    dark = dark_channel(image, 1)
+    assert 30 < valley_emphasis_threshold(dark[roi]) < 100 < valley_emphasis_threshold(dark) < 220
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    hnp.arrays(np.uint8, (10, 12, 3)),
+    hnp.arrays(np.bool_, (10, 12)),
+    st.sampled_from([1, 3, 5]),
+    st.booleans(),
+)
+def test_pixels_outside_the_roi_are_never_masked_nor_changed(image, roi, patch, reopen):
+    mask = light_mask(image, patch, roi, min_chroma=0.05, reopen=reopen)
+    assert not mask[~roi].any()
+    if image.any() and not np.all(image == 255):
+        out = remove_light(image, roi, patch, reopen=reopen)
+        np.testing.assert_array_equal(out[~roi], image[~roi])
+
+
+def test_an_empty_roi_masks_nothing_and_a_bad_roi_is_refused():
+    image, _ = _three_levels()
+    assert not light_mask(image, roi=np.zeros((20, 10), bool)).any()
+    with pytest.raises(ValueError, match="roi must have shape"):
+        light_mask(image, roi=np.ones((10, 20), bool))
+    with pytest.raises(ValueError, match="bool"):
+        light_mask(image, roi=np.ones((20, 10), np.uint8))
+
+
+def test_the_chroma_condition_spares_grey_pixels_but_keeps_clipped_ones():
+    image = _uniform(20, 20, (120, 60, 30))  # a chromatic floor (chroma 90)
+    image[2:8, 2:8] = (200, 196, 190)  # a pale wall: high dark channel, chroma 10
+    image[12:18, 2:8] = (250, 220, 200)  # a highlight on the floor: chroma 50
+    image[12:18, 12:18] = (255, 255, 252)  # a clipped highlight: chroma 3, but saturated
+    plain = light_mask(image, patch=1)
+    for box in ((slice(2, 8), slice(2, 8)), (slice(12, 18), slice(2, 8)), (slice(12, 18), slice(12, 18))):
+        assert plain[box].all()
+    coloured = light_mask(image, patch=1, min_chroma=30 / 255)
+    np.testing.assert_array_equal(coloured, plain & colourful(image, 30 / 255))
+    assert not coloured[2:8, 2:8].any() and coloured[12:18].sum() == plain[12:18].sum()
+    as_float = light_mask(image.astype(np.float64) / 255, patch=1, min_chroma=30 / 255)
+    np.testing.assert_array_equal(as_float, coloured)
+
+
+def test_reopening_gives_back_what_the_patch_eroded():
+    image = _uniform(20, 20, (120, 60, 30))
+    image[5:14, 6:15] = (250, 220, 200)
+    expected = np.zeros((20, 20), bool)
+    expected[5:14, 6:15] = True
+    assert light_mask(image, patch=3).sum() == 49  # the eroded interior
+    np.testing.assert_array_equal(light_mask(image, patch=3, reopen=True), expected)
+    np.testing.assert_array_equal(light_mask(image, patch=5, reopen=True), expected)
+
+
 # -- end to end and bad input ------------------------------------------------------------------
 def test_remove_light_changes_only_masked_pixels_and_keeps_dtype():
     rng = np.random.default_rng(2)
     image = rng.integers(20, 200, (24, 32, 3), dtype=np.uint8)
     image[8:16, 10:20] = np.clip(image[8:16, 10:20].astype(int) + 60, 0, 255)
     out = remove_light(image)
-    mask = light_mask(image)
+    mask = light_mask(image, FRAME_PATCH, min_chroma=FRAME_MIN_CHROMA, reopen=True)
     assert out.dtype == np.uint8 and out.shape == image.shape
     np.testing.assert_array_equal(out[~mask], image[~mask])
     as_float = remove_light(image.astype(np.float32) / 255)
