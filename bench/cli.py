@@ -16,6 +16,7 @@ from pathlib import Path
 import estimators
 from bench.datasets import DATASETS, load
 from bench.errors import BenchError, ConfigError
+from bench.navigation import HELP as NAVIGATE_HELP, cmd_navigate, configure_navigate
 from bench.progress import MODES
 from bench.report import markdown, write_outputs
 from bench.runner import run_estimators
@@ -189,6 +190,7 @@ SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Han
                "figures and a Rerun recording", configure_table2, cmd_table2),
     "sweep": ("the light ablation: RMSE against light intensity with the filter on and off",
               configure_sweep, cmd_sweep),
+    "navigate": (NAVIGATE_HELP, configure_navigate, cmd_navigate),
     "filters": ("the light filter and detector evaluation (results/filters.md)", *_delegate("bench.filters_report")),
     "perf": ("speed and memory benchmark (results/perf.md)", *_delegate("bench.perf")),
     "planning": ("A* against Dijkstra, BFS and DFS (results/planning.md)", *_delegate("bench.planning_eval")),
