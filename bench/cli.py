@@ -41,12 +41,17 @@ def cmd_list(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def configure_run(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
+def _estimator_option(parser: argparse.ArgumentParser, default: str) -> None:
+    """--estimator NAME, repeatable, into args.estimators; `default` says what runs without it."""
     parser.add_argument(
         "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to run (repeatable; default: all available)",
+        help=f"an estimator to run (repeatable; default: {default})",
     )
+
+
+def configure_run(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
+    _estimator_option(parser, "all available")
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
 
@@ -90,23 +95,26 @@ def _light(text: str) -> float:
     return value
 
 
-def configure_table2(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seeds", type=_positive_int, default=5, help="Monte Carlo seeds (default 5)")
-    parser.add_argument("--light", type=_light, default=1.0,
-                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
-    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
-    parser.add_argument(
-        "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to run (repeatable; default: all available, plug-ins included)",
-    )
+def _simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, estimators: str) -> None:
+    """The options table2 and sweep share: seeds (default `seeds`), estimators (default: `estimators`),
+    output directory, workers, stream cache and steps."""
+    parser.add_argument("--seeds", type=_positive_int, default=seeds, help=seeds_help)
+    _estimator_option(parser, estimators)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
-    parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
-    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
     parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
     parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
                         help="observation stream cache directory (default .cache/streams)")
     parser.add_argument("--steps", type=_positive_int,
                         help="drive only the first STEPS steps of the route (a quick look; default all)")
+
+
+def configure_table2(parser: argparse.ArgumentParser) -> None:
+    _simulation_options(parser, 5, "Monte Carlo seeds (default 5)", "all available, plug-ins included")
+    parser.add_argument("--light", type=_light, default=1.0,
+                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
+    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+    parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
+    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
 
 
 def cmd_table2(args: argparse.Namespace) -> int:
@@ -141,17 +149,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
 def configure_sweep(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lights", type=_light, nargs="+", default=[0.0, 0.5, 1.0, 2.0],
                         help="light intensities (default 0 0.5 1 2)")
-    parser.add_argument("--seeds", type=_positive_int, default=2, help="Monte Carlo seeds per cell (default 2)")
-    parser.add_argument(
-        "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to run (repeatable; default: all available)",
-    )
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
-    parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
-    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
-                        help="observation stream cache directory (default .cache/streams)")
-    parser.add_argument("--steps", type=_positive_int,
-                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+    _simulation_options(parser, 2, "Monte Carlo seeds per cell (default 2)", "all available")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

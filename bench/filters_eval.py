@@ -12,10 +12,7 @@ on one core (cv2.setNumThreads(1)); every random draw is seeded.
 from __future__ import annotations
 
 import dataclasses
-import os
-import platform
 import sys
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +22,9 @@ import numpy as np
 
 from bench.camera import DEFAULT_CAMERA
 from bench.frontend import floor_roi
+from bench.machine import machine_line
 from bench.sim.render import demo_world, render
+from bench.timing import median_seconds
 from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT, light_mask, light_weight, remove_light
 from filters.quality import psnr, ssim
 from filters.specular import YANG, Settings, specular_to_diffuse
@@ -80,15 +79,6 @@ def _load(name: str) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
-def _median_seconds(run: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
 def _one_core(measure: Callable[[], float]) -> float:
     """`measure()` with OpenCV on one thread (numpy here is single-threaded already)."""
     threads = cv2.getNumThreads()
@@ -116,10 +106,10 @@ def _standard_images() -> list[str]:
     ours = {n: (psnr(outputs[n], t), ssim(outputs[n], t)) for n, (_, t) in images.items()}
     fast = {n: psnr(FAST.run(i), t) for n, (i, t) in images.items()}
     seconds = {
-        n: _one_core(lambda i=i: _median_seconds(lambda: OURS.run(i), 3)) for n, (i, _) in images.items()
+        n: _one_core(lambda i=i: median_seconds(lambda: OURS.run(i), 3)) for n, (i, _) in images.items()
     }
     fast_seconds = {
-        n: _one_core(lambda i=i: _median_seconds(lambda: FAST.run(i), 5)) for n, (i, _) in images.items()
+        n: _one_core(lambda i=i: median_seconds(lambda: FAST.run(i), 5)) for n, (i, _) in images.items()
     }
     for name, (image, truth) in images.items():
         _save(name, [image, outputs[name], truth])
@@ -202,9 +192,9 @@ def _frames() -> list[str]:
     def mask() -> np.ndarray:
         return light_mask(frame.image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True)
 
-    seconds = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image, roi), FRAME_RUNS))
-    seconds_full = _one_core(lambda: _median_seconds(lambda: remove_light(frame.image, roi, settings=full), 20))
-    mask_seconds = _one_core(lambda: _median_seconds(mask, FRAME_RUNS))
+    seconds = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi), FRAME_RUNS))
+    seconds_full = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi, settings=full), 20))
+    mask_seconds = _one_core(lambda: median_seconds(mask, FRAME_RUNS))
     _save("frame", [frame.image, np.repeat(mask()[..., None] * 255, 3, 2).astype(np.uint8),
                     after[-1], frame.diffuse])
     return [
@@ -236,8 +226,7 @@ def highlight_section() -> str:
         "## Light filter on the highlight images",
         "",
         f"Produced by `highlight_section()` in bench/filters_eval.py (`{COMMAND}`). Machine: "
-        f"{platform.platform()}, {os.cpu_count()} CPUs (shared with other work), Python "
-        f"{platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}. Images read with "
+        f"{machine_line()}. Images read with "
         "cv2.imread, BGR -> RGB, 8 bit; PSNR with peak 255; SSIM is Wang et al. 2004 (11x11 Gaussian "
         "window, sigma 1.5, K1 0.01, K2 0.03) averaged over the three RGB channels, equal to "
         "scikit-image's. The same parameters (`filters.specular.Settings()`, `light_weight` ramp 1) "

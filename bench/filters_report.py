@@ -9,6 +9,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from bench.results_file import write_report
+
 COMMAND = "python -m bench.filters_report"
 
 
@@ -40,9 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results") / "filters.md")
     args = parser.parse_args(argv)
     text = report()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(f"wrote {args.out}", file=sys.stderr)
+    write_report(args.out, text)
     return 0
 
 

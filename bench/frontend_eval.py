@@ -13,8 +13,6 @@ gives the camera's real detection range. Speeds are medians of repeats on one co
 from __future__ import annotations
 
 import itertools
-import os
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,6 +24,7 @@ import numpy as np
 
 from bench import frontend
 from bench.camera import DEFAULT_CAMERA, Camera
+from bench.machine import machine_line
 from bench.sim.render import Frame, World, demo_world, render
 from estimators import Odometry
 from estimators.models import between, observe_many
@@ -628,8 +627,7 @@ def rendered_section(camera: Camera = DEFAULT_CAMERA, figures: Path = FIGURES) -
         "Missed counts every circle in view out to the 12 m range, most of them beyond the "
         "detection range above.",
         "",
-        f"Machine: {platform.platform()}, {os.cpu_count()} CPUs (shared), Python "
-        f"{platform.python_version()}, numpy {np.__version__}, OpenCV {cv2.__version__}.",
+        f"Machine: {machine_line()}.",
         "",
     ]
     return "\n".join(lines)

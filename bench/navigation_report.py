@@ -12,6 +12,7 @@ import numpy as np
 
 from bench.machine import machine_line
 from bench.navigation import GOAL_TOLERANCE, REPLAN_EVERY, REPLAN_OFFSET, NavigationResult, Tour
+from bench.results_file import save_figure
 from bench.simulation import Scenario
 
 HEADINGS = ("estimator", "goals reached", "mean reach error m", "max reach error m", "collisions",
@@ -108,10 +109,7 @@ def figure(results: tuple[NavigationResult, ...], tour: Tour, walls: np.ndarray,
     ax.set_ylabel("y (m)")
     ax.set_title("Closed-loop navigation: true paths (solid), estimates (dotted)")
     ax.legend(loc="upper right", fontsize=8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_navigation(results: tuple[NavigationResult, ...], tour: Tour, scenario: Scenario, out: Path,

@@ -12,20 +12,20 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import os
-import platform
 import resource
 import statistics
 import subprocess
 import sys
 import time
-from importlib.metadata import version
 from pathlib import Path
 
 import gtsam
 import numpy as np
 
 from bench.datasets import Dataset, load
+from bench.machine import machine_line, usable_cpus
+from bench.results_file import write_report
+from bench.timing import drive, median_seconds
 from estimators import available, create
 from estimators.factors import (
     GraphBuilder,
@@ -48,20 +48,21 @@ DATASET = "victoria-park"
 def feed(name: str, dataset: Dataset):
     """Reset, every step, then the final queries: the full run as a runner makes it."""
     est = create(name)
-    est.reset(dataset.prior_pose, dataset.prior_cov)
-    est.update(dataset.initial_observations)
-    for step in dataset.steps:
-        est.predict(step.odometry)
-        est.update(step.observations)
+    drive(est, dataset)
     est.trajectory(), est.pose(), est.landmarks()
     return est
 
 
+def timed_run(name: str, dataset: Dataset) -> tuple[float, object]:
+    """Seconds for one full run of estimator `name` over `dataset` (see `feed`), and the estimator."""
+    start = time.perf_counter()
+    est = feed(name, dataset)
+    return time.perf_counter() - start, est
+
+
 def child(name: str) -> None:
     dataset = load(DATASET)
-    start = time.perf_counter()
-    feed(name, dataset)
-    seconds = time.perf_counter() - start
+    seconds, _ = timed_run(name, dataset)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     print(json.dumps({"seconds": seconds, "peak_mib": peak_kib / 1024, "hash": dataset.stream_hash()}))
 
@@ -135,15 +136,6 @@ def _observations(dataset: Dataset):
         yield from ((k, o) for o in step.observations)
 
 
-def _median_seconds(call, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
-
-
 def factor_section(dataset: Dataset, optimum: gtsam.Values) -> str:
     """How the exact factor is made fast: DeltaFactor vs CustomFactor vs bearing-range."""
     exact, custom, polar = (_graph(dataset, f) for f in (xy_factor, _custom_xy_factor, _bearing_range_factor))
@@ -155,8 +147,8 @@ def factor_section(dataset: Dataset, optimum: gtsam.Values) -> str:
 
     rows = []
     for label, graph, repeats in (("DeltaFactor (C++)", exact, 5), ("CustomFactor (Python)", custom, 1)):
-        lin = _median_seconds(lambda: graph.linearize(start), repeats)
-        it = _median_seconds(lambda: gn_iteration(graph), repeats)
+        lin = median_seconds(lambda: graph.linearize(start), repeats)
+        it = median_seconds(lambda: gn_iteration(graph), repeats)
         rows.append(f"| {label} | {lin:.3f} | {it:.3f} | {1e6 * it / n_obs:.0f} |")
     keys = [pose_key(k) for k in range(len(dataset.steps) + 1)]
     params = gtsam.LevenbergMarquardtParams()
@@ -195,21 +187,13 @@ def factor_section(dataset: Dataset, optimum: gtsam.Values) -> str:
 
 
 # -- the report ---------------------------------------------------------------------------------
-def machine() -> list[str]:
-    return [
-        f"- machine: {platform.platform()}, {platform.machine()}, {platform.processor() or 'unknown cpu'}",
-        f"- cpus: {os.cpu_count()} (usable by this process: {len(os.sched_getaffinity(0))}), shared with other work",
-        f"- python {platform.python_version()}, numpy {np.__version__}, gtsam {version('gtsam')}",
-    ]
-
-
 def report(results: dict[str, list[dict]], dataset: Dataset, command: str, repeats: int, extra: list[str]) -> str:
     lines = [
         "# Performance: each estimator's full Victoria Park run",
         "",
         f"Command: `{command}` (from the repository root).",
         "",
-        *machine(),
+        f"- machine: {machine_line([usable_cpus()])}",
         f"- data: {dataset.name}, {len(dataset.steps)} steps, {dataset.n_observations} observations, "
         f"{len(dataset.landmark_ids())} landmarks, stream hash {dataset.stream_hash()}",
         "",
@@ -271,9 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     optimum = feed("batch", dataset).optimum().values
     extra = [factor_section(dataset, optimum), *scaling()]
     command = " ".join(["python -m bench.perf", *(argv if argv is not None else sys.argv[1:])])
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(report(results, dataset, command, args.repeats, extra))
-    print(f"wrote {args.out}", file=sys.stderr)
+    write_report(Path(args.out), report(results, dataset, command, args.repeats, extra))
     return 0
 
 

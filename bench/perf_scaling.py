@@ -13,8 +13,6 @@ Every random draw is seeded; times are medians of repeats.
 
 from __future__ import annotations
 
-import os
-import platform
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -24,6 +22,8 @@ import numpy as np
 from filterpy.kalman import CubatureKalmanFilter
 from filterpy.kalman.CubatureKalmanFilter import spherical_radial_sigmas
 
+from bench.machine import machine_line, package
+from bench.timing import drive, median_seconds
 from estimators import Observation, Odometry, create
 from estimators.models import compose, compose_jacobians, observe, rotation, wrap_angle
 
@@ -219,13 +219,12 @@ def synthetic_map(make: Callable[[], object], landmarks: int, seed: int = 0):
 
 def time_step(est, odometry: Odometry, obs: Observation, repeats: int) -> float:
     """Median seconds of one predict + one update of a known landmark."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+
+    def step() -> None:
         est.predict(odometry)
         est.update([obs])
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+
+    return median_seconds(step, repeats)
 
 
 def scaling_times(sizes: Sequence[int] = SIZES, naive_sizes: Sequence[int] = NAIVE_SIZES) -> dict[str, dict[int, float]]:
@@ -259,11 +258,7 @@ def victoria_times(repeats: int = 3) -> dict[str, float]:
         for _ in range(repeats):
             est = create(name)
             t0 = time.perf_counter()
-            est.reset(data.prior_pose, data.prior_cov)
-            est.update(data.initial_observations)
-            for step in data.steps:
-                est.predict(step.odometry)
-                est.update(step.observations)
+            drive(est, data)
             times.append(time.perf_counter() - t0)
         out[name] = float(np.median(times))
     return out
@@ -306,7 +301,7 @@ def scaling_section() -> str:
     lines = [
         "## Cubature filters: cost against the map size, Victoria Park, accuracy",
         "",
-        f"Machine: {platform.platform()}, {os.cpu_count()} CPUs, Python {platform.python_version()}; "
+        f"Machine: {machine_line([package('filterpy')])}; "
         f"command: `{COMMAND}` (also appended by `python -m bench.perf`). Medians of repeats; seeds fixed.",
         "",
         "### Seconds per predict + update of one landmark",
@@ -324,7 +319,7 @@ def scaling_section() -> str:
     top = SIZES[-3:]
     lines += ["", "Fitted log-log slope of time against n:", ""]
     lines += _table(
-        ["estimator", f"all sizes", f"N >= {top[0]}"],
+        ["estimator", "all sizes", f"N >= {top[0]}"],
         [[name, f"{slope(times[name]):.2f}", f"{slope(times[name], top):.2f}" if name != "naive" else "-"]
          for name in (*OURS, "naive")],
     )

@@ -10,8 +10,6 @@ for loops), seeded, 60 m x 45 m, until the simulated building of bench/sim/ exis
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from collections.abc import Sequence
@@ -19,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.machine import machine_line
 from planners import SEARCHES, OccupancyGrid, PlanningError, astar, follow, path_length, plan_through, smooth
 
 DOOR = 1.2  # m
@@ -203,8 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "# Planning: node expansions and path cost of A*, Dijkstra, BFS and DFS",
             "",
             f"Command: `{command}`  ",
-            f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-            f"{os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}. "
+            f"Machine: {machine_line()}. "
             "Single-threaded pure Python; the machine is shared with other jobs, so CPU time (process time) "
             "is the figure to compare and wall-clock time is given beside it.",
             "",

@@ -11,8 +11,6 @@ command. Only `write_recording` is timed, frames being drawn lazily inside it as
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -22,8 +20,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import rerun as rr
 
+from bench.machine import machine_line, package
 from bench.recording import ELLIPSE_BUDGET, CameraFrame, EstimatorTrack, PlanLayer, thinned, write_recording
 from bench.sim.building import Building, build, route_waypoints
 
@@ -119,8 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         "# Rerun recording of a full-length run: size and write time",
         "",
         f"Command: `python -m bench.recording_size --steps {args.steps} --repeats {args.repeats}`",
-        f"Machine: {platform.platform()}, {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} CPUs (shared), Python {platform.python_version()}, rerun-sdk {rr.__version__}",
+        f"Machine: {machine_line([package('rerun-sdk')])}",
         f"Data: synthetic, {args.steps} steps, {len(tracks)} estimators, {n_snap} landmark snapshots "
         f"({sum(counts)} landmark estimates each; ellipses at {n_ellipse_steps} of them, ellipse_budget "
         f"{ELLIPSE_BUDGET}), {len(building.landmarks)} truth landmarks, "

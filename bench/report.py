@@ -12,12 +12,11 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import platform
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from bench.machine import machine_line
 from bench.metrics import Metrics
 from bench.runner import Benchmark, RunResult, evaluate
 from bench.tum import write_tum
@@ -80,7 +79,7 @@ def markdown(benchmark: Benchmark, command: str) -> str:
         "",
         f"- stream hash: `{benchmark.stream_hash}` ({benchmark.n_steps} steps)",
         f"- reference: {reference_text(benchmark)}",
-        f"- machine: {platform.platform()}, {os.cpu_count()} CPUs",
+        f"- machine: {machine_line()}",
         f"- command: `{command}`",
     ]
     bounds = next((m.nees_bounds for _, m in rows if m.nees_bounds is not None), None)

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bench.machine import machine_line
+from bench.results_file import save_figure
 from bench.simulation import Scenario
 from bench.table2 import EstimatorSpec, Row, simulated_section, spec_name
 
@@ -111,10 +112,7 @@ def plot(cells: list[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
     ax.set_ylabel("RMSE (m)")
     ax.set_title("RMSE against light intensity")
     ax.legend(fontsize=7, ncol=2)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write_sweep(cells: list[Cell], names: list[str], seeds: int, out: Path, command: str) -> list[Path]:

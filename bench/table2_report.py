@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.machine import machine_line
+from bench.results_file import save_figure
 from bench.runner import Benchmark
 from bench.table2 import Row, Section, Table2
 
@@ -104,6 +105,24 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
     out.mkdir(parents=True, exist_ok=True)
     paths = {r.name: r.trajectory for r in benchmark.results if r.ok}
     written = []
+    steps = np.arange(len(truth))
+
+    def save(fig, name: str) -> None:
+        written.append(save_figure(fig, out / name))
+
+    def step_figure(name: str, title: str, ylabel: str, series: dict[str, np.ndarray], lw: float,
+                    truth_series: np.ndarray | None = None) -> None:
+        """One of Figures 5-8: a value per step for each estimator (and the truth's, if given)."""
+        fig, ax = plt.subplots(figsize=(9, 3.5))
+        if truth_series is not None:
+            ax.plot(steps, truth_series, "k-", lw=1.6, label="truth")
+        for estimator, values in series.items():
+            ax.plot(steps, values, lw=lw, label=estimator)
+        ax.set_xlabel("step")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.legend(fontsize=8, ncol=3)
+        save(fig, name)
 
     fig, ax = plt.subplots(figsize=(9, 7.5))
     if walls is not None:
@@ -117,34 +136,17 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
     ax.set_ylabel("y (m)")
     ax.set_title("Figure 4: map, true and estimated paths")
     ax.legend(loc="upper right", fontsize=8)
-    written.append(out / "fig4_map.png")
-    fig.savefig(written[-1], dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save(fig, "fig4_map.png")
 
-    steps = np.arange(len(truth))
-    for axis, label, number in ((0, "X", 5), (1, "Y", 6)):
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        ax.plot(steps, truth[:, axis], "k-", lw=1.6, label="truth")
-        for name, path in paths.items():
-            ax.plot(steps, path[:, axis], lw=0.9, label=name)
-        ax.set_xlabel("step")
-        ax.set_ylabel(f"{label} (m)")
-        ax.set_title(f"Figure {number}: {label} position against truth")
-        ax.legend(fontsize=8, ncol=3)
-        written.append(out / f"fig{number}_{label.lower()}.png")
-        fig.savefig(written[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
-    for axis, label, number in ((0, "X", 7), (1, "Y", 8)):
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        for name, path in paths.items():
-            ax.plot(steps, (path[:, axis] - truth[:, axis]) ** 2, lw=0.8, label=name)
-        ax.set_xlabel("step")
-        ax.set_ylabel(f"squared error in {label} (m²)")
-        ax.set_title(f"Figure {number}: squared error in {label} (eq. {number + 3})")
-        ax.legend(fontsize=8, ncol=3)
-        written.append(out / f"fig{number}_sqerr_{label.lower()}.png")
-        fig.savefig(written[-1], dpi=110, bbox_inches="tight")
-        plt.close(fig)
+    for axis, label in enumerate("XY"):
+        number = 5 + axis
+        step_figure(f"fig{number}_{label.lower()}.png", f"Figure {number}: {label} position against truth",
+                    f"{label} (m)", {name: path[:, axis] for name, path in paths.items()}, 0.9, truth[:, axis])
+    for axis, label in enumerate("XY"):
+        number = 7 + axis
+        step_figure(f"fig{number}_sqerr_{label.lower()}.png",
+                    f"Figure {number}: squared error in {label} (eq. {number + 3})", f"squared error in {label} (m²)",
+                    {name: (path[:, axis] - truth[:, axis]) ** 2 for name, path in paths.items()}, 0.8)
     return written
 
 

@@ -1,4 +1,5 @@
-"""Shared test fixtures: where the read-only shared data lives (../shared beside the repo)."""
+"""Shared test fixtures: where the read-only shared data lives (../shared beside the repo) and the
+installed test plug-in."""
 
 from __future__ import annotations
 
@@ -6,8 +7,8 @@ import os
 from pathlib import Path
 
 import pytest
+from plugin_support import REPO, install_plugin
 
-REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -21,3 +22,9 @@ def shared_data() -> Path:
     if not path.is_dir():
         pytest.fail(f"shared data not found at {path}: the repository must sit beside shared/")
     return path
+
+
+@pytest.fixture(scope="session")
+def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A directory holding the installed plug-in package (put it on PYTHONPATH)."""
+    return install_plugin(tmp_path_factory.mktemp("plugin"))

@@ -1,8 +1,8 @@
 """Install the throwaway plug-in package (tests/plugin_fixture) into a temporary directory and
 run Python with it importable, as a user's environment would have it after `pip install`.
 
-Reusable by any test module: `from plugin_support import plugin_site, run_with_plugin` and use
-the `plugin_site` fixture (the directory to put on PYTHONPATH).
+Reusable by any test module: `from plugin_support import run_with_plugin` and ask for the
+`plugin_site` fixture (tests/conftest.py: the directory to put on PYTHONPATH).
 """
 
 from __future__ import annotations
@@ -37,9 +37,3 @@ def run_with_plugin(site: Path, *args: str, timeout: float = 120) -> subprocess.
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(site), env.get("PYTHONPATH")) if p)
     return subprocess.run([sys.executable, *args], cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout)
-
-
-@pytest.fixture(scope="session")
-def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A directory holding the installed plug-in package (put it on PYTHONPATH)."""
-    return install_plugin(tmp_path_factory.mktemp("plugin"))

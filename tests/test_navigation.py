@@ -15,7 +15,6 @@ from bench.errors import ConfigError
 from bench import cli
 from bench.navigation import (
     GOAL_TOLERANCE,
-    HELP,
     SNAP_REACH,
     _free_point,
     cmd_navigate,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from plugin_support import PLUGIN_NAME, plugin_site, run_with_plugin  # noqa: F401 (fixture)
+from plugin_support import PLUGIN_NAME, run_with_plugin
 
 
 def test_installed_plugin_runs_through_the_command_line(plugin_site: Path, shared_data: Path, tmp_path: Path):

@@ -8,7 +8,7 @@ import json
 from importlib.metadata import EntryPoint
 
 import pytest
-from plugin_support import PLUGIN_NAME, plugin_site, run_with_plugin  # noqa: F401 (fixture)
+from plugin_support import PLUGIN_NAME, run_with_plugin
 
 import estimators
 from estimators import registry

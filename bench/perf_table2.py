@@ -1,0 +1,70 @@
+"""Benchmark of the main job: `vslam-bench table2` with its defaults, from a cold stream cache
+and again warm, wall time and peak memory (the largest resident set of any process it ran).
+
+`python -m bench.perf_table2` writes results/perf_table2.md. Targets (issue): at most 3 minutes
+cold, 1 minute warm, 4 GiB peak, on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bench.machine import machine_line
+from bench.results_file import write_report
+
+TARGETS = {"cold": 180.0, "warm": 60.0}
+MEMORY_TARGET_MIB = 4096.0
+
+
+def timed(argv: list[str]) -> tuple[float, float, int]:
+    """Wall seconds, peak RSS in MiB of the child tree, exit code of one run of `argv`."""
+    start = time.perf_counter()
+    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seconds = time.perf_counter() - start
+    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    if done.returncode not in (0, 1):
+        raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}:\n{done.stderr[-2000:]}")
+    return seconds, peak_kib / 1024.0, done.returncode
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m bench.perf_table2", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("results") / "perf_table2.md")
+    parser.add_argument("table2_args", nargs=argparse.REMAINDER, help="extra options for table2")
+    args = parser.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "bench", "table2", "--out", f"{tmp}/out", "--cache", f"{tmp}/cache",
+                   *args.table2_args]
+        for label in ("cold", "warm"):
+            seconds, peak, code = timed(command)
+            rows.append((label, seconds, peak, code))
+            print(f"perf_table2: {label} {seconds:.1f} s, peak {peak:.0f} MiB", file=sys.stderr)
+    shown = "vslam-bench table2 " + " ".join(args.table2_args)
+    lines = [
+        "# Speed and memory of the main job", "",
+        f"Command: `python -m bench.perf_table2{' ' + ' '.join(argv or []) if argv else ''}` "
+        f"(runs `{shown.strip()}` twice, into a fresh cache, then warm)  ",
+        f"Machine: {machine_line()}", "",
+        "| run | wall seconds | target | peak memory MiB | target | exit |",
+        "|---|---|---|---|---|---|",
+    ]
+    for label, seconds, peak, code in rows:
+        ok = "met" if seconds <= TARGETS[label] else f"missed by {seconds - TARGETS[label]:.0f} s"
+        mem = "met" if peak <= MEMORY_TARGET_MIB else "missed"
+        lines.append(f"| {label} | {seconds:.1f} | <= {TARGETS[label]:.0f} s: {ok} | {peak:.0f} | "
+                     f"<= {MEMORY_TARGET_MIB:.0f}: {mem} | {code} |")
+    lines += ["", "Peak memory is the largest resident set of any one process of the run (the "
+              "parent or a Monte Carlo worker), from getrusage(RUSAGE_CHILDREN).", ""]
+    write_report(args.out, "\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
