@@ -1,28 +1,26 @@
 """Cubature Kalman filter SLAM on the active subspace, at the cost of an EKF.
 
 Cubature points cover only what a model touches (`estimators.cubature`): pose and odometry
-noise for a prediction (m = 6, so the noise goes through the motion model), pose and the
-observed landmark for an update (m = 5, additive measurement noise), pose and measurement for a
-new landmark. The statistical linear regression of the propagated points gives the rest of the
-state exactly: a prediction rewrites the 3 pose rows (O(n)), an update is the Kalman update with
-the regression's H, P_xz = P[:, active] H^T, and a rank-2 downdate of P (O(n^2)).
+noise for a prediction (m = 6, so the noise goes through the motion model), pose and the k
+landmarks observed in a frame for an update (m = 3 + 2k, additive measurement noise), pose and
+measurement for a new landmark. The statistical linear regression of the propagated points
+gives the rest of the state exactly: a prediction rewrites the 3 pose rows (O(n)), an update is
+the Kalman update with the regression's H, P_xz = P[:, active] H^T, and one rank-2m downdate of
+P for the frame's m observations (O(n^2)).
 A naive CKF over the full state would put its points sqrt(n) standard deviations out and pay
 O(n^3) per step.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from estimators.cubature import cholesky, measurement, motion, new_landmark
-from estimators.gaussian import GaussianFilter
+from estimators.gaussian import GaussianFilter, Stacked, kalman_update
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, state_capacity, subtract_gram
-
-
-def active(offset: int) -> np.ndarray:
-    """State indices an observation of the landmark at `offset` touches: pose, landmark."""
-    return np.array([0, 1, 2, offset, offset + 1])
+from estimators.square_buffer import SquareBuffer, state_capacity
 
 
 class CKFSLAM(GaussianFilter):
@@ -61,22 +59,19 @@ class CKFSLAM(GaussianFilter):
         `cov`: its mean (2,), covariance W (2, 2, noise included) and Cov(state, z) (n, 2)."""
         if landmark not in self.index:
             raise ValueError(f"landmark {landmark} is not in the state (known: {sorted(self.index)})")
-        return self._moments(self.index[landmark], cov)
+        return self._moments(Stacked.of(np.array([self.index[landmark]]), [Observation(landmark, np.zeros(2), cov)]))
 
-    def _moments(self, offset: int, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _moments(self, st: Stacked) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self._p.matrix
-        a = active(offset)
-        p_aa = p[np.ix_(a, a)]
-        reg = measurement(self.x[a], cholesky(p_aa, f"CKF covariance of pose and landmark at {offset}"),
-                          cholesky(cov, "observation covariance"))
-        return reg.mean, reg.covariance(p_aa), p[:, a] @ reg.gain.T
+        p_aa = p[np.ix_(st.active, st.active)]
+        reg = measurement(self.x[st.active], cholesky(p_aa, "CKF covariance of the pose and observed landmarks"),
+                          st.noise_sqrt(), st.slots)
+        return reg.mean, reg.covariance(p_aa), p[:, st.active] @ reg.gain.T
 
-    def _correct(self, offset: int, obs: Observation) -> None:
-        z_mean, z_cov, p_xz = self._moments(offset, obs.cov)
-        w = cholesky(z_cov, "CKF innovation covariance")
-        g = np.linalg.solve(w, p_xz.T).T  # K = g w^-1, K W K^T = g g^T
-        self.x += g @ np.linalg.solve(w, obs.xy - z_mean)
-        subtract_gram(self._p.matrix, g)
+    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
+        st = Stacked.of(offsets, observations)
+        z_mean, z_cov, p_xz = self._moments(st)
+        kalman_update(self._p.matrix, self.x, p_xz, z_cov, st.z - z_mean, "CKF innovation covariance")
 
     def _augment(self, obs: Observation) -> int:
         n = self.n

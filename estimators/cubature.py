@@ -2,12 +2,12 @@
 
 The third-degree spherical-radial rule (Arasaratnam & Haykin 2009) puts 2m equally weighted
 points at mean +- sqrt(m) L e_j, L L^T the covariance, on the *active* inputs of a model only
-(pose and odometry noise for a motion, m = 6; pose and one landmark for a measurement, m = 5;
-pose and measurement for a new landmark, m = 5). What a filter needs from the propagated points
-is their statistical linear regression y ~ mean + gain (x - x_mean) + e with e ~ N(0, noise
-noise^T): the gain carries every cross-covariance with the untouched rest of the state exactly
-(P_y,rest = gain P_active,rest), so a filter pays O(n) per motion and O(n^2) per update instead
-of the O(n^3) of points over the whole state.
+(pose and odometry noise for a motion, m = 6; pose and the k landmarks of a frame for a
+measurement, m = 3 + 2k; pose and measurement for a new landmark, m = 5). What a filter needs
+from the propagated points is their statistical linear regression y ~ mean + gain (x - x_mean)
++ e with e ~ N(0, noise noise^T): the gain carries every cross-covariance with the untouched
+rest of the state exactly (P_y,rest = gain P_active,rest), so a filter pays O(n) per motion and
+O(n^2) per update instead of the O(n^3) of points over the whole state.
 
 Headings are averaged after wrapping every point relative to one of them, and every deviation of
 a heading is wrapped, so a mean near +-pi is no different from one near 0.
@@ -143,10 +143,22 @@ def motion(pose: np.ndarray, pose_sqrt: np.ndarray, delta: np.ndarray, delta_sqr
     )
 
 
-def measurement(active: np.ndarray, active_sqrt: np.ndarray, noise_sqrt: np.ndarray) -> Regression:
-    """The measurement of a landmark: points over [pose, landmark] (m = 5), additive noise;
-    the gain is the statistical H (2 x 5) and `noise` a square root of R plus the residual."""
-    return regress(lambda p: observe_many(p[:, :3], p[:, 3:]), active, active_sqrt, additive=noise_sqrt)
+def measurement(
+    active: np.ndarray, active_sqrt: np.ndarray, noise_sqrt: np.ndarray, slots: np.ndarray | None = None
+) -> Regression:
+    """The stacked measurement of landmarks: points over active = [pose, l_1, ..., l_k]
+    (m = 3 + 2k), observation j of landmark slots[j] (default: each landmark once, in order),
+    additive noise; the gain is the statistical H (2 len(slots) x m) and `noise` a square root
+    of R plus the residual."""
+    if slots is None:
+        slots = np.arange((active.shape[0] - 3) // 2)
+    cols = 3 + 2 * np.asarray(slots)[:, None] + np.arange(2)  # each observation's landmark columns
+
+    def observe_all(p: np.ndarray) -> np.ndarray:
+        poses = np.repeat(p[:, :3], cols.shape[0], axis=0)
+        return observe_many(poses, p[:, cols].reshape(-1, 2)).reshape(p.shape[0], -1)
+
+    return regress(observe_all, active, active_sqrt, additive=noise_sqrt)
 
 
 def new_landmark(pose: np.ndarray, pose_sqrt: np.ndarray, z: np.ndarray, z_sqrt: np.ndarray) -> Regression:

@@ -1,14 +1,16 @@
-"""The paper's EKF-SLAM with known data association, at O(n^2) per landmark update.
+"""The paper's EKF-SLAM with known data association, at O(n^2) per frame of observations.
 
-Only the pose rows move in a prediction (O(n)); an observation touches the pose and one
-landmark, so P H^T is an n x 2 product of the five active columns and the covariance update is
-a rank-2 downdate. Models and Jacobians come from `estimators.models` alone.
+Only the pose rows move in a prediction (O(n)); m observations of k landmarks touch the pose and
+those landmarks only, so H is nonzero in 3 + 2k columns, P H^T is the n x 2m product of those
+columns of P with H's, and the covariance update is one rank-2m downdate. Models and Jacobians
+come from `estimators.models` alone.
 
-Covariance update: P <- P - M M^T with M = P H^T L^-T, S = L L^T. For the optimal gain this
-equals the Joseph form (I - KH) P (I - KH)^T + K R K^T exactly; the two differ only by
-E S^-1 E^T, where E = K S - P H^T is the rounding error of the gain, a second-order term. M M^T
-is symmetric by construction and every other block write mirrors its transpose, so P stays
-exactly symmetric; positive semi-definiteness is tested on long runs (tests/test_ekf.py).
+Covariance update (`estimators.gaussian.kalman_update`): P <- P - M M^T with M = P H^T L^-T,
+S = L L^T. For the optimal gain this equals the Joseph form (I - KH) P (I - KH)^T + K R K^T
+exactly; the two differ only by E S^-1 E^T, where E = K S - P H^T is the rounding error of the
+gain, a second-order term. M M^T is taken off exactly symmetrically and every other block write
+mirrors its transpose, so P stays exactly symmetric; positive semi-definiteness is tested on
+long runs (tests/test_ekf.py).
 
 P lives in a `SquareBuffer` whose capacity doubles, so adding a landmark is O(n) amortised
 instead of an O(n^2) reallocation each time, and the downdate runs block-wise in place.
@@ -16,30 +18,21 @@ instead of an O(n^2) reallocation each time, and the downdate runs block-wise in
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from estimators.gaussian import GaussianFilter
+from estimators.gaussian import GaussianFilter, Stacked, kalman_update
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, state_capacity, subtract_gram
+from estimators.square_buffer import SquareBuffer, state_capacity
 from estimators.models import (
     compose,
     compose_jacobians,
     inverse_observe,
     inverse_observe_jacobians,
-    observe,
     observe_jacobians,
+    observe_many,
 )
-
-
-def _inverse_cholesky_2x2(s: np.ndarray) -> np.ndarray:
-    """L^-1 for the lower Cholesky factor L of a 2x2 positive definite S (S^-1 = L^-T L^-1)."""
-    a = np.sqrt(s[0, 0])
-    b = s[1, 0] / a
-    c2 = s[1, 1] - b * b
-    if not (a > 0.0 and c2 > 0.0):
-        raise ValueError(f"EKF innovation covariance is not positive definite: {s.tolist()}")
-    c = np.sqrt(c2)
-    return np.array([[1.0 / a, 0.0], [-b / (a * c), 1.0 / c]])
 
 
 class EKFSLAM(GaussianFilter):
@@ -75,16 +68,19 @@ class EKFSLAM(GaussianFilter):
             self.P[:3, 3:] = cross
             self.P[3:, :3] = cross.T
 
-    def _correct(self, offset: int, obs: Observation) -> None:
-        pose, lm = self.x[:3], self.x[offset : offset + 2]
-        h_pose, h_lm = observe_jacobians(pose, lm)
-        innovation = obs.xy - observe(pose, lm)
-        pht = self.P[:, :3] @ h_pose.T + self.P[:, offset : offset + 2] @ h_lm.T  # n x 2
-        s = h_pose @ pht[:3] + h_lm @ pht[offset : offset + 2] + obs.cov
-        l_inv = _inverse_cholesky_2x2(0.5 * (s + s.T))
-        m = pht @ l_inv.T  # K = M L^-1, K S K^T = M M^T
-        self.x += m @ (l_inv @ innovation)
-        subtract_gram(self.P, m)
+    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
+        st = Stacked.of(offsets, observations)
+        pose = self.x[:3]
+        lms = self.x[offsets[:, None] + np.arange(2)]  # m x 2
+        h = np.zeros((st.z.shape[0], st.active.shape[0]))  # H on the active columns
+        for j, (slot, lm) in enumerate(zip(st.slots, lms)):
+            h_pose, h_lm = observe_jacobians(pose, lm)
+            h[2 * j : 2 * j + 2, :3] = h_pose
+            h[2 * j : 2 * j + 2, 3 + 2 * slot : 5 + 2 * slot] = h_lm
+        innovation = st.z - observe_many(np.broadcast_to(pose, (len(lms), 3)), lms).ravel()
+        pht = self.P[:, st.active] @ h.T  # n x 2m
+        s = h @ pht[st.active] + st.noise()
+        kalman_update(self.P, self.x, pht, s, innovation, "EKF innovation covariance")
 
     def _augment(self, obs: Observation) -> int:
         n = self.n

@@ -2,21 +2,27 @@
 landmark index, the pose history and the outputs of the `Estimator` protocol.
 
 A filter subclasses `GaussianFilter` and supplies only how uncertainty moves: `_init_cov`,
-`_predict`, `_correct` (a landmark already in the state), `_augment` (a new one) and
-`_cov_block` (a marginal covariance). EKF, CKF and SRCKF thus differ in nothing else.
-State layout: x = [x, y, theta, l1x, l1y, l2x, l2y, ...]; landmark ids map to offsets in
-order of first sight.
+`_predict`, `_correct` (one joint update from observations of landmarks already in the state),
+`_augment` (a new landmark) and `_cov_block` (a marginal covariance). EKF, CKF and SRCKF thus
+differ in nothing else. State layout: x = [x, y, theta, l1x, l1y, l2x, l2y, ...]; landmark ids
+map to offsets in order of first sight.
+
+All re-observations of one `update` call are fused at once, so a dense camera frame costs one
+O(n^2) pass over the covariance (a rank-2m change for m observations) instead of m passes.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.cubature import cholesky
 from estimators.messages import Observation, Odometry, _covariance, _vector
 from estimators.models import wrap_angle
+from estimators.square_buffer import subtract_gram
 
 
 class GaussianFilter(ABC):
@@ -43,16 +49,29 @@ class GaussianFilter(ABC):
         self.x[2] = wrap_angle(self.x[2])
 
     def update(self, observations: Sequence[Observation]) -> None:
+        """Fuse one frame's observations, in three stages:
+        1. every observation of a landmark already in the state, in one joint Kalman update;
+        2. each newly seen landmark, in order of first appearance, from its first observation
+           (so from the pose already corrected by stage 1);
+        3. any further observation of a landmark new in this call, again in one joint update.
+        A landmark seen twice simply contributes two measurement rows. For linear models this
+        is exactly the sequential result in any order; otherwise it differs only by where the
+        models are linearised."""
         for obs in observations:
             if not isinstance(obs, Observation):
                 raise TypeError(f"update expects Observations, got {type(obs).__name__}")
+        known = [obs for obs in observations if obs.landmark in self.index]
+        first: dict[int, Observation] = {}
+        repeats = []
         for obs in observations:
-            offset = self.index.get(obs.landmark)
-            if offset is None:
-                self.index[obs.landmark] = self._augment(obs)
-            else:
-                self._correct(offset, obs)
-            self.x[2] = wrap_angle(self.x[2])
+            if obs.landmark in first:
+                repeats.append(obs)
+            elif obs.landmark not in self.index:
+                first[obs.landmark] = obs
+        self._fuse(known)
+        for lid, obs in first.items():
+            self.index[lid] = self._augment(obs)
+        self._fuse(repeats)
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.x[:3].copy(), self._cov_block(0, 3)
@@ -68,6 +87,12 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
+    def _fuse(self, observations: list[Observation]) -> None:
+        """One joint `_correct` from observations of landmarks in the state (if any)."""
+        if observations:
+            self._correct(np.array([self.index[obs.landmark] for obs in observations]), observations)
+            self.x[2] = wrap_angle(self.x[2])
+
     # -- what a filter supplies ---------------------------------------------------------------
     @abstractmethod
     def _init_cov(self, cov: np.ndarray) -> None:
@@ -78,8 +103,9 @@ class GaussianFilter(ABC):
         """Move the pose x[:3] by odometry and propagate the uncertainty."""
 
     @abstractmethod
-    def _correct(self, offset: int, obs: Observation) -> None:
-        """Fuse an observation of the landmark stored at x[offset:offset + 2]."""
+    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
+        """Fuse, jointly, observations[j] of the landmark stored at x[offsets[j]:offsets[j] + 2]
+        (offsets may repeat)."""
 
     @abstractmethod
     def _augment(self, obs: Observation) -> int:
@@ -88,3 +114,54 @@ class GaussianFilter(ABC):
     @abstractmethod
     def _cov_block(self, start: int, stop: int) -> np.ndarray:
         """The marginal covariance of x[start:stop] (a copy)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Stacked:
+    """m observations of k distinct landmarks in the state, as one measurement of size 2m.
+
+    active: the state indices they touch, [0, 1, 2, then each landmark's two once] (3 + 2k);
+    slots: (m,) which of those k landmarks observation j sees; z: (2m,) the measurements;
+    covs: (m, 2, 2) their covariances.
+    """
+
+    active: np.ndarray
+    slots: np.ndarray
+    z: np.ndarray
+    covs: np.ndarray
+
+    @classmethod
+    def of(cls, offsets: np.ndarray, observations: Sequence[Observation]) -> Stacked:
+        landmarks, slots = np.unique(offsets, return_inverse=True)
+        active = np.concatenate([np.arange(3), (landmarks[:, None] + np.arange(2)).ravel()])
+        z = np.concatenate([obs.xy for obs in observations])
+        return cls(active, slots.ravel(), z, np.stack([obs.cov for obs in observations]))
+
+    def noise(self) -> np.ndarray:
+        """The block-diagonal covariance R (2m x 2m) of the stacked measurement."""
+        return block_diagonal(self.covs)
+
+    def noise_sqrt(self) -> np.ndarray:
+        """A block-diagonal lower square root of R."""
+        return block_diagonal(cholesky(self.covs, "observation covariance"))
+
+
+def block_diagonal(blocks: np.ndarray) -> np.ndarray:
+    """The (m d x m d) block-diagonal matrix of `blocks` (m, d, d)."""
+    m, d, _ = blocks.shape
+    out = np.zeros((m, d, m, d))
+    out[np.arange(m), :, np.arange(m), :] = blocks
+    return out.reshape(m * d, m * d)
+
+
+def kalman_update(p: np.ndarray, x: np.ndarray, pht: np.ndarray, s: np.ndarray, innovation: np.ndarray,
+                  what: str) -> None:
+    """x += K innovation and P -= K S K^T, in place, for K = P H^T S^-1 (pht = P H^T, n x q).
+
+    With S = L L^T and M = P H^T L^-T, K S K^T = M M^T, which `subtract_gram` takes off P
+    keeping it exactly symmetric. For the optimal gain this equals the Joseph form up to a
+    second-order term in the gain's rounding error. `what` names S in an error."""
+    l = cholesky(0.5 * (s + s.T), what)
+    m = np.linalg.solve(l, pht.T).T
+    x += m @ np.linalg.solve(l, innovation)
+    subtract_gram(p, m)

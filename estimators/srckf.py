@@ -8,26 +8,29 @@ rows (P = S S^T then reads "pose given the rest" in those columns). With it
 - a new landmark appends two rows [gain S[:3, :], its noise factor] and two columns, and an
   upper triangularisation (`tria_upper`) of the 5 x 5 block of the pose columns and the new
   columns restores the invariant, O(n);
-- an update is the exact Kalman downdate P - P H^T W^-1 H P as S <- S Omega, where
-  Omega Omega^T = I - V W^-1 V^T, V = S^T H^T. Omega differs from I only on the 5-dimensional
-  span Q of the pose columns and V, where it is an upper-triangular factor taken by QR from the
-  array [[R^1/2, B^T], [0, J]] (B = Q^T V, J the exchange matrix), never by subtraction; being
-  upper triangular it keeps the invariant. Cost: S Q and one rank-5 change of S, O(n^2).
+- the update of one frame, m observations of k landmarks (H is 2m x n, nonzero in 3 + 2k
+  columns), is the exact Kalman downdate P - P H^T W^-1 H P as S <- S Omega, where
+  Omega Omega^T = I - V W^-1 V^T, V = S^T H^T. Omega differs from I only on the
+  (3 + 2m)-dimensional span Q of the pose columns and V, where it is an upper-triangular factor
+  taken by QR from the array [[R^1/2, B^T], [0, J]] (B = Q^T V, J the exchange matrix), never by
+  subtraction; being upper triangular it keeps the invariant. Cost: S Q and one rank-(3 + 2m)
+  change of S, O(n^2).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
-from estimators.ckf import active
 from estimators.cubature import cholesky, measurement, motion, new_landmark, tria, tria_upper
-from estimators.gaussian import GaussianFilter
+from estimators.gaussian import GaussianFilter, Stacked
 from estimators.messages import Observation, Odometry
 from estimators.square_buffer import SquareBuffer, add_product, state_capacity
 
 
 def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For W = R + B^T B (R = noise_sqrt noise_sqrt^T, B is k x 2): a lower square root of W
+    """For W = R + B^T B (R = noise_sqrt noise_sqrt^T, B is k x q): a lower square root of W
     and an upper-triangular U with U U^T = I - B W^-1 B^T, both from one QR (`tria`)."""
     k, nz = b.shape
     c = noise_sqrt.shape[1]
@@ -72,19 +75,19 @@ class SRCKFSLAM(GaussianFilter):
         s[:3, :3] = tria(np.hstack([reg.gain @ s[:3, :3], reg.noise]))
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
-    def _correct(self, offset: int, obs: Observation) -> None:
+    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
+        st = Stacked.of(offsets, observations)
         s = self._s.matrix
-        a = active(offset)
-        s_a = s[a]  # 5 x n
-        reg = measurement(self.x[a], tria(s_a), cholesky(obs.cov, "observation covariance"))
-        v = s_a.T @ reg.gain.T  # n x 2
-        q_o = np.linalg.qr(v[3:])[0]  # (n - 3) x 2, with e_0..e_2 it spans every column of v
+        s_a = s[st.active]  # (3 + 2k) x n
+        reg = measurement(self.x[st.active], tria(s_a), st.noise_sqrt(), st.slots)
+        v = s_a.T @ reg.gain.T  # n x 2m
+        q_o = np.linalg.qr(v[3:])[0]  # with e_0..e_2 it spans every column of v
         b = np.vstack([v[:3], q_o.T @ v[3:]])  # v = Q b
         y = np.hstack([s[:, :3], s[:, 3:] @ q_o])  # S Q
         w, u = factor_downdate(reg.noise, b)
         gain = y @ np.linalg.solve(w.T, np.linalg.solve(w, b.T)).T  # S V W^-1 = P H^T W^-1
-        self.x += gain @ (obs.xy - reg.mean)
-        change = y @ (u - np.eye(5))  # S <- S + S Q (U - I) Q^T
+        self.x += gain @ (st.z - reg.mean)
+        change = y @ (u - np.eye(u.shape[0]))  # S <- S + S Q (U - I) Q^T
         s[:, :3] += change[:, :3]
         add_product(s[:, 3:], change[:, 3:], q_o)
 
@@ -100,7 +103,7 @@ class SRCKFSLAM(GaussianFilter):
         block[:3, :3] = s_p[:, :3]
         block[3:, :3] = reg.gain @ s_p[:, :3]
         block[3:, 3:] = reg.noise
-        cols = active(n)
+        cols = np.r_[0:3, n : n + 2]
         s[np.ix_(cols, cols)] = tria_upper(block)
         self.x = np.concatenate([self.x, reg.mean])
         return n

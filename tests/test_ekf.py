@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from estimators import Observation, Odometry
-from estimators.ekf import EKFSLAM, _inverse_cholesky_2x2
+from estimators.ekf import EKFSLAM
 from estimators.models import (
     compose,
     compose_jacobians,
@@ -55,7 +55,7 @@ def test_landmark_initialisation_and_second_sight_match_a_hand_computed_kalman_s
     np.testing.assert_allclose(pose_cov, np.diag([0.04, 0.09, 1e-14]), atol=1e-12)
 
 
-# -- a dense reference: full n x n Jacobians, Joseph-form update ------------------------------
+# -- a dense reference: full n x n Jacobians, Joseph-form joint update ------------------------
 class DenseEKF:
     def __init__(self, pose, cov):
         self.x = np.array(pose, dtype=float)
@@ -71,23 +71,28 @@ class DenseEKF:
         self.P = big_f @ self.P @ big_f.T + big_g @ odo.cov @ big_g.T
 
     def update(self, observations) -> None:
+        """Known landmarks in one joint update, then the new ones in order (no repeats here)."""
+        known = [obs for obs in observations if obs.landmark in self.index]
+        if known:
+            self._correct(known)
         for obs in observations:
-            if obs.landmark in self.index:
-                self._correct(self.index[obs.landmark], obs)
-            else:
+            if obs not in known:
                 self.index[obs.landmark] = self._augment(obs)
 
-    def _correct(self, i: int, obs: Observation) -> None:
-        n = len(self.x)
-        h_pose, h_lm = observe_jacobians(self.x[:3], self.x[i : i + 2])
-        h = np.zeros((2, n))
-        h[:, :3], h[:, i : i + 2] = h_pose, h_lm
-        s = h @ self.P @ h.T + obs.cov
+    def _correct(self, observations) -> None:
+        n, m = len(self.x), len(observations)
+        h, r, innovation = np.zeros((2 * m, n)), np.zeros((2 * m, 2 * m)), np.zeros(2 * m)
+        for j, obs in enumerate(observations):
+            i, rows = self.index[obs.landmark], slice(2 * j, 2 * j + 2)
+            h[rows, :3], h[rows, i : i + 2] = observe_jacobians(self.x[:3], self.x[i : i + 2])
+            r[rows, rows] = obs.cov
+            innovation[rows] = obs.xy - observe(self.x[:3], self.x[i : i + 2])
+        s = h @ self.P @ h.T + r
         k = self.P @ h.T @ np.linalg.inv(s)
-        self.x = self.x + k @ (obs.xy - observe(self.x[:3], self.x[i : i + 2]))
+        self.x = self.x + k @ innovation
         self.x[2] = wrap_angle(self.x[2])
         a = np.eye(n) - k @ h
-        self.P = a @ self.P @ a.T + k @ obs.cov @ k.T
+        self.P = a @ self.P @ a.T + k @ r @ k.T
 
     def _augment(self, obs: Observation) -> int:
         n = len(self.x)
@@ -113,10 +118,11 @@ def test_equals_a_dense_full_matrix_ekf_on_a_random_scenario(capacity):
     ekf = EKFSLAM(initial_capacity=capacity)
     ekf.reset(scenario.prior_pose, scenario.prior_cov)
     dense = DenseEKF(scenario.prior_pose, scenario.prior_cov)
-    updates = 0
+    updates, joint = 0, 0
     for odometry, observations in scenario.steps:
         ekf.predict(odometry)
         dense.predict(odometry)
+        joint = max(joint, sum(o.landmark in dense.index for o in observations))
         ekf.update(observations)
         dense.update(observations)
         updates += sum(o.landmark in dense.index for o in observations)
@@ -124,6 +130,7 @@ def test_equals_a_dense_full_matrix_ekf_on_a_random_scenario(capacity):
         np.testing.assert_allclose(ekf.x, dense.x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(ekf.P, dense.P, rtol=0, atol=1e-9)
     assert len(ekf.index) >= 8 and updates >= 60  # the scenario really exercises the update
+    assert joint >= 3  # several re-observations fused in one update
     for lid, (mean, cov) in ekf.landmarks().items():
         i = dense.index[lid]
         np.testing.assert_allclose(mean, dense.x[i : i + 2], atol=1e-9)
@@ -180,12 +187,3 @@ def test_parameters_are_validated():
         EKFSLAM(initial_capacity=0)
     with pytest.raises(TypeError):
         EKFSLAM(4)  # keyword-only
-
-
-def test_inverse_cholesky_of_the_innovation():
-    s = np.array([[2.0, 0.6], [0.6, 0.5]])
-    l_inv = _inverse_cholesky_2x2(s)
-    assert l_inv[0, 1] == 0.0
-    np.testing.assert_allclose(l_inv.T @ l_inv, np.linalg.inv(s), atol=1e-14)
-    with pytest.raises(ValueError, match="not positive definite"):
-        _inverse_cholesky_2x2(np.array([[1.0, 2.0], [2.0, 1.0]]))
