@@ -20,18 +20,14 @@ import numpy as np
 from estimators.cubature import cholesky, measurement, motion, new_landmark
 from estimators.gaussian import GaussianFilter, Stacked, kalman_update
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, state_capacity
+from estimators.square_buffer import SquareBuffer
 
 
 class CKFSLAM(GaussianFilter):
     """Cubature Kalman filter SLAM storing the covariance P itself.
 
-    initial_capacity: landmarks the covariance buffer holds before it first grows.
+    Parameters (initial_capacity, gate): see `GaussianFilter`.
     """
-
-    def __init__(self, *, initial_capacity: int = 16) -> None:
-        self._capacity = state_capacity(initial_capacity, type(self).__name__)
-        super().__init__()
 
     def covariance(self) -> np.ndarray:
         """The full covariance of [pose, landmarks] (a copy)."""
@@ -40,8 +36,8 @@ class CKFSLAM(GaussianFilter):
     def _init_cov(self, cov: np.ndarray) -> None:
         self._p = SquareBuffer(cov, self._capacity)
 
-    def _cov_block(self, start: int, stop: int) -> np.ndarray:
-        return self._p.matrix[start:stop, start:stop].copy()
+    def _marginal(self, indices: np.ndarray) -> np.ndarray:
+        return self._p.matrix[np.ix_(indices, indices)]
 
     def _predict(self, odometry: Odometry) -> None:
         p = self._p.matrix

@@ -24,7 +24,7 @@ import numpy as np
 
 from estimators.gaussian import GaussianFilter, Stacked, kalman_update
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, state_capacity
+from estimators.square_buffer import SquareBuffer
 from estimators.models import (
     compose,
     compose_jacobians,
@@ -38,12 +38,8 @@ from estimators.models import (
 class EKFSLAM(GaussianFilter):
     """Extended Kalman filter SLAM over [pose, landmarks] (the paper's estimator).
 
-    initial_capacity: landmarks the covariance buffer holds before it first grows.
+    Parameters (initial_capacity, gate): see `GaussianFilter`.
     """
-
-    def __init__(self, *, initial_capacity: int = 16) -> None:
-        self._capacity = state_capacity(initial_capacity, type(self).__name__)
-        super().__init__()
 
     @property
     def P(self) -> np.ndarray:
@@ -53,8 +49,8 @@ class EKFSLAM(GaussianFilter):
     def _init_cov(self, cov: np.ndarray) -> None:
         self._p = SquareBuffer(cov, self._capacity)
 
-    def _cov_block(self, start: int, stop: int) -> np.ndarray:
-        return self.P[start:stop, start:stop].copy()
+    def _marginal(self, indices: np.ndarray) -> np.ndarray:
+        return self.P[np.ix_(indices, indices)]
 
     # -- the filter ---------------------------------------------------------------------------
     def _predict(self, odometry: Odometry) -> None:

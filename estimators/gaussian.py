@@ -3,7 +3,7 @@ landmark index, the pose history and the outputs of the `Estimator` protocol.
 
 A filter subclasses `GaussianFilter` and supplies only how uncertainty moves: `_init_cov`,
 `_predict`, `_correct` (one joint update from observations of landmarks already in the state),
-`_augment` (a new landmark) and `_cov_block` (a marginal covariance). EKF, CKF and SRCKF thus
+`_augment` (a new landmark) and `_marginal` (a marginal covariance). EKF, CKF and SRCKF thus
 differ in nothing else. State layout: x = [x, y, theta, l1x, l1y, l2x, l2y, ...]; landmark ids
 map to offsets in order of first sight.
 
@@ -21,14 +21,30 @@ import numpy as np
 
 from estimators.cubature import cholesky
 from estimators.messages import Observation, Odometry, _covariance, _vector
-from estimators.models import wrap_angle
-from estimators.square_buffer import subtract_gram
+from estimators.models import observe, observe_jacobians, wrap_angle
+from estimators.square_buffer import state_capacity, subtract_gram
+
+
+POSE = np.arange(3)
+# The innovation gate: chi-square with 2 degrees of freedom at 99.9 %. A re-observation whose
+# normalised innovation squared exceeds it is an outlier (a detection off by many sigma) and is
+# not fused; a consistent stream loses 0.1 % of its observations to it.
+GATE = 13.815510557964274
 
 
 class GaussianFilter(ABC):
-    """A filter whose belief is one Gaussian over [pose, landmarks]."""
+    """A filter whose belief is one Gaussian over [pose, landmarks].
 
-    def __init__(self) -> None:
+    initial_capacity: landmarks the covariance buffer holds before it first grows;
+    gate: the innovation gate (normalised innovation squared of one observation, chi-square with
+    2 dof; None fuses everything). `rejected` counts the observations it kept out since reset.
+    """
+
+    def __init__(self, *, initial_capacity: int = 16, gate: float | None = GATE) -> None:
+        self._capacity = state_capacity(initial_capacity, type(self).__name__)
+        if gate is not None and not (isinstance(gate, (int, float)) and gate > 0):
+            raise ValueError(f"{type(self).__name__} gate: expected a positive number or None, got {gate!r}")
+        self.gate = None if gate is None else float(gate)
         self.reset(np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
 
     # -- the Estimator protocol -------------------------------------------------------------
@@ -39,6 +55,7 @@ class GaussianFilter(ABC):
         self.x = pose
         self.index: dict[int, int] = {}
         self._history: list[np.ndarray] = []
+        self.rejected = 0
         self._init_cov(cov)
 
     def predict(self, odometry: Odometry) -> None:
@@ -74,10 +91,10 @@ class GaussianFilter(ABC):
         self._fuse(repeats)
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.x[:3].copy(), self._cov_block(0, 3)
+        return self.x[:3].copy(), self._marginal(POSE)
 
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        return {lid: (self.x[i : i + 2].copy(), self._cov_block(i, i + 2)) for lid, i in self.index.items()}
+        return {lid: (self.x[i : i + 2].copy(), self._marginal(np.arange(i, i + 2))) for lid, i in self.index.items()}
 
     def trajectory(self) -> np.ndarray:
         return np.array(self._history + [self.x[:3]], dtype=float).reshape(-1, 3)
@@ -87,8 +104,29 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
+    def _gated(self, observations: list[Observation]) -> list[Observation]:
+        """The observations whose own innovation passes the gate, judged on the linearised
+        measurement model for every filter alike (pose and landmark marginal, models' Jacobians)."""
+        offsets = np.array([self.index[obs.landmark] for obs in observations])
+        st = Stacked.of(offsets, observations)
+        p_active = self._marginal(st.active)
+        pose = self.x[:3]
+        kept = []
+        for obs, offset, slot in zip(observations, offsets, st.slots):
+            rows = np.r_[POSE, 3 + 2 * slot, 4 + 2 * slot]
+            lm = self.x[offset : offset + 2]
+            h = np.hstack(observe_jacobians(pose, lm))
+            s = h @ p_active[np.ix_(rows, rows)] @ h.T + obs.cov
+            r = obs.xy - observe(pose, lm)
+            if r @ np.linalg.solve(s, r) <= self.gate:
+                kept.append(obs)
+        self.rejected += len(observations) - len(kept)
+        return kept
+
     def _fuse(self, observations: list[Observation]) -> None:
-        """One joint `_correct` from observations of landmarks in the state (if any)."""
+        """One joint `_correct` from observations of landmarks in the state (if any), after the gate."""
+        if observations and self.gate is not None:
+            observations = self._gated(observations)
         if observations:
             self._correct(np.array([self.index[obs.landmark] for obs in observations]), observations)
             self.x[2] = wrap_angle(self.x[2])
@@ -112,8 +150,8 @@ class GaussianFilter(ABC):
         """Append a newly seen landmark with its full cross-covariance; return its offset."""
 
     @abstractmethod
-    def _cov_block(self, start: int, stop: int) -> np.ndarray:
-        """The marginal covariance of x[start:stop] (a copy)."""
+    def _marginal(self, indices: np.ndarray) -> np.ndarray:
+        """The marginal covariance of x[indices] (a copy)."""
 
 
 @dataclass(frozen=True, eq=False)

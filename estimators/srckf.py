@@ -26,7 +26,7 @@ import numpy as np
 from estimators.cubature import cholesky, measurement, motion, new_landmark, tria, tria_upper
 from estimators.gaussian import GaussianFilter, Stacked
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, add_product, state_capacity
+from estimators.square_buffer import SquareBuffer, add_product
 
 
 def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -48,10 +48,6 @@ class SRCKFSLAM(GaussianFilter):
     initial_capacity: landmarks the factor buffer holds before it first grows.
     """
 
-    def __init__(self, *, initial_capacity: int = 16) -> None:
-        self._capacity = state_capacity(initial_capacity, type(self).__name__)
-        super().__init__()
-
     def factor(self) -> np.ndarray:
         """The square root S of the covariance, P = S S^T (a copy)."""
         return self._s.matrix.copy()
@@ -64,8 +60,8 @@ class SRCKFSLAM(GaussianFilter):
     def _init_cov(self, cov: np.ndarray) -> None:
         self._s = SquareBuffer(cholesky(cov, "reset cov"), self._capacity)
 
-    def _cov_block(self, start: int, stop: int) -> np.ndarray:
-        rows = self._s.matrix[start:stop]
+    def _marginal(self, indices: np.ndarray) -> np.ndarray:
+        rows = self._s.matrix[indices]
         return rows @ rows.T
 
     def _predict(self, odometry: Odometry) -> None:
