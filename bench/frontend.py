@@ -30,7 +30,7 @@ from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
 
-CODE_VERSION = "frontend-4"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-5"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
 # (px, px per m of range from the camera): the RMS error measured per range bin by
 # bench.frontend_eval (results/filters.md, "Range and pixel noise"), fitted, rounded up.
@@ -41,6 +41,13 @@ PIXEL_SIGMA = (0.04, 0.04)
 # image edge, centres off by centimetres); keeping quality >= 0.5 brings it to 2.0 but drops 84 %
 # of the observations, all beyond ~3 m. The filters' innovation gate handles the tail instead.
 MIN_QUALITY = 0.0
+# Detections nearer than this to the robot centre (m) are dropped: there the circles run into the
+# robot's own body at the image's lower edge, and measured on the building's frames their centre
+# error has a 95th percentile of 2.3 px against 0.3 px from 1.5 to 3 m.
+MIN_RANGE = 1.0
+# Ellipses longer than this (px, semi-major axis) are dropped: at most 0.7 % of detections, two
+# merged or cut circles, with a median centre error of 3 px.
+MAX_AXIS = 8.0
 GATE = 0.3  # m: a detection farther than this from every true landmark is clutter
 DEFAULT_CACHE = Path(".cache") / "streams"
 
@@ -129,14 +136,18 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
                   camera: Camera = DEFAULT_CAMERA, use_filter: bool = True,
                   limits: Limits = Limits(), gate: float = GATE,
                   pixel_model: tuple[float, float] = PIXEL_SIGMA,
-                  min_quality: float = MIN_QUALITY) -> FrameResult:
+                  min_quality: float = MIN_QUALITY, min_range: float = MIN_RANGE,
+                  max_axis: float = MAX_AXIS) -> FrameResult:
     """One frame through the front-end; `pose` is the true pose (for the ground-truth ids)
     and `visible_ids` the circles truly in view (to count the missed ones)."""
     if use_filter:
         image = remove_light(image, floor_roi(camera))
-    detections = tuple(d for d in detect_circles(image, limits, roi=floor_roi(camera))
-                       if d.quality >= min_quality)
-    xy = floor_positions(detections, camera)
+    found = [d for d in detect_circles(image, limits, roi=floor_roi(camera))
+             if d.quality >= min_quality and d.axes[0] <= max_axis]
+    xy = floor_positions(found, camera)
+    near = np.hypot(xy[:, 0], xy[:, 1]) < min_range  # NaN (no floor point) compares False
+    detections = tuple(d for d, n in zip(found, near) if not n)
+    xy = xy[~near]
     ok = np.all(np.isfinite(xy), axis=1)
     world_xy = np.full_like(xy, np.nan)
     if ok.any():
@@ -164,6 +175,8 @@ class StreamConfig:
     gate: float = GATE
     pixel_model: tuple[float, float] = PIXEL_SIGMA
     min_quality: float = MIN_QUALITY
+    min_range: float = MIN_RANGE
+    max_axis: float = MAX_AXIS
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.light) and self.light >= 0):
@@ -263,7 +276,8 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str)
     for t, (pose, frame) in enumerate(zip(poses, frames(world, poses, config))):
         result = process_frame(frame.image, pose, world, frame.landmark_ids, config.camera,
                                config.use_filter, config.limits, config.gate,
-                               config.pixel_model, config.min_quality)
+                               config.pixel_model, config.min_quality, config.min_range,
+                               config.max_axis)
         n_det = len(result.detections)
         n_obs = len(result.observations)
         counts[t] = (n_det, n_obs, n_det - n_obs, result.missed)

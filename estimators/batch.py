@@ -16,7 +16,7 @@ import gtsam
 import numpy as np
 
 from estimators.factors import landmark_key, pose_array, pose_cov_from_gtsam, pose_key, time_series
-from estimators.isam2 import ISAM2SLAM
+from estimators.isam2 import HUBER, ISAM2SLAM
 from estimators.messages import Observation, Odometry
 
 
@@ -52,6 +52,7 @@ class BatchSLAM:
         update_every: int = 20,
         relinearize_threshold: float = 0.1,
         relinearize_skip: int = 10,
+        robust: float | None = None,
     ) -> None:
         self.params = gtsam.LevenbergMarquardtParams()
         self.params.setMaxIterations(int(max_iterations))
@@ -62,6 +63,7 @@ class BatchSLAM:
             relinearize_threshold=relinearize_threshold,
             relinearize_skip=relinearize_skip,
             settle_iterations=0,
+            robust=robust,
         )
         self.reset(self.initializer.graph.prior_pose, self.initializer.graph.prior_cov)
 
@@ -129,3 +131,9 @@ class BatchSLAM:
     def _forget(self) -> None:
         self._optimum: Optimum | None = None
         self._marginals_cache: gtsam.Marginals | None = None
+
+
+def huber(**params) -> BatchSLAM:
+    """The batch optimum under a Huber kernel on every observation (the registry's
+    "batch-huber"): the robust counterpart of the exact Gaussian optimum."""
+    return BatchSLAM(**{"robust": HUBER, **params})

@@ -69,9 +69,26 @@ def pose_array(pose: gtsam.Pose2) -> np.ndarray:
     return np.array([pose.x(), pose.y(), wrap_angle(pose.theta())])
 
 
-def xy_factor(step: int, obs: Observation) -> gtsam.NoiseModelFactor:
-    """The exact measurement factor: error R(theta)^T (l - t) - obs.xy, noise obs.cov."""
-    return gtsam_unstable.DeltaFactor(pose_key(step), landmark_key(obs.landmark), obs.xy, noise(obs.cov))
+def xy_noise(cov: np.ndarray, robust: float | None) -> gtsam.noiseModel.Base:
+    """The observation's Gaussian noise, or with `robust` set, that noise under a Huber kernel
+    whose threshold is `robust` standard deviations (whitened residual)."""
+    gaussian = noise(cov)
+    if robust is None:
+        return gaussian
+    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), gaussian)
+
+
+def check_robust(robust, owner: str) -> float | None:
+    if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
+        raise ValueError(f"{owner} robust: expected a positive Huber threshold (sigmas) or None, got {robust!r}")
+    return None if robust is None else float(robust)
+
+
+def xy_factor(step: int, obs: Observation, robust: float | None = None) -> gtsam.NoiseModelFactor:
+    """The exact measurement factor: error R(theta)^T (l - t) - obs.xy, noise obs.cov (under a
+    Huber kernel when `robust` is set)."""
+    return gtsam_unstable.DeltaFactor(pose_key(step), landmark_key(obs.landmark), obs.xy,
+                                      xy_noise(obs.cov, robust))
 
 
 def odometry_factor(step: int, odometry: Odometry) -> gtsam.BetweenFactorPose2:
@@ -103,7 +120,8 @@ class GraphBuilder:
     """The factors and initial guesses that the Estimator calls add, held until a solver takes
     them; it also keeps every factor so far, for a batch solver or a check."""
 
-    def __init__(self) -> None:
+    def __init__(self, robust: float | None = None) -> None:
+        self.robust = robust
         self.reset(np.zeros(3), DEFAULT_PRIOR_COV)
 
     def reset(self, pose, cov) -> None:
@@ -135,7 +153,7 @@ class GraphBuilder:
                 raise TypeError(f"update expects Observations, got {type(obs).__name__}")
             landmark_key(obs.landmark)  # validates the id before anything is added
         for obs in observations:
-            self._add(xy_factor(self.step, obs))
+            self._add(xy_factor(self.step, obs, self.robust))
             if obs.landmark not in self.landmark_ids:
                 self.landmark_ids.add(obs.landmark)
                 self._values.insert(landmark_key(obs.landmark), inverse_observe(self.guess, obs.xy))

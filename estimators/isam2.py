@@ -20,6 +20,7 @@ import gtsam
 import numpy as np
 
 from estimators.factors import (
+    check_robust,
     GraphBuilder,
     landmark_key,
     pose_array,
@@ -49,6 +50,7 @@ class ISAM2SLAM:
         update_every: int = 10,
         settle_iterations: int = 20,
         settle_tolerance: float = 1e-6,
+        robust: float | None = None,
     ) -> None:
         if update_every < 1 or relinearize_skip < 1 or settle_iterations < 0:
             raise ValueError(
@@ -61,7 +63,7 @@ class ISAM2SLAM:
         self.update_every = int(update_every)
         self.settle_iterations = int(settle_iterations)
         self.settle_tolerance = float(settle_tolerance)
-        self.graph = GraphBuilder()
+        self.graph = GraphBuilder(check_robust(robust, "ISAM2SLAM"))
         self.reset(self.graph.prior_pose, self.graph.prior_cov)
 
     # -- the Estimator protocol -------------------------------------------------------------
@@ -123,3 +125,13 @@ class ISAM2SLAM:
             if np.abs(moved).max() <= self.settle_tolerance:
                 break
         return estimate
+
+
+HUBER = 1.345  # sigmas: the Huber threshold with 95 % efficiency under Gaussian noise
+
+
+def huber(**params) -> ISAM2SLAM:
+    """iSAM2 with a Huber kernel on every observation (the registry's "isam2-huber"): robust to
+    a stream's gross outliers, which the plain Gaussian model lets pull the whole map. It
+    relinearises at every update past 0.01 so that the robust weights follow the estimate."""
+    return ISAM2SLAM(**{"robust": HUBER, "relinearize_threshold": 0.01, "relinearize_skip": 1, **params})

@@ -28,6 +28,8 @@ BUILTINS: dict[str, str] = {
     "srckf": "estimators.srckf:SRCKFSLAM",
     "isam2": "estimators.isam2:ISAM2SLAM",
     "batch": "estimators.batch:BatchSLAM",
+    "isam2-huber": "estimators.isam2:huber",
+    "batch-huber": "estimators.batch:huber",
 }
 
 
