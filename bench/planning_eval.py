@@ -72,13 +72,6 @@ def office_grid(
     return OccupancyGrid.from_segments(walls, (0.0, 0.0, *size), resolution).inflate(radius)
 
 
-def ring_waypoints(size: tuple[float, float] = (60.0, 45.0), loops: int = 3) -> np.ndarray:
-    """Corner points of the office's corridor ring, `loops` times round, back to the start."""
-    fx, fy = size[0] / 60.0, size[1] / 45.0
-    corners = np.array([[11.25, 13.25], [48.75, 13.25], [48.75, 31.75], [11.25, 31.75]]) * [fx, fy]
-    return np.concatenate([np.tile(corners, (loops, 1)), corners[:1]])
-
-
 def random_grid(rng: np.random.Generator, shape: tuple[int, int], density: float, resolution: float) -> OccupancyGrid:
     """Cells occupied independently with probability density."""
     return OccupancyGrid(rng.random(shape) < density, resolution)
@@ -169,12 +162,12 @@ def route_section(grid: OccupancyGrid, waypoints: np.ndarray, repeats: int = 5) 
     t_smooth = _timed(lambda: smooth(grid, route.points, spacing=0.25), repeats)
     return "\n".join(
         [
-            "## Route and timing (office grid)",
+            "## Route and timing (the simulated building)",
             "",
             f"- A* corner to corner ({far.points[0][0]:.2f}, {far.points[0][1]:.2f}) -> "
             f"({far.points[-1][0]:.2f}, {far.points[-1][1]:.2f}): {far.cost:.2f} m, {far.expansions} expansions, "
             f"{t_far}.",
-            f"- Route through {len(waypoints)} waypoints (the corridor ring, {len(waypoints) // 4} loops): "
+            f"- The building's route through {len(waypoints)} waypoints (three loops and the outside path): "
             f"A* {route.cost:.1f} m ({route.expansions} expansions, {t_route}); "
             f"shortcut smoothing and resampling to 0.25 m: {path_length(smoothed):.1f} m ({t_smooth}).",
             f"- Pure pursuit (lookahead 0.6 m, 0.93 m/s, dt 0.1 s) on the smoothed route: reached {run.reached}, "
@@ -193,6 +186,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/planning.md"))
     args = parser.parse_args(argv)
+    from bench.sim.building import build, route_waypoints
+    from bench.sim.route import occupancy
+
+    building = occupancy(build())
     office = office_grid(args.seed)
     rng = np.random.default_rng(args.seed)
     randoms = [random_grid(rng, (100, 100), 0.3, 0.1) for _ in range(args.random_grids)]
@@ -212,7 +209,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             "smaller h. DFS pushes the neighbours E, N, W, S, NE, NW, SW, SE and so tries SE first.",
             "",
             expansion_section(
-                f"Office floor plan (seed {args.seed}, 60 m x 45 m, inflated by {ROBOT_RADIUS} m)",
+                "The simulated building (bench.sim.building, 60 m x 45 m plus the outside path, inflated "
+                "by the robot radius)", building, args.pairs, args.seed,
+            ),
+            expansion_section(
+                f"Random office floor plans (seed {args.seed}, 60 m x 45 m, inflated by {ROBOT_RADIUS} m)",
                 office,
                 args.pairs,
                 args.seed,
@@ -220,7 +221,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             expansion_section(
                 f"Random grids (30 % of cells occupied, seed {args.seed})", randoms, args.pairs, args.seed
             ),
-            route_section(office, ring_waypoints()),
+            route_section(building, route_waypoints()),
         ]
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)

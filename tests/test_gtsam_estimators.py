@@ -277,3 +277,38 @@ def test_victoria_batch_is_the_exact_optimum(victoria) -> None:
 def test_victoria_isam2_final_path_is_near_the_optimum(victoria) -> None:
     ref_poses = victoria["problem"].split(victoria["reference"])[0]
     assert _rmse(victoria["isam2"].trajectory(), ref_poses) < 0.02
+
+
+@pytest.mark.parametrize("name", ["isam2-huber", "batch-huber"])
+def test_huber_variants_conform(name: str) -> None:
+    check_estimator(name)
+
+
+def _with_outliers(scenario, every: int = 5, offset=(2.0, -1.5)):
+    """The scenario with every `every`-th re-observation moved by `offset` metres (gross)."""
+    steps, seen, k = [], set(o.landmark for o in scenario.initial_observations), 0
+    for odometry, observations in scenario.steps:
+        out = []
+        for o in observations:
+            if o.landmark in seen:
+                k += 1
+                if k % every == 0:
+                    o = Observation(o.landmark, o.xy + offset, o.cov)
+            seen.add(o.landmark)
+            out.append(o)
+        steps.append((odometry, tuple(out)))
+    return type(scenario)(**{**scenario.__dict__, "steps": tuple(steps)})
+
+
+def test_huber_kernel_resists_gross_outliers_that_drag_the_gaussian_optimum() -> None:
+    clean = square_loop(2, noise=0.3, seed=5)
+    dirty = _with_outliers(clean)
+    truth = clean.truth
+    gauss = run(BatchSLAM(), dirty).trajectory()
+    robust = run(BatchSLAM(robust=1.345), dirty).trajectory()
+    reference = run(BatchSLAM(), clean).trajectory()
+    err = lambda t: _rmse(t[:, :2], truth[:, :2])  # noqa: E731
+    assert err(gauss) > 3 * err(robust)
+    assert err(robust) < 2 * err(reference) + 0.02
+    with pytest.raises(ValueError, match="robust"):
+        BatchSLAM(robust=-1.0)
