@@ -30,11 +30,14 @@ from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
 
-CODE_VERSION = "frontend-5"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-6"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
-# (px, px per m of range from the camera): the RMS error measured per range bin by
-# bench.frontend_eval (results/filters.md, "Range and pixel noise"), fitted, rounded up.
-PIXEL_SIGMA = (0.04, 0.04)
+# (px, px per m of range from the camera). bench.frontend_eval's fit of the typical error per
+# range bin (results/filters.md, "Range and pixel noise") gives about (0.04, 0.04) on the demo
+# corridor; on the building's frames the error has a heavy tail (RMS 0.3-0.9 px from 1 to 3 m
+# against medians under 0.1 px), and with (0.04, 0.04) the EKF's pose NEES was 86 on seed 0 of
+# the main job, with the floor raised to 0.25 px it is 19 and its RMSE 0.50 m instead of 0.78 m.
+PIXEL_SIGMA = (0.25, 0.04)
 # Detections below this quality are dropped before association (0 keeps all). Measured on the
 # building's frames (light 1, filter on), all detections give a mean squared Mahalanobis error
 # of 67 against the truth, from a heavy tail (~1.7 % beyond 50: circles cut by glare or by the

@@ -11,14 +11,13 @@ from __future__ import annotations
 import json
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bench.machine import machine_line
 from bench.results_file import save_figure
 from bench.simulation import Scenario
-from bench.table2 import EstimatorSpec, Row, simulated_section, spec_name
+from bench.table2 import EstimatorSpec, Row, parallel_pool, simulated_section, spec_name
 
 DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
 
@@ -45,7 +44,7 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
     workers = workers or min(len(scenarios), os.cpu_count() or 1)
     if workers > 1 and base.cache_dir is not None:
-        with ProcessPoolExecutor(max_workers=workers) as pool:  # cold streams, in parallel
+        with parallel_pool(workers) as pool:  # cold streams, in parallel
             list(pool.map(_build, scenarios))
     cells = []
     for sc in scenarios:

@@ -7,8 +7,11 @@ Results are objects (`Table2`, `Row`); `bench.table2_report` turns them into fil
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -117,6 +120,27 @@ def _run_seed(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], se
         return seed, f"{type(exc).__name__}: {exc}"
 
 
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextmanager
+def parallel_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A pool of fresh processes with single-threaded BLAS: with one process per core, BLAS
+    threads of their own only contend (measured: a Monte Carlo seed ran several times slower
+    with two forked workers each spinning two OpenBLAS threads on this 2-core machine)."""
+    saved = {k: os.environ.get(k) for k in BLAS_THREADS}
+    os.environ.update({k: "1" for k in BLAS_THREADS})
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield pool
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def monte_carlo(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seeds: list[int],
                 workers: int | None = None) -> tuple[list[tuple[int, Benchmark]], list[str]]:
     """Every seed's benchmark on the shared stream, `workers` processes at a time."""
@@ -127,7 +151,7 @@ def monte_carlo(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], 
     if workers <= 1:
         outcomes = [_run_seed(*job) for job in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with parallel_pool(workers) as pool:
             outcomes = list(pool.map(_run_seed, *zip(*jobs)))
     for seed, outcome in outcomes:
         if isinstance(outcome, str):

@@ -26,7 +26,7 @@ from estimators.square_buffer import SquareBuffer
 class CKFSLAM(GaussianFilter):
     """Cubature Kalman filter SLAM storing the covariance P itself.
 
-    Parameters (initial_capacity, gate): see `GaussianFilter`.
+    Parameters (initial_capacity, robust): see `GaussianFilter`.
     """
 
     def covariance(self) -> np.ndarray:

@@ -38,7 +38,7 @@ from estimators.models import (
 class EKFSLAM(GaussianFilter):
     """Extended Kalman filter SLAM over [pose, landmarks] (the paper's estimator).
 
-    Parameters (initial_capacity, gate): see `GaussianFilter`.
+    Parameters (initial_capacity, robust): see `GaussianFilter`.
     """
 
     @property

@@ -26,25 +26,27 @@ from estimators.square_buffer import state_capacity, subtract_gram
 
 
 POSE = np.arange(3)
-# The innovation gate: chi-square with 2 degrees of freedom at 99.9 %. A re-observation whose
-# normalised innovation squared exceeds it is an outlier (a detection off by many sigma) and is
-# not fused; a consistent stream loses 0.1 % of its observations to it.
-GATE = 13.815510557964274
+# The Huber threshold on an observation's innovation, in standard deviations (Mahalanobis
+# distance under the predicted innovation covariance): sqrt of the chi-square 99.9 % point with
+# 2 dof, so a consistent stream has 0.1 % of its observations down-weighted.
+HUBER = 3.7169
 
 
 class GaussianFilter(ABC):
     """A filter whose belief is one Gaussian over [pose, landmarks].
 
     initial_capacity: landmarks the covariance buffer holds before it first grows;
-    gate: the innovation gate (normalised innovation squared of one observation, chi-square with
-    2 dof; None fuses everything). `rejected` counts the observations it kept out since reset.
+    robust: the Huber threshold k (sigmas) on each re-observation's innovation distance d; beyond
+    it the observation is fused with its covariance inflated by d / k, so an outlier's pull stays
+    bounded while a true but surprising one (a loop closure) still corrects the state over a few
+    frames. None fuses everything as given. `downweighted` counts the observations it inflated.
     """
 
-    def __init__(self, *, initial_capacity: int = 16, gate: float | None = GATE) -> None:
+    def __init__(self, *, initial_capacity: int = 16, robust: float | None = HUBER) -> None:
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
-        if gate is not None and not (isinstance(gate, (int, float)) and gate > 0):
-            raise ValueError(f"{type(self).__name__} gate: expected a positive number or None, got {gate!r}")
-        self.gate = None if gate is None else float(gate)
+        if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
+            raise ValueError(f"{type(self).__name__} robust: expected a positive threshold or None, got {robust!r}")
+        self.robust = None if robust is None else float(robust)
         self.reset(np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
 
     # -- the Estimator protocol -------------------------------------------------------------
@@ -55,7 +57,7 @@ class GaussianFilter(ABC):
         self.x = pose
         self.index: dict[int, int] = {}
         self._history: list[np.ndarray] = []
-        self.rejected = 0
+        self.downweighted = 0
         self._init_cov(cov)
 
     def predict(self, odometry: Odometry) -> None:
@@ -104,29 +106,32 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _gated(self, observations: list[Observation]) -> list[Observation]:
-        """The observations whose own innovation passes the gate, judged on the linearised
-        measurement model for every filter alike (pose and landmark marginal, models' Jacobians)."""
+    def _weighted(self, observations: list[Observation]) -> list[Observation]:
+        """The observations with Huber weights applied (their covariance inflated beyond the
+        threshold), judged on the linearised measurement model for every filter alike (pose and
+        landmark marginal, the models' Jacobians)."""
         offsets = np.array([self.index[obs.landmark] for obs in observations])
         st = Stacked.of(offsets, observations)
         p_active = self._marginal(st.active)
         pose = self.x[:3]
-        kept = []
+        out = []
         for obs, offset, slot in zip(observations, offsets, st.slots):
             rows = np.r_[POSE, 3 + 2 * slot, 4 + 2 * slot]
             lm = self.x[offset : offset + 2]
             h = np.hstack(observe_jacobians(pose, lm))
             s = h @ p_active[np.ix_(rows, rows)] @ h.T + obs.cov
             r = obs.xy - observe(pose, lm)
-            if r @ np.linalg.solve(s, r) <= self.gate:
-                kept.append(obs)
-        self.rejected += len(observations) - len(kept)
-        return kept
+            d = float(np.sqrt(r @ np.linalg.solve(s, r)))
+            if d > self.robust:
+                obs = Observation(obs.landmark, obs.xy, obs.cov * (d / self.robust))
+                self.downweighted += 1
+            out.append(obs)
+        return out
 
     def _fuse(self, observations: list[Observation]) -> None:
-        """One joint `_correct` from observations of landmarks in the state (if any), after the gate."""
-        if observations and self.gate is not None:
-            observations = self._gated(observations)
+        """One joint `_correct` from observations of landmarks in the state (if any), Huber-weighted."""
+        if observations and self.robust is not None:
+            observations = self._weighted(observations)
         if observations:
             self._correct(np.array([self.index[obs.landmark] for obs in observations]), observations)
             self.x[2] = wrap_angle(self.x[2])

@@ -45,7 +45,7 @@ def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, 
 class SRCKFSLAM(GaussianFilter):
     """Square-root cubature Kalman filter SLAM storing a square root S of the covariance.
 
-    initial_capacity: landmarks the factor buffer holds before it first grows.
+    Parameters (initial_capacity, robust): see `GaussianFilter`.
     """
 
     def factor(self) -> np.ndarray:

@@ -87,8 +87,8 @@ def test_linear_gaussian_case_matches_a_kalman_filter():
     prior = np.diag([0.1, 0.2, tiny])
     s, p, index = kalman_reference(0.0, prior[:2, :2], steps)
     rows = np.r_[0:2, 3 : 3 + 2 * len(index)]  # [t, landmarks] in the filters' state
-    # the gate is off: this checks the algebra on a stream the test made inconsistent on purpose
-    for est in (run(CKFSLAM(gate=None), prior, steps), run(SRCKFSLAM(gate=None), prior, steps)):
+    # no robust weighting: this checks the algebra on a stream the test made inconsistent on purpose
+    for est in (run(CKFSLAM(robust=None), prior, steps), run(SRCKFSLAM(robust=None), prior, steps)):
         assert est.index == {lid: i + 1 for lid, i in index.items()}
         np.testing.assert_allclose(est.x[rows], s, atol=1e-9)
         np.testing.assert_allclose(est.covariance()[np.ix_(rows, rows)], p, atol=1e-9)

@@ -1,5 +1,6 @@
-"""The innovation gate every Kalman-type filter shares: an outlier is kept out and counted, a
-consistent observation passes, the three filters decide alike, and gate=None fuses everything."""
+"""The Huber weighting every Kalman-type filter shares: an outlier's pull is bounded and counted,
+a consistent observation is fused as given, the three filters decide alike, and robust=None
+fuses everything as given."""
 
 from __future__ import annotations
 
@@ -7,76 +8,72 @@ import numpy as np
 import pytest
 
 from estimators import Observation, Odometry, create
-from estimators.gaussian import GATE
-from estimators.models import observe
+from estimators.gaussian import HUBER
+from estimators.models import observe, observe_jacobians
 
 FILTERS = ("ekf", "ckf", "srckf")
 LANDMARK = np.array([3.0, 1.0])
 COV = np.diag([0.01, 0.01])
+POSE = np.array([0.5, 0.0, 0.0])
 
 
 def _seeded(name: str, **params):
     est = create(name, **params)
     est.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-4]))
     est.update([Observation(7, observe(np.zeros(3), LANDMARK), COV)])
-    est.predict(Odometry([0.5, 0.0, 0.0], np.diag([1e-4, 1e-4, 1e-5])))
+    est.predict(Odometry(POSE, np.diag([1e-4, 1e-4, 1e-5])))
     return est
 
 
-def _state(est):
-    mean, cov = est.pose()
-    (lm, lm_cov), = est.landmarks().values()
-    return np.concatenate([mean, cov.ravel(), lm, lm_cov.ravel()])
+def _pose_shift(est, z) -> float:
+    before = est.pose()[0]
+    est.update([Observation(7, z, COV)])
+    return float(np.linalg.norm(est.pose()[0][:2] - before[:2]))
 
 
 @pytest.mark.parametrize("name", FILTERS)
-def test_an_outlier_is_kept_out_and_counted(name):
-    est = _seeded(name)
-    before = _state(est)
-    z = observe(np.array([0.5, 0.0, 0.0]), LANDMARK) + [1.5, -1.0]  # ~15 sigma off
-    est.update([Observation(7, z, COV)])
-    assert est.rejected == 1
-    np.testing.assert_array_equal(_state(est), before)
+def test_an_outlier_pulls_less_than_without_the_kernel_and_is_counted(name):
+    z = observe(POSE, LANDMARK) + [1.5, -1.0]  # ~15 sigma off
+    robust, plain = _seeded(name), _seeded(name, robust=None)
+    shift_robust, shift_plain = _pose_shift(robust, z), _pose_shift(plain, z)
+    assert robust.downweighted == 1 and plain.downweighted == 0
+    assert 0 < shift_robust < 0.5 * shift_plain
 
 
 @pytest.mark.parametrize("name", FILTERS)
-def test_a_consistent_observation_passes_and_without_a_gate_the_outlier_is_fused(name):
-    est = _seeded(name)
-    z = observe(np.array([0.5, 0.0, 0.0]), LANDMARK) + [0.05, -0.02]
-    est.update([Observation(7, z, COV)])
-    assert est.rejected == 0
-    open_gate = _seeded(name, gate=None)
-    before = _state(open_gate)
-    open_gate.update([Observation(7, z + [1.5, -1.0], COV)])
-    assert open_gate.rejected == 0 and not np.allclose(_state(open_gate), before)
+def test_a_consistent_observation_is_fused_as_given(name):
+    z = observe(POSE, LANDMARK) + [0.05, -0.02]
+    robust, plain = _seeded(name), _seeded(name, robust=None)
+    robust.update([Observation(7, z, COV)])
+    plain.update([Observation(7, z, COV)])
+    assert robust.downweighted == 0
+    np.testing.assert_array_equal(robust.pose()[0], plain.pose()[0])
+    np.testing.assert_array_equal(robust.pose()[1], plain.pose()[1])
 
 
-def test_the_filters_decide_alike_at_the_edge_of_the_gate():
-    # scale an innovation so its NIS sits just inside / just outside the gate (EKF moments)
+def test_the_filters_decide_alike_at_the_threshold():
     est = _seeded("ekf")
     pose, _ = est.pose()
     (lm, _), = est.landmarks().values()
-    from estimators.models import observe_jacobians
-
     h = np.hstack(observe_jacobians(pose, lm))
     idx = np.r_[0:3, 3:5]
     s = h @ est.P[np.ix_(idx, idx)] @ h.T + COV
     direction = np.array([1.0, 0.3])
     unit = direction / np.sqrt(direction @ np.linalg.solve(s, direction))
-    for factor, rejected in ((0.99, 0), (1.01, 1)):
-        z = observe(pose, lm) + factor * np.sqrt(GATE) * unit
+    for factor, inflated in ((0.99, 0), (1.01, 1)):
+        z = observe(pose, lm) + factor * HUBER * unit
         for name in FILTERS:
             f = _seeded(name)
             f.update([Observation(7, z, COV)])
-            assert f.rejected == rejected, (name, factor)
+            assert f.downweighted == inflated, (name, factor)
 
 
-def test_reset_clears_the_count_and_bad_gates_are_refused():
+def test_reset_clears_the_count_and_bad_thresholds_are_refused():
     est = _seeded("ekf")
     est.update([Observation(7, [9.0, 9.0], COV)])
-    assert est.rejected == 1
+    assert est.downweighted == 1
     est.reset(np.zeros(3), np.eye(3) * 1e-4)
-    assert est.rejected == 0
+    assert est.downweighted == 0
     for bad in (0, -1.0, "13"):
-        with pytest.raises(ValueError, match="gate"):
-            create("ckf", gate=bad)
+        with pytest.raises(ValueError, match="robust"):
+            create("ckf", robust=bad)

@@ -1,6 +1,7 @@
 """One joint measurement update per frame (estimators/gaussian.py and the three Kalman-type
 filters): exact in the linear-Gaussian case, close to the sequential update otherwise, with
 repeated landmarks, the documented order of stages and the exactly symmetric downdate."""
+The Huber weighting is off here (robust=None): it depends on the state, and these tests check the algebra.
 
 import numpy as np
 import pytest
@@ -51,7 +52,7 @@ def test_linear_gaussian_case_equals_a_kalman_filter(cls):
     steps, prior = linear_steps(), np.diag([0.1, 0.2, TINY])
     s, p, index = kalman_reference(0.0, prior[:2, :2], steps)
     rows = np.r_[0:2, 3 : 3 + 2 * len(index)]  # [t, landmarks] in the filters' state
-    est = run(cls(), prior, steps)
+    est = run(cls(robust=None), prior, steps)
     assert est.index == {lid: i + 1 for lid, i in index.items()}
     np.testing.assert_allclose(est.x[rows], s, rtol=0, atol=1e-9)
     np.testing.assert_allclose(covariance(est)[np.ix_(rows, rows)], p, rtol=0, atol=1e-9)
@@ -60,7 +61,7 @@ def test_linear_gaussian_case_equals_a_kalman_filter(cls):
 @pytest.mark.parametrize("cls", FILTERS)
 def test_joint_equals_sequential_when_linear(cls):
     steps, prior = linear_steps(seed=7), np.diag([0.1, 0.2, TINY])
-    joint, seq = run(cls(), prior, steps), run_sequentially(cls(), prior, steps)
+    joint, seq = run(cls(robust=None), prior, steps), run_sequentially(cls(robust=None), prior, steps)
     assert joint.index == seq.index
     np.testing.assert_allclose(joint.x, seq.x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(covariance(joint), covariance(seq), rtol=0, atol=1e-9)
@@ -78,7 +79,7 @@ def test_ekf_joint_is_close_to_sequential_when_nonlinear():
         odo_cov, obs_cov = scale * np.diag([0.02, 0.02, 0.01]), scale * np.diag([0.04, 0.03])
         truth, steps = scenario(60, 6, odo_cov=odo_cov, obs_cov=obs_cov, seed=3)
         prior = scale * np.diag([0.01, 0.01, 0.01])
-        joint, seq = run(EKFSLAM(), prior, steps), run_sequentially(EKFSLAM(), prior, steps)
+        joint, seq = run(EKFSLAM(robust=None), prior, steps), run_sequentially(EKFSLAM(robust=None), prior, steps)
         gap = np.abs(joint.trajectory() - seq.trajectory()).max()
         gaps.append(gap / np.sqrt(scale))
         p_gaps.append(np.abs(joint.P - seq.P).max() / np.abs(seq.P).max())
@@ -97,7 +98,7 @@ def test_a_landmark_seen_twice_in_a_frame_is_fused_as_two_rows(cls):
     steps, prior = linear_steps(steps=3), np.diag([0.1, 0.2, TINY])
     twice = [Observation(0, [1.0, 0.5], np.diag([0.04, 0.02])), Observation(0, [1.1, 0.4], np.diag([0.03, 0.05]))]
     new = [Observation(99, [2.0, -1.0], np.eye(2) * 0.02), Observation(99, [2.1, -0.9], np.eye(2) * 0.03)]
-    together, apart = run(cls(), prior, steps), run(cls(), prior, steps)
+    together, apart = run(cls(robust=None), prior, steps), run(cls(robust=None), prior, steps)
     assert 0 in together.index and 99 not in together.index
     together.update(twice + new)
     for obs in twice + new:
@@ -114,7 +115,7 @@ def test_re_observations_are_fused_before_new_landmarks_are_added(cls):
     steps, prior = scenario(5, 4, odo_cov=np.diag([0.02, 0.02, 0.01]), obs_cov=np.eye(2) * 0.04, seed=1)[1], 0.01 * np.eye(3)
     frame = [Observation(50, [1.5, 0.3], 0.02 * np.eye(2)), Observation(1, [0.5, 1.0], 0.05 * np.eye(2)),
              Observation(2, [-1.0, 2.0], 0.05 * np.eye(2))]
-    a, b = run(cls(), prior, steps), run(cls(), prior, steps)
+    a, b = run(cls(robust=None), prior, steps), run(cls(robust=None), prior, steps)
     a.update(frame)
     b.update(frame[1:])
     b.update(frame[:1])
