@@ -1,7 +1,7 @@
 """One joint measurement update per frame (estimators/gaussian.py and the three Kalman-type
 filters): exact in the linear-Gaussian case, close to the sequential update otherwise, with
-repeated landmarks, the documented order of stages and the exactly symmetric downdate."""
-The Huber weighting is off here (robust=None): it depends on the state, and these tests check the algebra.
+repeated landmarks, the documented order of stages and the exactly symmetric downdate.
+The Huber weighting is off here (robust=None): it depends on the state; these check the algebra."""
 
 import numpy as np
 import pytest
