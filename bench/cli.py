@@ -165,6 +165,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_FAILED if any(not r.ok for c in cells for r in c.rows) else EXIT_OK
 
 
+def configure_export(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results") / "runs" / "dlr-sim.txt",
+                        help="the DLR file to write (its truth goes to OUT.truth; default results/runs/dlr-sim.txt)")
+    parser.add_argument("--seed", type=int, default=0, help="Monte Carlo seed of the odometry noise (default 0)")
+    parser.add_argument("--light", type=_light, default=1.0, help="specular strength (default 1)")
+    parser.add_argument("--no-filter", action="store_true", help="skip the light filter")
+    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
+                        help="observation stream cache directory (default .cache/streams)")
+    parser.add_argument("--steps", type=_positive_int, help="only the first STEPS steps of the route")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from bench.datasets.dlr import write_dlr
+    from bench.simulation import DATASET_NAME, Scenario
+
+    scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=args.cache,
+                        max_steps=args.steps)
+    dataset = scenario.dataset(args.seed)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_dlr(replace(dataset, name=DATASET_NAME), args.out)
+    print(f"wrote {args.out} ({len(dataset.steps)} steps, {dataset.n_observations} observations, stream "
+          f"{dataset.stream_hash()}) and its truth; run it with: {PROG} run --dataset dlr:{args.out}")
+    return EXIT_OK
+
+
 def _delegate(module: str) -> tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]:
     """A subcommand that hands its arguments to `module.main(argv)` (a benchmark script)."""
 
@@ -188,6 +215,8 @@ SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], Han
                "figures and a Rerun recording", configure_table2, cmd_table2),
     "sweep": ("the light ablation: RMSE against light intensity with the filter on and off",
               configure_sweep, cmd_sweep),
+    "export-dlr": ("write the simulated building's run as a DLR Spatial Cognition file (with its truth)",
+                   configure_export, cmd_export),
     "navigate": (NAVIGATE_HELP, configure_navigate, cmd_navigate),
     "filters": ("the light filter and detector evaluation (results/filters.md)", *_delegate("bench.filters_report")),
     "perf": ("speed and memory benchmark (results/perf.md)", *_delegate("bench.perf")),

@@ -137,3 +137,18 @@ def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, 
     assert (out / "light_ablation.png").stat().st_size > 10_000
     text = (out / "light_ablation.md").read_text()
     assert "positive means the filter helped" in text and "| 2 |" in text
+
+
+def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tmp_path: Path, capsys):
+    from bench.datasets import load
+
+    out = tmp_path / "sim.txt"
+    code = main(["export-dlr", "--steps", str(STEPS), "--seed", "3", "--out", str(out),
+                 "--cache", str(scenario.cache_dir)])
+    assert code == 0 and out.is_file() and out.with_name(out.name + ".truth").is_file()
+    back = load(f"dlr:{out}")
+    original = scenario.dataset(3)
+    assert back.stream_hash() == original.stream_hash()
+    np.testing.assert_allclose(back.truth, original.truth, atol=1e-12)
+    assert set(back.landmarks_truth) == set(original.landmarks_truth)
+    assert f"dlr:{out}" in capsys.readouterr().out
