@@ -25,7 +25,7 @@ from bench.frontend import floor_roi
 from bench.machine import machine_line
 from bench.sim.render import demo_world, render
 from bench.timing import median_seconds
-from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT, light_mask, light_weight, remove_light
+from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT, frame_light_mask, light_weight, remove_light
 from filters.quality import psnr, ssim
 from filters.specular import YANG, Settings, specular_to_diffuse
 
@@ -190,7 +190,7 @@ def _frames() -> list[str]:
 
     frame = frames[-1]
     def mask() -> np.ndarray:
-        return light_mask(frame.image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True)
+        return frame_light_mask(frame.image, roi)
 
     seconds = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi), FRAME_RUNS))
     seconds_full = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi, settings=full), 20))

@@ -18,7 +18,7 @@ from bench.runner import Benchmark
 from bench.sim.render import render
 from bench.simulation import Scenario
 from filters.detection import detect_circles
-from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, light_mask
+from filters.light import frame_light_mask
 
 
 def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
@@ -33,7 +33,7 @@ def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
         yield CameraFrame(
             step=k,
             raw=frame.image,
-            mask=light_mask(frame.image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True),
+            mask=frame_light_mask(frame.image, roi),
             filtered=filtered,
             detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
             detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),

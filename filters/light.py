@@ -161,6 +161,11 @@ chroma than 30 levels (the pale walls and ceiling; the floor has 45 and more) ne
 and the mask reopened by the patch."""
 
 
+def frame_light_mask(image: np.ndarray, roi: np.ndarray | None = None) -> np.ndarray:
+    """The mask `remove_light` uses on camera frames with its defaults (to show or score it)."""
+    return light_mask(image, FRAME_PATCH, roi, min_chroma=FRAME_MIN_CHROMA, reopen=True)
+
+
 def remove_light(
     image: np.ndarray,
     roi: np.ndarray | None = None,
