@@ -2,6 +2,11 @@
 
 Small on purpose (like scikit-learn's fit/predict): a runner needs nothing else, and a plug-in
 author implements six methods. `estimators.testing.check_estimator` verifies it.
+
+One optional attribute: `cheap_pose_covariance: bool`. When true the benchmark runner calls
+pose() after every step to compute the NEES; without it, Kalman-type filters (subclasses of
+`estimators.gaussian.GaussianFilter`) count as cheap and everything else (smoothers, whose
+marginals cost an optimisation) does not, and gets NEES "n/a".
 """
 
 from __future__ import annotations
