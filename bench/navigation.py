@@ -48,7 +48,7 @@ SNAP_REACH = 1.5  # m: how far from free space an estimated start may be snapped
 # actuation noise per step: relative speed error and turn-rate error (rad/s), 1-sigma
 ACTUATION_SIGMA = (0.03, 0.03)
 PRIOR_COV = np.diag([1e-6, 1e-6, 1e-8])  # the start pose is known, as in the data sets
-EXCLUDED_BY_DEFAULT = ("batch",)  # re-optimises the whole problem at every pose() call
+EXCLUDED_BY_DEFAULT = ("batch", "batch-huber")  # re-optimise the whole problem at every pose() call
 
 
 def default_goals() -> np.ndarray:
@@ -301,8 +301,8 @@ def configure_navigate(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument(
         "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to drive with (repeatable; default: all available except 'batch', "
-             "whose pose() re-optimises the whole problem every step; ask for it explicitly)",
+        help="an estimator to drive with (repeatable; default: all available except 'batch' and "
+             "'batch-huber', whose pose() re-optimises the whole problem every step; ask for them explicitly)",
     )
     parser.add_argument("--goals", nargs="+", type=_goal, metavar="X,Y",
                         help="goals in metres, visited in order (default: the east loop, ~140 m)")
@@ -324,7 +324,7 @@ def cmd_navigate(args: argparse.Namespace) -> int:
     if not args.estimators:
         names = [n for n in names if n not in EXCLUDED_BY_DEFAULT]
     if not names:
-        raise ConfigError("no estimator to navigate with ('batch' runs only when asked for)")
+        raise ConfigError("no estimator to navigate with ('batch' and 'batch-huber' run only when asked for)")
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False)
     written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
