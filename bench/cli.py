@@ -95,6 +95,29 @@ def _light(text: str) -> float:
     return value
 
 
+def light_options(parser: argparse.ArgumentParser) -> None:
+    """--light and --no-filter: the camera's lighting and whether the light filter runs."""
+    parser.add_argument("--light", type=_light, default=1.0,
+                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
+    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+
+
+def _stream_options(parser: argparse.ArgumentParser) -> None:
+    """--cache and --steps: where observation streams are cached, how much of the route to drive."""
+    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
+                        help="observation stream cache directory (default .cache/streams)")
+    parser.add_argument("--steps", type=_positive_int,
+                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+
+
+def _scenario(args: argparse.Namespace):
+    """The simulated scenario the options describe (light options where the command has them)."""
+    from bench.simulation import DEFAULT_LIGHT, Scenario
+
+    return Scenario(light=getattr(args, "light", DEFAULT_LIGHT), use_filter=not getattr(args, "no_filter", False),
+                    cache_dir=args.cache, max_steps=args.steps)
+
+
 def _simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, estimators: str) -> None:
     """The options table2 and sweep share: seeds (default `seeds`), estimators (default: `estimators`),
     output directory, workers, stream cache and steps."""
@@ -102,29 +125,22 @@ def _simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help:
     _estimator_option(parser, estimators)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
     parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
-    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
-                        help="observation stream cache directory (default .cache/streams)")
-    parser.add_argument("--steps", type=_positive_int,
-                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+    _stream_options(parser)
 
 
 def configure_table2(parser: argparse.ArgumentParser) -> None:
     _simulation_options(parser, 5, "Monte Carlo seeds (default 5)", "all available, plug-ins included")
-    parser.add_argument("--light", type=_light, default=1.0,
-                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
-    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+    light_options(parser)
     parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
 
 
 def cmd_table2(args: argparse.Namespace) -> int:
-    from bench.simulation import Scenario
     from bench.table2 import run_table2
     from bench.table2_report import figures, markdown as table_markdown, write_table2
 
     names = estimator_names(args.estimators)
-    scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=args.cache,
-                        max_steps=args.steps)
+    scenario = _scenario(args)
     table, benchmarks, _ = run_table2(names, args.seeds, scenario, victoria=not args.no_victoria,
                                       workers=args.workers)
     written = write_table2(table, args.out, args.command)
@@ -153,12 +169,10 @@ def configure_sweep(parser: argparse.ArgumentParser) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from bench.simulation import Scenario
     from bench.sweep import markdown as sweep_markdown, run_sweep, write_sweep
 
     names = estimator_names(args.estimators)
-    cells = run_sweep(names, args.lights, args.seeds, Scenario(cache_dir=args.cache, max_steps=args.steps),
-                      args.workers)
+    cells = run_sweep(names, args.lights, args.seeds, _scenario(args), args.workers)
     written = write_sweep(cells, names, args.seeds, args.out, args.command)
     print(sweep_markdown(cells, names, args.seeds, args.command), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
@@ -169,22 +183,17 @@ def configure_export(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results") / "runs" / "dlr-sim.txt",
                         help="the DLR file to write (its truth goes to OUT.truth; default results/runs/dlr-sim.txt)")
     parser.add_argument("--seed", type=int, default=0, help="Monte Carlo seed of the odometry noise (default 0)")
-    parser.add_argument("--light", type=_light, default=1.0, help="specular strength (default 1)")
-    parser.add_argument("--no-filter", action="store_true", help="skip the light filter")
-    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
-                        help="observation stream cache directory (default .cache/streams)")
-    parser.add_argument("--steps", type=_positive_int, help="only the first STEPS steps of the route")
+    light_options(parser)
+    _stream_options(parser)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from bench.datasets.dlr import write_dlr
-    from bench.simulation import DATASET_NAME, Scenario
+    from bench.simulation import DATASET_NAME
 
-    scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=args.cache,
-                        max_steps=args.steps)
-    dataset = scenario.dataset(args.seed)
+    dataset = _scenario(args).dataset(args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_dlr(replace(dataset, name=DATASET_NAME), args.out)
     print(f"wrote {args.out} ({len(dataset.steps)} steps, {dataset.n_observations} observations, stream "

@@ -94,8 +94,7 @@ def plan_tour(building: Building, goals=None, start=None) -> Tour:
             where = "the start" if i == 0 else f"goal {i}"
             raise ConfigError(f"goal {i + 1} ({goals[i][0]:g}, {goals[i][1]:g}) cannot be reached "
                               f"from {where} on the grid inflated by {ROBOT_RADIUS} m: {err}") from None
-    walls = OccupancyGrid(~building.free, building.resolution, building.origin)
-    return Tour(start, goals, grid, walls, cost)
+    return Tour(start, goals, grid, building.grid, cost)
 
 
 def collision_counts(walls: OccupancyGrid, poses: np.ndarray) -> tuple[int, int]:
@@ -297,7 +296,7 @@ HELP = ("closed-loop navigation: A* plans between goals driven on each estimator
 
 
 def configure_navigate(parser: argparse.ArgumentParser) -> None:
-    from bench.cli import _light, _positive_int  # here: bench.cli imports this module
+    from bench.cli import _positive_int, light_options  # here: bench.cli imports this module
 
     parser.add_argument(
         "--estimator", action="append", dest="estimators", metavar="NAME",
@@ -307,9 +306,7 @@ def configure_navigate(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goals", nargs="+", type=_goal, metavar="X,Y",
                         help="goals in metres, visited in order (default: the east loop, ~140 m)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    parser.add_argument("--light", type=_light, default=1.0,
-                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
-    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+    light_options(parser)
     parser.add_argument("--max-steps", type=_positive_int,
                         help="steps per estimator (default: three times the optimal length)")
     parser.add_argument("--out", type=Path, default=Path("results"),

@@ -27,7 +27,7 @@ def test_the_building_is_60_by_45_m_with_500_or_more_circles(building):
     span = walls[inside].max(axis=0) - walls[inside].min(axis=0)
     assert 59.0 <= span[0] <= 60.0 and 44.0 <= span[1] <= 45.0
     assert len(building.landmarks) >= 500
-    assert building.is_free(building.landmarks).all()
+    assert building.grid.is_free(building.landmarks).all()
     d = np.linalg.norm(building.landmarks[:, None] - building.landmarks[None], axis=2)
     np.fill_diagonal(d, np.inf)
     assert d.min() >= 0.7 - 1e-9  # unambiguous for the 0.3 m association gate
@@ -52,8 +52,8 @@ def test_walls_bound_the_free_space(building):
     direction = building.walls[:, 1] - building.walls[:, 0]
     normal = np.stack([-direction[:, 1], direction[:, 0]], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    a = building.is_free(mid + 0.05 * normal)
-    b = building.is_free(mid - 0.05 * normal)
+    a = building.grid.is_free(mid + 0.05 * normal)
+    b = building.grid.is_free(mid - 0.05 * normal)
     assert np.all(a != b)
 
 

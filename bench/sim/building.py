@@ -14,12 +14,14 @@ its walls and its occupancy grid agree exactly. Seeds only move the circles; the
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
+from planners import OccupancyGrid
+
 RESOLUTION = 0.1  # m per cell of the floor-plan lattice
 BOUNDS = (-2.0, -9.0, 62.0, 47.0)  # xmin, ymin, xmax, ymax of the simulated world (m)
-FOOTPRINT = (0.0, 0.0, 60.0, 45.0)  # the building's outer walls (m)
 CORRIDOR = 2.4  # corridor width (m)
 CIRCLE_RADIUS = 0.10  # m, like the DLR building's circles
 LAMP_SPACING = 4.0  # m between ceiling lamps along a corridor
@@ -124,15 +126,10 @@ class Building:
     def landmark_map(self) -> dict[int, np.ndarray]:
         return {int(i): p for i, p in zip(self.ids, self.landmarks)}
 
-    def is_free(self, xy: np.ndarray) -> np.ndarray:
-        """Whether each point (N, 2) lies on free floor."""
-        xy = np.atleast_2d(xy)
-        c = np.floor((xy[:, 0] - self.origin[0]) / self.resolution).astype(int)
-        r = np.floor((xy[:, 1] - self.origin[1]) / self.resolution).astype(int)
-        inside = (r >= 0) & (r < self.free.shape[0]) & (c >= 0) & (c < self.free.shape[1])
-        out = np.zeros(len(xy), bool)
-        out[inside] = self.free[r[inside], c[inside]]
-        return out
+    @cached_property
+    def grid(self) -> OccupancyGrid:
+        """The floor plan as an (un-inflated) occupancy grid: walls and everything off the floor."""
+        return OccupancyGrid(~self.free, self.resolution, self.origin)
 
 
 def _rasterise(rects: tuple[Rect, ...]) -> np.ndarray:

@@ -42,8 +42,7 @@ class Route:
 
 def occupancy(building: Building, robot_radius: float = ROBOT_RADIUS) -> OccupancyGrid:
     """The building's occupancy grid, inflated by the robot's radius."""
-    raw = OccupancyGrid(~building.free, building.resolution, building.origin)
-    return raw.inflate(robot_radius)
+    return building.grid.inflate(robot_radius)
 
 
 def plan_and_drive(building: Building, speed: float = SPEED, step: float = STEP) -> Route:
