@@ -8,7 +8,6 @@ cold, 1 minute warm, 4 GiB peak, on this 2-core machine.
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -22,15 +21,20 @@ TARGETS = {"cold": 180.0, "warm": 60.0}
 MEMORY_TARGET_MIB = 4096.0
 
 
+# Runs argv in a fresh process and prints its children's peak RSS, so that each run's peak is
+# its own (getrusage(RUSAGE_CHILDREN) of one process keeps the maximum over all its runs).
+PEAK_OF = ("import resource, subprocess, sys; done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL); "
+           "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(done.returncode)")
+
+
 def timed(argv: list[str]) -> tuple[float, float, int]:
-    """Wall seconds, peak RSS in MiB of the child tree, exit code of one run of `argv`."""
+    """Wall seconds, peak RSS in MiB of the run's process tree, exit code of one run of `argv`."""
     start = time.perf_counter()
-    done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    done = subprocess.run([sys.executable, "-c", PEAK_OF, *argv], capture_output=True, text=True)
     seconds = time.perf_counter() - start
-    peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     if done.returncode not in (0, 1):
         raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}:\n{done.stderr[-2000:]}")
-    return seconds, peak_kib / 1024.0, done.returncode
+    return seconds, int(done.stdout.split()[-1]) / 1024.0, done.returncode
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -61,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(f"| {label} | {seconds:.1f} | <= {TARGETS[label]:.0f} s: {ok} | {peak:.0f} | "
                      f"<= {MEMORY_TARGET_MIB:.0f}: {mem} | {code} |")
     lines += ["", "Peak memory is the largest resident set of any one process of the run (the "
-              "parent or a Monte Carlo worker), from getrusage(RUSAGE_CHILDREN).", ""]
+              "parent or a Monte Carlo worker), from getrusage(RUSAGE_CHILDREN) of a fresh process per run.", ""]
     write_report(args.out, "\n".join(lines))
     return 0
 
