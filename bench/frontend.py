@@ -29,6 +29,7 @@ from bench.sim.render import World, render
 from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
+from filters.light import remove_light
 
 CODE_VERSION = "frontend-6"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
@@ -59,15 +60,6 @@ DEFAULT_CACHE = Path(".cache") / "streams"
 def floor_roi(camera: Camera) -> np.ndarray:
     """Where detections may lie: the floor ahead of the robot's body within sensor range."""
     return camera.floor_roi()
-
-
-def remove_light(image: np.ndarray, roi: np.ndarray | None = None) -> np.ndarray:
-    """The paper's light filter (filters.light); imported on use so the rest runs without it."""
-    try:
-        from filters.light import remove_light as light_filter
-    except ImportError as exc:
-        raise ConfigError(f"the light filter is not available (filters.light): {exc}") from None
-    return light_filter(image, roi)
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,36 +127,6 @@ def observation_covariance(xy: np.ndarray, camera: Camera,
     return camera.backproject_covariance(uv, var[:, None, None] * np.eye(2))
 
 
-def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
-                  camera: Camera = DEFAULT_CAMERA, use_filter: bool = True,
-                  limits: Limits = Limits(), gate: float = GATE,
-                  pixel_model: tuple[float, float] = PIXEL_SIGMA,
-                  min_quality: float = MIN_QUALITY, min_range: float = MIN_RANGE,
-                  max_axis: float = MAX_AXIS) -> FrameResult:
-    """One frame through the front-end; `pose` is the true pose (for the ground-truth ids)
-    and `visible_ids` the circles truly in view (to count the missed ones)."""
-    if use_filter:
-        image = remove_light(image, floor_roi(camera))
-    found = [d for d in detect_circles(image, limits, roi=floor_roi(camera))
-             if d.quality >= min_quality and d.axes[0] <= max_axis]
-    xy = floor_positions(found, camera)
-    near = np.hypot(xy[:, 0], xy[:, 1]) < min_range  # NaN (no floor point) compares False
-    detections = tuple(d for d, n in zip(found, near) if not n)
-    xy = xy[~near]
-    ok = np.all(np.isfinite(xy), axis=1)
-    world_xy = np.full_like(xy, np.nan)
-    if ok.any():
-        world_xy[ok] = inverse_observe_many(np.broadcast_to(pose, (int(ok.sum()), 3)), xy[ok])
-    ids = associate(world_xy, world, gate)
-    matched = np.flatnonzero(ids >= 0)
-    covs = observation_covariance(xy[matched], camera, pixel_model) if len(matched) else []
-    observations = tuple(
-        Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs)
-    )
-    missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
-    return FrameResult(detections, xy, ids, observations, missed)
-
-
 @dataclass(frozen=True)
 class StreamConfig:
     """Everything besides the world, route and odometry that shapes an observation stream."""
@@ -186,6 +148,34 @@ class StreamConfig:
             raise ConfigError(f"StreamConfig.light: must be >= 0, got {self.light}")
         if not (np.isfinite(self.exposure_sd) and self.exposure_sd >= 0):
             raise ConfigError(f"StreamConfig.exposure_sd: must be >= 0, got {self.exposure_sd}")
+
+
+def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
+                  config: StreamConfig = StreamConfig()) -> FrameResult:
+    """One frame through the front-end as `config` sets it (its light and seed are not used
+    here); `pose` is the true pose (for the ground-truth ids) and `visible_ids` the circles
+    truly in view (to count the missed ones)."""
+    camera = config.camera
+    if config.use_filter:
+        image = remove_light(image, floor_roi(camera))
+    found = [d for d in detect_circles(image, config.limits, roi=floor_roi(camera))
+             if d.quality >= config.min_quality and d.axes[0] <= config.max_axis]
+    xy = floor_positions(found, camera)
+    near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
+    detections = tuple(d for d, n in zip(found, near) if not n)
+    xy = xy[~near]
+    ok = np.all(np.isfinite(xy), axis=1)
+    world_xy = np.full_like(xy, np.nan)
+    if ok.any():
+        world_xy[ok] = inverse_observe_many(np.broadcast_to(pose, (int(ok.sum()), 3)), xy[ok])
+    ids = associate(world_xy, world, config.gate)
+    matched = np.flatnonzero(ids >= 0)
+    covs = observation_covariance(xy[matched], camera, config.pixel_model) if len(matched) else []
+    observations = tuple(
+        Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs)
+    )
+    missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
+    return FrameResult(detections, xy, ids, observations, missed)
 
 
 @dataclass(frozen=True, eq=False)
@@ -277,10 +267,7 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str)
     observations = []
     counts = np.zeros((len(poses), 4), dtype=np.int64)
     for t, (pose, frame) in enumerate(zip(poses, frames(world, poses, config))):
-        result = process_frame(frame.image, pose, world, frame.landmark_ids, config.camera,
-                               config.use_filter, config.limits, config.gate,
-                               config.pixel_model, config.min_quality, config.min_range,
-                               config.max_axis)
+        result = process_frame(frame.image, pose, world, frame.landmark_ids, config)
         n_det = len(result.detections)
         n_obs = len(result.observations)
         counts[t] = (n_det, n_obs, n_det - n_obs, result.missed)

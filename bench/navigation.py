@@ -203,9 +203,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
     def observe(pose: np.ndarray, k: int):
         frame = render(world, pose, config.light, image_rng, exposure=float(exposure[k]),
                        camera=config.camera)
-        return process_frame(frame.image, pose, world, frame.landmark_ids, config.camera,
-                             config.use_filter, config.limits, config.gate,
-                             config.pixel_model).observations
+        return process_frame(frame.image, pose, world, frame.landmark_ids, config).observations
 
     true_path, est_path, errors = [tour.start.copy()], [tour.start.copy()], []
     error, stage, k, timed = None, "create", 0, None

@@ -8,17 +8,17 @@ step, so the recording never holds the whole image sequence.
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from bench.frontend import floor_roi, remove_light
+from bench.frontend import floor_roi, process_frame
 from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.runner import Benchmark
 from bench.sim.render import render
 from bench.simulation import Scenario
-from filters.detection import detect_circles
-from filters.light import frame_light_mask
+from filters.light import frame_light_mask, remove_light
 
 
 def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
@@ -29,7 +29,8 @@ def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
         frame = render(scenario.world, truth[k], config.light, np.random.default_rng((config.seed, k)),
                        camera=config.camera)
         filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
-        found = [d for d in detect_circles(filtered, config.limits, roi=roi) if d.quality >= config.min_quality]
+        found = process_frame(filtered, truth[k], scenario.world, frame.landmark_ids,
+                              replace(config, use_filter=False)).detections
         yield CameraFrame(
             step=k,
             raw=frame.image,

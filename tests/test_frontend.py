@@ -46,7 +46,7 @@ def test_pixel_matching_is_one_to_one_within_the_gate():
 def test_observations_of_a_rendered_frame_lie_at_the_true_landmarks():
     pose = np.array([4.0, 0.2, 0.1])
     frame = render(WORLD, pose, 0.0, np.random.default_rng(1))
-    result = process_frame(frame.image, pose, WORLD, frame.landmark_ids, use_filter=False)
+    result = process_frame(frame.image, pose, WORLD, frame.landmark_ids, StreamConfig(use_filter=False))
     assert len(result.observations) >= 5
     truth = {int(i): p for i, p in zip(WORLD.ids,
                                        observe_many(np.broadcast_to(pose, (len(WORLD.ids), 3)),
