@@ -9,8 +9,8 @@ every predict and update, and the final trajectory() and landmarks() calls (a sm
 optimise there); the per-step pose() calls recorded for NEES are not counted.
 
 The pose covariance is recorded after every update only where it is cheap: an estimator says
-so with a `cheap_pose_covariance` attribute; without one, the Kalman-type filters
-(`GaussianFilter`) count as cheap and the rest (the smoothers) do not, and their NEES is n/a.
+so with a `cheap_pose_covariance` attribute (the Kalman-type filters do); without one (the
+smoothers) the NEES is n/a.
 
 The reference is the data set's truth, else the batch optimum (the 'batch' estimator's
 result, reused when 'batch' is among those run, otherwise run once on its own).
@@ -28,7 +28,6 @@ import estimators
 from bench.datasets.base import Dataset
 from bench.metrics import Metrics, compute_metrics
 from bench.progress import Progress
-from estimators.gaussian import GaussianFilter
 from estimators.protocol import Estimator
 
 Factory = Callable[[], Estimator]
@@ -88,8 +87,7 @@ class Benchmark:
 
 def cheap_covariance(estimator: Estimator) -> bool:
     """Whether pose() after every update costs little (see the module docstring)."""
-    declared = getattr(estimator, "cheap_pose_covariance", None)
-    return isinstance(estimator, GaussianFilter) if declared is None else bool(declared)
+    return bool(getattr(estimator, "cheap_pose_covariance", False))
 
 
 def _named(spec: str | tuple[str, Factory]) -> tuple[str, Factory]:

@@ -65,7 +65,7 @@ class BatchSLAM:
             settle_iterations=0,
             robust=robust,
         )
-        self.reset(self.initializer.graph.prior_pose, self.initializer.graph.prior_cov)
+        self._forget()  # the initializer has just reset itself
 
     # -- the Estimator protocol -------------------------------------------------------------
     def reset(self, pose, cov) -> None:

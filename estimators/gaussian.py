@@ -42,6 +42,8 @@ class GaussianFilter(ABC):
     frames. None fuses everything as given. `downweighted` counts the observations it inflated.
     """
 
+    cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
+
     def __init__(self, *, initial_capacity: int = 16, robust: float | None = HUBER) -> None:
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
         if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):

@@ -4,9 +4,8 @@ Small on purpose (like scikit-learn's fit/predict): a runner needs nothing else,
 author implements six methods. `estimators.testing.check_estimator` verifies it.
 
 One optional attribute: `cheap_pose_covariance: bool`. When true the benchmark runner calls
-pose() after every step to compute the NEES; without it, Kalman-type filters (subclasses of
-`estimators.gaussian.GaussianFilter`) count as cheap and everything else (smoothers, whose
-marginals cost an optimisation) does not, and gets NEES "n/a".
+pose() after every step to compute the NEES; without it (smoothers, whose marginals cost an
+optimisation) the NEES is "n/a". The Kalman-type filters (`estimators.gaussian`) declare it.
 """
 
 from __future__ import annotations

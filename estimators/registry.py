@@ -12,7 +12,6 @@ changes.
 from __future__ import annotations
 
 import importlib
-import importlib.util
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
@@ -40,22 +39,13 @@ class UnknownEstimatorError(KeyError):
         return str(self.args[0])
 
 
-def _builtin_names() -> list[str]:
-    names = []
-    for name, target in BUILTINS.items():
-        module = target.split(":")[0]
-        if importlib.util.find_spec(module) is not None:
-            names.append(name)
-    return names
-
-
 def _plugins() -> dict[str, object]:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
 def available() -> list[str]:
     """Built-in names first (in a fixed order), then installed plug-ins sorted by name."""
-    builtins = _builtin_names()
+    builtins = list(BUILTINS)
     return builtins + sorted(n for n in _plugins() if n not in builtins)
 
 
@@ -66,7 +56,7 @@ def _load(target: str) -> Callable[..., Estimator]:
 
 def factory(name: str) -> Callable[..., Estimator]:
     """The class or factory registered under `name`."""
-    if name in _builtin_names():
+    if name in list(BUILTINS):
         return _load(BUILTINS[name])
     plugins = _plugins()
     if name in plugins:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 
 from bench.datasets.base import Dataset, Step
 from bench.datasets.parsing import expect_fields, integer, message, numbers, read_lines
@@ -85,9 +84,6 @@ def read_g2d(path: str | Path, name: str) -> Dataset:
     return Dataset(
         name=name,
         steps=steps,
-        truth=None,
-        prior_pose=np.zeros(3),
-        prior_cov=np.diag([1e-6, 1e-6, 1e-8]),
         initial_observations=tuple(by_pose.get(0, ())),
     )
 
