@@ -104,8 +104,9 @@ def light_options(parser: argparse.ArgumentParser) -> None:
 
 def _stream_options(parser: argparse.ArgumentParser) -> None:
     """--cache and --steps: where observation streams are cached, how much of the route to drive."""
-    parser.add_argument("--cache", type=Path, default=Path(".cache") / "streams",
-                        help="observation stream cache directory (default .cache/streams)")
+    parser.add_argument("--cache", type=Path, default=Path(".cache"),
+                        help="cache directory: observation streams in CACHE/streams, estimator runs in "
+                             "CACHE/runs (default .cache)")
     parser.add_argument("--steps", type=_positive_int,
                         help="drive only the first STEPS steps of the route (a quick look; default all)")
 
@@ -115,7 +116,14 @@ def _scenario(args: argparse.Namespace):
     from bench.simulation import DEFAULT_LIGHT, Scenario
 
     return Scenario(light=getattr(args, "light", DEFAULT_LIGHT), use_filter=not getattr(args, "no_filter", False),
-                    cache_dir=args.cache, max_steps=args.steps)
+                    cache_dir=args.cache / "streams", max_steps=args.steps)
+
+
+def _run_cache(args: argparse.Namespace):
+    """The run cache the options describe (with --recompute it is written, never read)."""
+    from bench.run_cache import RunCache
+
+    return RunCache(args.cache / "runs", read=not args.recompute)
 
 
 def _simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, estimators: str) -> None:
@@ -125,6 +133,9 @@ def _simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help:
     _estimator_option(parser, estimators)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
     parser.add_argument("--workers", type=_positive_int, help="parallel processes (default: CPU count)")
+    parser.add_argument("--recompute", action="store_true",
+                        help="run every estimator again instead of reading runs made earlier by the same "
+                             "code on the same stream from CACHE/runs (the new runs replace them)")
     _stream_options(parser)
 
 
@@ -142,7 +153,7 @@ def cmd_table2(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
     scenario = _scenario(args)
     table, benchmarks, _ = run_table2(names, args.seeds, scenario, victoria=not args.no_victoria,
-                                      workers=args.workers)
+                                      workers=args.workers, cache=_run_cache(args))
     written = write_table2(table, args.out, args.command)
     if benchmarks:
         seed0 = benchmarks[0][1]
@@ -172,7 +183,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from bench.sweep import markdown as sweep_markdown, run_sweep, write_sweep
 
     names = estimator_names(args.estimators)
-    cells = run_sweep(names, args.lights, args.seeds, _scenario(args), args.workers)
+    cells = run_sweep(names, args.lights, args.seeds, _scenario(args), args.workers, _run_cache(args))
     written = write_sweep(cells, names, args.seeds, args.out, args.command)
     print(sweep_markdown(cells, names, args.seeds, args.command), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)

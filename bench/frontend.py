@@ -15,6 +15,7 @@ CODE_VERSION) and reported with that hash, so two runs are comparable only when 
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -31,7 +32,7 @@ from estimators.models import inverse_observe_many
 from filters.detection import Detection, Limits, detect_circles
 from filters.light import remove_light
 
-CODE_VERSION = "frontend-6"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-7"  # bump when anything that changes a stream's numbers changes
 # Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
 # (px, px per m of range from the camera). bench.frontend_eval's fit of the typical error per
 # range bin (results/filters.md, "Range and pixel noise") gives about (0.04, 0.04) on the demo
@@ -54,6 +55,7 @@ MIN_RANGE = 1.0
 MAX_AXIS = 8.0
 GATE = 0.3  # m: a detection farther than this from every true landmark is clutter
 DEFAULT_CACHE = Path(".cache") / "streams"
+EXPOSURE_STREAM = 2**32 - 1  # the exposure draw's seed, beside the per-frame ones (seed, t)
 
 
 @lru_cache(maxsize=4)
@@ -233,11 +235,14 @@ def config_hash(world: World, poses: np.ndarray, odometry, config: StreamConfig)
 
 
 def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig = StreamConfig(),
-                 cache_dir: Path | str | None = DEFAULT_CACHE, quiet: bool = False) -> Stream:
+                 cache_dir: Path | str | None = DEFAULT_CACHE, quiet: bool = False,
+                 workers: int | None = None) -> Stream:
     """Render every pose of the route, run the front-end, cache and return the stream.
 
     poses (T + 1, 3) are the true poses, odometry the T steps between them (only hashed here;
-    `to_dataset` pairs them with the observations). cache_dir None disables the cache.
+    `to_dataset` pairs them with the observations). cache_dir None disables the cache. A stream
+    to build is split into `workers` chunks of frames built in parallel processes (default: one
+    per CPU; 1 builds in this process); the result does not depend on it.
     """
     poses = _check_route(poses, odometry)
     digest = config_hash(world, poses, odometry, config)
@@ -245,7 +250,7 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
     if path is not None and path.is_file():
         stream = _load(path, digest, len(poses))
     else:
-        stream = _compute(world, poses, config, digest)
+        stream = _compute(world, poses, config, digest, workers or os.cpu_count() or 1)
         if path is not None:
             _save(stream, path)
     if not quiet:
@@ -256,23 +261,51 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
     return stream
 
 
-def frames(world: World, poses: np.ndarray, config: StreamConfig):
-    """The rendered frames of a route under a configuration (a generator, seeded)."""
-    rng = np.random.default_rng(config.seed)
-    for pose, e in zip(poses, exposures(len(poses), config.exposure_sd, rng)):
-        yield render(world, pose, config.light, rng, exposure=float(e), camera=config.camera)
+def frame_rng(config: StreamConfig, t: int) -> np.random.Generator:
+    """The generator of frame t's image noise: seeded per frame, so any frame can be rendered
+    alone (the Rerun recording shows exactly what the stream saw) and the stream can be built
+    in parallel chunks with the same result."""
+    return np.random.default_rng((config.seed, t))
 
 
-def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str) -> Stream:
+def stream_exposures(n: int, config: StreamConfig) -> np.ndarray:
+    """The exposure of each of n frames (one AR(1) draw for the whole route)."""
+    return exposures(n, config.exposure_sd, np.random.default_rng((config.seed, EXPOSURE_STREAM)))
+
+
+def render_frame(world: World, pose: np.ndarray, t: int, config: StreamConfig, exposure: float):
+    """Frame t of a route as the stream renders it."""
+    return render(world, pose, config.light, frame_rng(config, t), exposure=float(exposure), camera=config.camera)
+
+
+def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start: int,
+                   exposure: np.ndarray) -> tuple[list[tuple[Observation, ...]], np.ndarray]:
+    """Frames start, start + 1, ... of the route (one per pose given) through the front-end."""
     observations = []
     counts = np.zeros((len(poses), 4), dtype=np.int64)
-    for t, (pose, frame) in enumerate(zip(poses, frames(world, poses, config))):
+    for i, pose in enumerate(poses):
+        frame = render_frame(world, pose, start + i, config, exposure[i])
         result = process_frame(frame.image, pose, world, frame.landmark_ids, config)
         n_det = len(result.detections)
         n_obs = len(result.observations)
-        counts[t] = (n_det, n_obs, n_det - n_obs, result.missed)
+        counts[i] = (n_det, n_obs, n_det - n_obs, result.missed)
         observations.append(result.observations)
-    return Stream(tuple(observations), counts, digest)
+    return observations, counts
+
+
+def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str, workers: int) -> Stream:
+    exposure = stream_exposures(len(poses), config)
+    bounds = np.linspace(0, len(poses), max(1, min(workers, len(poses))) + 1).astype(int)
+    chunks = [(world, poses[a:b], config, int(a), exposure[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
+    if len(chunks) == 1:
+        parts = [_compute_chunk(*chunks[0])]
+    else:
+        from bench.pool import parallel_pool
+
+        with parallel_pool(len(chunks)) as pool:
+            parts = list(pool.map(_compute_chunk, *zip(*chunks)))
+    observations = [obs for part_obs, _ in parts for obs in part_obs]
+    return Stream(tuple(observations), np.concatenate([c for _, c in parts]), digest)
 
 
 def _save(stream: Stream, path: Path) -> None:

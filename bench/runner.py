@@ -90,7 +90,8 @@ def cheap_covariance(estimator: Estimator) -> bool:
     return bool(getattr(estimator, "cheap_pose_covariance", False))
 
 
-def _named(spec: str | tuple[str, Factory]) -> tuple[str, Factory]:
+def named_spec(spec: str | tuple[str, Factory]) -> tuple[str, Factory]:
+    """A registry name or a (name, factory) pair, as (name, factory)."""
     if isinstance(spec, str):
         return spec, lambda: estimators.create(spec)
     name, factory = spec
@@ -191,22 +192,36 @@ def run_estimators(
     progress: True / "auto" draws a bar on a terminal, "always" forces it, False / "never"."""
     mode = ("auto" if progress else "never") if isinstance(progress, bool) else progress
     specs = list(names_or_factories.items()) if isinstance(names_or_factories, Mapping) else list(names_or_factories)
-    named = [_named(s) for s in specs]
+    named = [named_spec(s) for s in specs]
     names = [n for n, _ in named]
     if len(set(names)) != len(names):
         raise ValueError(f"estimator names must be unique, got {names}")
     results = tuple(run_one(name, factory, dataset, progress=mode) for name, factory in named)
+    batch = None
+    if reference is None and needs_batch(dataset, names):
+        batch = run_one(REFERENCE_ESTIMATOR, named_spec(REFERENCE_ESTIMATOR)[1], dataset, progress=mode)
+    return benchmark_of(dataset, results, batch, reference)
+
+
+def needs_batch(dataset: Dataset, names: Iterable[str]) -> bool:
+    """Whether the reference must come from a batch run of its own: no truth, no 'batch' among
+    the estimators."""
+    return dataset.truth is None and REFERENCE_ESTIMATOR not in set(names)
+
+
+def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunResult | None = None,
+                 reference: Reference | None = None) -> Benchmark:
+    """The benchmark of `results` on `dataset`, measured against `reference` if given, else the
+    truth, else the batch optimum (`batch`, or the 'batch' estimator among the results)."""
     note = ""
     if reference is None:
         reference = truth_reference(dataset)
     if reference is None:
-        batch = next((r for r in results if r.name == REFERENCE_ESTIMATOR), None)
-        if batch is None:
-            batch = run_one(REFERENCE_ESTIMATOR, _named(REFERENCE_ESTIMATOR)[1], dataset, progress=mode)
-        if batch.ok:
+        batch = batch or next((r for r in results if r.name == REFERENCE_ESTIMATOR), None)
+        if batch is not None and batch.ok:
             reference = Reference("batch optimum", batch.trajectory, batch.landmark_means(), False)
         else:
-            note = f"none, the batch optimum failed ({batch.error})"
+            note = f"none, the batch optimum failed ({batch.error if batch else 'not run'})"
     return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, note)
 
 

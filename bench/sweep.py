@@ -2,22 +2,22 @@
 filter on and off. The paper only speculates that its filter lowers the RMSE; this measures
 whether and by how much.
 
-Each (light, filter) pair is its own observation stream (built in parallel processes, cached by
-hash); each stream is run over the same Monte Carlo odometry seeds.
+Each (light, filter) pair is its own observation stream (cached by hash); each stream is run
+over the same Monte Carlo odometry seeds.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import sys
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from bench.machine import machine_line
 from bench.results_file import save_figure
 from bench.simulation import Scenario
-from bench.table2 import EstimatorSpec, Row, parallel_pool, simulated_section, spec_name
+from bench.jobs import EstimatorSpec, run_all, spec_name
+from bench.run_cache import RunCache
+from bench.table2 import Row, section, simulated_sources, simulated_title
 
 DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
 
@@ -33,25 +33,22 @@ class Cell:
     rows: tuple[Row, ...]
 
 
-def _build(scenario: Scenario) -> tuple[str, dict]:
-    stream = scenario.stream(quiet=True)
-    return stream.config_hash[:16], stream.totals()
-
-
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
-              workers: int | None = None) -> list[Cell]:
+              workers: int | None = None, cache: RunCache | None = None) -> list[Cell]:
+    """Every (light, filter) cell's rows; all cells' runs share one pool (and the run cache)."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
-    workers = workers or min(len(scenarios), os.cpu_count() or 1)
-    if workers > 1 and base.cache_dir is not None:
-        with parallel_pool(workers) as pool:  # cold streams, in parallel
-            list(pool.map(_build, scenarios))
+    streams = [sc.stream() for sc in scenarios]
+    seed_list = list(range(seeds))
+    sources = [src for sc, st in zip(scenarios, streams) for src in simulated_sources(sc, st, seed_list)]
+    labels = [f"light {sc.light:g} filter {'on' if sc.use_filter else 'off'} seed {s}"
+              for sc in scenarios for s in seed_list]
+    outcome = run_all(sources, names, cache=cache, workers=workers, label="sweep", names=labels)
     cells = []
-    for sc in scenarios:
-        stream = sc.stream()
-        section, _ = simulated_section(sc, stream, names, list(range(seeds)), workers)
-        cells.append(Cell(sc.light, sc.use_filter, stream.config_hash[:16], stream.totals(), section.rows))
-        print(f"sweep: light {sc.light:g}, filter {'on' if sc.use_filter else 'off'} done", file=sys.stderr)
+    for k, (sc, stream) in enumerate(zip(scenarios, streams)):
+        benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]
+        rows = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks).rows
+        cells.append(Cell(sc.light, sc.use_filter, stream.config_hash[:16], stream.totals(), rows))
     return cells
 
 

@@ -7,27 +7,23 @@ Results are objects (`Table2`, `Row`); `bench.table2_report` turns them into fil
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from bench.datasets import load
 from bench.frontend import Stream
+from bench.jobs import EstimatorSpec, Source, run_all, spec_name
 from bench.metrics import nees_bounds
-from bench.runner import Benchmark, Factory, evaluate, run_estimators
+from bench.run_cache import RunCache
+from bench.runner import Benchmark, evaluate
 from bench.simulation import Scenario
 
 # Table 2 of the paper (m). The CKF and SRCKF values come from another paper (Li et al. 2017,
 # an underwater robot), so the paper itself says the conditions differ.
 PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
 DEFAULT_SEEDS = 5
-EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
+VICTORIA = "victoria-park"
 
 
 @dataclass(frozen=True)
@@ -72,13 +68,16 @@ class Table2:
     stream_totals: dict
     light: float
     use_filter: bool
+    computed_runs: int = 0
+    cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
+    cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
 
 
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def summarise(name: str, benchmarks: list[tuple[int, Benchmark]]) -> Row:
+def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
     """Aggregate one estimator's results over seeds."""
     failures, metrics, n_poses = [], [], 0
     for seed, bench in benchmarks:
@@ -108,92 +107,41 @@ def summarise(name: str, benchmarks: list[tuple[int, Benchmark]]) -> Row:
     )
 
 
-def spec_name(spec: EstimatorSpec) -> str:
-    return spec if isinstance(spec, str) else spec[0]
+def section(title: str, reference: str, seeds: Sequence[int], specs: Sequence[EstimatorSpec],
+            benchmarks: Sequence[Benchmark]) -> Section:
+    """The rows of `specs` over `benchmarks` (one per seed)."""
+    pairs = list(zip(seeds, benchmarks))
+    rows = tuple(summarise(spec_name(n), pairs) for n in specs)
+    return Section(title, tuple(b.stream_hash for b in benchmarks), reference, tuple(seeds), rows)
 
 
-def _run_seed(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seed: int) -> tuple[int, Benchmark | str]:
-    """One Monte Carlo seed (in a worker process); an unexpected crash becomes its reason."""
-    try:
-        return seed, run_estimators(scenario.dataset(seed, stream), names, progress=False)
-    except Exception as exc:  # the other seeds must still finish
-        return seed, f"{type(exc).__name__}: {exc}"
+def simulated_title(scenario: Scenario, seeds: int) -> str:
+    return (f"simulated DLR-like building, light {scenario.light:g}, filter "
+            f"{'on' if scenario.use_filter else 'off'}, {seeds} Monte Carlo seeds")
 
 
-BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-@contextmanager
-def parallel_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A pool of fresh processes with single-threaded BLAS: with one process per core, BLAS
-    threads of their own only contend (measured: a Monte Carlo seed ran several times slower
-    with two forked workers each spinning two OpenBLAS threads on this 2-core machine)."""
-    saved = {k: os.environ.get(k) for k in BLAS_THREADS}
-    os.environ.update({k: "1" for k in BLAS_THREADS})
-    try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            yield pool
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-def monte_carlo(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seeds: list[int],
-                workers: int | None = None) -> tuple[list[tuple[int, Benchmark]], list[str]]:
-    """Every seed's benchmark on the shared stream, `workers` processes at a time."""
-    workers = workers or min(len(seeds), os.cpu_count() or 1)
-    done: list[tuple[int, Benchmark]] = []
-    crashed: list[str] = []
-    jobs = [(scenario, stream, names, s) for s in seeds]
-    if workers <= 1:
-        outcomes = [_run_seed(*job) for job in jobs]
-    else:
-        with parallel_pool(workers) as pool:
-            outcomes = list(pool.map(_run_seed, *zip(*jobs)))
-    for seed, outcome in outcomes:
-        if isinstance(outcome, str):
-            crashed.append(f"seed {seed}: {outcome}")
-        else:
-            done.append((seed, outcome))
-        print(f"table2: seed {seed} done", file=sys.stderr)
-    return sorted(done, key=lambda p: p[0]), crashed
-
-
-def simulated_section(scenario: Scenario, stream: Stream, names: list[EstimatorSpec], seeds: list[int],
-                      workers: int | None = None) -> tuple[Section, list[tuple[int, Benchmark]]]:
-    benchmarks, crashed = monte_carlo(scenario, stream, names, seeds, workers)
-    rows = tuple(summarise(spec_name(n), benchmarks) for n in names)
-    if crashed:
-        rows = tuple(replace(r, failures=r.failures + tuple(crashed)) for r in rows)
-    return (
-        Section(
-            title=f"simulated DLR-like building, light {scenario.light:g}, filter "
-                  f"{'on' if scenario.use_filter else 'off'}, {len(seeds)} Monte Carlo seeds",
-            stream_hashes=tuple(b.stream_hash for _, b in benchmarks),
-            reference="ground truth",
-            seeds=tuple(seeds),
-            rows=rows,
-        ),
-        benchmarks,
-    )
-
-
-def victoria_section(names: list[EstimatorSpec]) -> tuple[Section, Benchmark]:
-    bench = run_estimators(load("victoria-park"), names, progress=False)
-    rows = tuple(summarise(spec_name(n), [(0, bench)]) for n in names)
-    reference = bench.reference.source if bench.reference is not None else bench.reference_note
-    return Section("Victoria Park (gtsam's Data/victoria_park.txt)", (bench.stream_hash,), reference, (0,), rows), bench
+def simulated_sources(scenario: Scenario, stream: Stream, seeds: Sequence[int]) -> list[Source]:
+    return [Source(scenario, stream, seed) for seed in seeds]
 
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
-               victoria: bool = True, workers: int | None = None):
-    """Table 2 and the benchmarks behind it (seed 0's feeds the figures and the recording)."""
+               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None):
+    """Table 2 and the benchmarks behind it: (table, [(seed, benchmark)], Victoria Park's
+    benchmark or None); seed 0's feeds the figures and the recording. Every run of both
+    sections is one job of one pool (Victoria Park's first: its iSAM2 runs are long)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
-    sim, benchmarks = simulated_section(scenario, stream, names, list(range(seeds)), workers)
-    vp, vp_bench = victoria_section(names) if victoria else (None, None)
-    table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter)
-    return table, benchmarks, vp_bench
+    seed_list = list(range(seeds))
+    sources = ([Source(spec=VICTORIA)] if victoria else []) + simulated_sources(scenario, stream, seed_list)
+    labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
+    outcome = run_all(sources, names, cache=cache, workers=workers, label="table2", names=labels)
+    vp_bench = outcome.benchmarks[0] if victoria else None
+    sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
+    sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
+    vp = None
+    if vp_bench is not None:
+        reference = vp_bench.reference.source if vp_bench.reference is not None else vp_bench.reference_note
+        vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
+    table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
+                   outcome.computed, outcome.cached, outcome.cache_notes)
+    return table, list(zip(seed_list, sim_benches)), vp_bench

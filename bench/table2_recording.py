@@ -1,8 +1,9 @@
 """The Rerun recording of a Table 2 run: the building, the A* plan, the truth, every estimator of
 seed 0 and, every few steps, the camera (raw, light mask, filtered, detections).
 
-Camera frames are re-rendered for display at the selected steps, with a generator seeded per
-step, so the recording never holds the whole image sequence.
+Camera frames are re-rendered for display at the selected steps exactly as the observation
+stream rendered them (its per-frame seeds and exposures), so the recording shows what the
+estimators saw and never holds the whole image sequence.
 """
 
 from __future__ import annotations
@@ -13,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.frontend import floor_roi, process_frame
+from bench.frontend import floor_roi, process_frame, render_frame, stream_exposures
 from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.runner import Benchmark
-from bench.sim.render import render
 from bench.simulation import Scenario
 from filters.light import frame_light_mask, remove_light
 
@@ -25,9 +25,9 @@ def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
     truth = scenario.route.truth
     config = scenario.stream_config
     roi = floor_roi(config.camera)
+    exposure = stream_exposures(len(truth), config)
     for k in range(0, len(truth), every):
-        frame = render(scenario.world, truth[k], config.light, np.random.default_rng((config.seed, k)),
-                       camera=config.camera)
+        frame = render_frame(scenario.world, truth[k], k, config, exposure[k])
         filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
         found = process_frame(filtered, truth[k], scenario.world, frame.landmark_ids,
                               replace(config, use_filter=False)).detections

@@ -45,6 +45,21 @@ def _section_md(section: Section) -> list[str]:
     return lines + [""]
 
 
+def runs_text(table: Table2) -> str:
+    """Where the runs came from: computed now, or read from the run cache (and why that is the
+    same result); cache entries that could not be read are named."""
+    total = table.computed_runs + table.cached_runs
+    text = f"Runs: {total}, {table.computed_runs} computed by this command"
+    if table.cached_runs:
+        text += (f", {table.cached_runs} read from the run cache (made earlier by the same code, "
+                 "same versions, on the same streams: identical numbers; their seconds are those "
+                 "measured then; `--recompute` runs everything again)")
+    text += "."
+    for note in table.cache_notes:
+        text += f" Unreadable run-cache entry, re-run: {note}."
+    return text
+
+
 def markdown(table: Table2, command: str) -> str:
     totals = table.stream_totals
     lines = [
@@ -59,6 +74,7 @@ def markdown(table: Table2, command: str) -> str:
         "The paper's column is what the paper reports: its EKF on the real DLR data, and CKF/SRCKF "
         "numbers copied from another paper (an underwater robot), so those were never measured under "
         "one condition. Ours are.", "",
+        runs_text(table), "",
     ]
     lines += _section_md(table.simulated)
     if table.victoria_park is not None:

@@ -54,6 +54,18 @@ def _load(target: str) -> Callable[..., Estimator]:
     return getattr(importlib.import_module(module), attr)
 
 
+def target(name: str) -> str:
+    """Where `name` is defined, as "module:attribute" (a built-in's or a plug-in's entry point)."""
+    if name in BUILTINS:
+        return BUILTINS[name]
+    plugins = _plugins()
+    if name in plugins:
+        return plugins[name].value
+    raise UnknownEstimatorError(
+        f"unknown estimator {name!r}; known: {', '.join(available()) or '(none)'}"
+    )
+
+
 def factory(name: str) -> Callable[..., Estimator]:
     """The class or factory registered under `name`."""
     if name in list(BUILTINS):
