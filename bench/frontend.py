@@ -138,12 +138,10 @@ class StreamConfig:
     seed: int = 0
     exposure_sd: float = 0.08  # log-exposure standard deviation (slow AR(1) drift)
     camera: Camera = DEFAULT_CAMERA
-    limits: Limits = field(default_factory=Limits)
+    limits: Limits = field(default_factory=lambda: Limits(min_quality=MIN_QUALITY, max_axis=MAX_AXIS))
     gate: float = GATE
     pixel_model: tuple[float, float] = PIXEL_SIGMA
-    min_quality: float = MIN_QUALITY
     min_range: float = MIN_RANGE
-    max_axis: float = MAX_AXIS
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.light) and self.light >= 0):
@@ -160,8 +158,7 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     camera = config.camera
     if config.use_filter:
         image = remove_light(image, floor_roi(camera))
-    found = [d for d in detect_circles(image, config.limits, roi=floor_roi(camera))
-             if d.quality >= config.min_quality and d.axes[0] <= config.max_axis]
+    found = detect_circles(image, config.limits, roi=floor_roi(camera))
     xy = floor_positions(found, camera)
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)

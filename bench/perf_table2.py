@@ -1,8 +1,11 @@
-"""Benchmark of the main job: `vslam-bench table2` with its defaults, from a cold stream cache
-and again warm, wall time and peak memory (the largest resident set of any process it ran).
+"""Benchmark of the main job: `vslam-bench table2` with its defaults, three times into one fresh
+cache: cold (nothing cached), warm (the observation stream and the estimator runs cached), and
+warm with --recompute (the stream cached, every estimator run again): wall time and peak memory
+(the largest resident set of any process it ran).
 
 `python -m bench.perf_table2` writes results/perf_table2.md. Targets (issue): at most 3 minutes
-cold, 1 minute warm, 4 GiB peak, on this 2-core machine.
+cold, 1 minute warm, 4 GiB peak, on this 2-core machine; the --recompute run has no target of
+its own and is shown so that the warm number cannot hide what the estimators cost.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from bench.machine import machine_line
 from bench.results_file import write_report
 
 TARGETS = {"cold": 180.0, "warm": 60.0}
+RUNS = (("cold", ()), ("warm", ()), ("warm, --recompute", ("--recompute",)))
 MEMORY_TARGET_MIB = 4096.0
 
 
@@ -46,25 +50,34 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         command = [sys.executable, "-m", "bench", "table2", "--out", f"{tmp}/out", "--cache", f"{tmp}/cache",
                    *args.table2_args]
-        for label in ("cold", "warm"):
-            seconds, peak, code = timed(command)
+        for label, extra in RUNS:
+            seconds, peak, code = timed(command + list(extra))
             rows.append((label, seconds, peak, code))
             print(f"perf_table2: {label} {seconds:.1f} s, peak {peak:.0f} MiB", file=sys.stderr)
     shown = "vslam-bench table2 " + " ".join(args.table2_args)
     lines = [
         "# Speed and memory of the main job", "",
         f"Command: `python -m bench.perf_table2{' ' + ' '.join(argv or []) if argv else ''}` "
-        f"(runs `{shown.strip()}` twice, into a fresh cache, then warm)  ",
+        f"(runs `{shown.strip()}` three times into one fresh cache: cold, warm, warm with `--recompute`)  ",
         f"Machine: {machine_line()}", "",
         "| run | wall seconds | target | peak memory MiB | target | exit |",
         "|---|---|---|---|---|---|",
     ]
     for label, seconds, peak, code in rows:
-        ok = "met" if seconds <= TARGETS[label] else f"missed by {seconds - TARGETS[label]:.0f} s"
+        target = TARGETS.get(label)
+        if target is None:
+            ok = "none"
+        else:
+            ok = f"<= {target:.0f} s: " + ("met" if seconds <= target else f"missed by {seconds - target:.0f} s")
         mem = "met" if peak <= MEMORY_TARGET_MIB else "missed"
-        lines.append(f"| {label} | {seconds:.1f} | <= {TARGETS[label]:.0f} s: {ok} | {peak:.0f} | "
+        lines.append(f"| {label} | {seconds:.1f} | {ok} | {peak:.0f} | "
                      f"<= {MEMORY_TARGET_MIB:.0f}: {mem} | {code} |")
-    lines += ["", "Peak memory is the largest resident set of any one process of the run (the "
+    lines += ["", "Cold builds the observation stream (in parallel chunks) and runs every estimator; warm "
+              "reads both from the cache (`.cache/streams`, `.cache/runs`: the runs are keyed by the stream "
+              "hash and a fingerprint of the estimator's code, so they are the runs this code makes on this "
+              "stream) and still writes the table, the figures and the Rerun recording; warm with "
+              "`--recompute` runs every estimator again on the cached stream.", "",
+              "Peak memory is the largest resident set of any one process of the run (the "
               "parent or a Monte Carlo worker), from getrusage(RUSAGE_CHILDREN) of a fresh process per run.", ""]
     write_report(args.out, "\n".join(lines))
     return 0

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from filters.validation import check_mask, check_rgb
+from filters.validation import check_rgb, check_roi
 
 METHODS = ("moments", "cv-blob")
 
@@ -62,6 +62,7 @@ class Limits:
     min_fill: float = 0.4  # weighted area / ellipse area
     max_fill: float = 1.45
     min_quality: float = 0.0
+    max_axis: float = np.inf  # px, semi-major axis: longer ellipses are merged or cut circles
 
 
 def grey_levels(image: np.ndarray) -> np.ndarray:
@@ -82,7 +83,7 @@ def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray
     grey = grey_levels(image)
     origin = (0, 0)
     if roi is not None:
-        roi = check_mask(roi, grey.shape, "roi")
+        roi = check_roi(roi, grey.shape)
         rows, cols = np.flatnonzero(roi.any(axis=1)), np.flatnonzero(roi.any(axis=0))
         if len(rows) == 0:
             return []
@@ -168,6 +169,7 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
         & (fill >= limits.min_fill)
         & (fill <= limits.max_fill)
         & (quality >= limits.min_quality)
+        & (major <= limits.max_axis)
     )
     return [
         Detection(centre=np.array([cu[k], cv_[k]]), axes=np.array([major[k], minor[k]]),

@@ -45,13 +45,19 @@ def check_signal(image: np.ndarray, name: str = "image") -> np.ndarray:
     return image
 
 
+def _check_plane(plane: object, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """`plane` if it is an H x W numpy array matching the image `shape`."""
+    if not isinstance(plane, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array, got {type(plane).__name__}")
+    if plane.shape != tuple(shape[:2]):
+        raise ValueError(f"{name} must have shape {tuple(shape[:2])} (the image's H x W), got {plane.shape}")
+    return plane
+
+
 def check_mask(mask: object, shape: tuple[int, ...], name: str = "mask") -> np.ndarray:
     """`mask` if it is an H x W array matching the image `shape`, either bool or float with
     finite values in [0, 1] (a soft mask); a ValueError otherwise."""
-    if not isinstance(mask, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array, got {type(mask).__name__}")
-    if mask.shape != tuple(shape[:2]):
-        raise ValueError(f"{name} must have shape {tuple(shape[:2])} (the image's H x W), got {mask.shape}")
+    mask = _check_plane(mask, shape, name)
     if mask.dtype == np.bool_:
         return mask
     if mask.dtype not in FLOAT_DTYPES:
@@ -64,10 +70,7 @@ def check_mask(mask: object, shape: tuple[int, ...], name: str = "mask") -> np.n
 def check_roi(roi: object, shape: tuple[int, ...], name: str = "roi") -> np.ndarray:
     """`roi` if it is a bool H x W array matching the image `shape` (a region of interest);
     a ValueError otherwise."""
-    if not isinstance(roi, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array, got {type(roi).__name__}")
-    if roi.shape != tuple(shape[:2]):
-        raise ValueError(f"{name} must have shape {tuple(shape[:2])} (the image's H x W), got {roi.shape}")
+    roi = _check_plane(roi, shape, name)
     if roi.dtype != np.bool_:
         raise ValueError(f"{name} must be a bool array, got dtype {roi.dtype}")
     return roi
