@@ -8,6 +8,7 @@ says why), 2 bad input or options (the message, without a traceback, on stderr).
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 from collections.abc import Callable, Sequence
@@ -163,7 +164,8 @@ def cmd_table2(args: argparse.Namespace) -> int:
         if not args.no_rerun:
             from bench.table2_recording import record_table2
 
-            written.append(record_table2(scenario, seed0, args.out / "table2.rrd"))
+            workers = args.workers or os.cpu_count() or 1
+            written.append(record_table2(scenario, seed0, args.out / "table2.rrd", workers=workers))
     print(table_markdown(table, args.command), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
     sections = [table.simulated] + ([table.victoria_park] if table.victoria_park else [])

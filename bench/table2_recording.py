@@ -15,31 +15,53 @@ from pathlib import Path
 import numpy as np
 
 from bench.frontend import floor_roi, process_frame, render_frame, stream_exposures
+from bench.pool import parallel_pool
 from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.runner import Benchmark
 from bench.simulation import Scenario
 from filters.light import frame_light_mask, remove_light
 
 
-def camera_frames(scenario: Scenario, every: int) -> Iterator[CameraFrame]:
+def camera_frame(scenario: Scenario, k: int, exposure: float) -> CameraFrame:
+    """Step k's frame as the stream saw it: raw, light mask, filtered and the detections."""
     truth = scenario.route.truth
     config = scenario.stream_config
     roi = floor_roi(config.camera)
-    exposure = stream_exposures(len(truth), config)
-    for k in range(0, len(truth), every):
-        frame = render_frame(scenario.world, truth[k], k, config, exposure[k])
-        filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
-        found = process_frame(filtered, truth[k], scenario.world, frame.landmark_ids,
-                              replace(config, use_filter=False)).detections
-        yield CameraFrame(
-            step=k,
-            raw=frame.image,
-            mask=frame_light_mask(frame.image, roi),
-            filtered=filtered,
-            detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
-            detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),
-            polarity=np.array([d.white for d in found], bool),
-        )
+    frame = render_frame(scenario.world, truth[k], k, config, exposure)
+    filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
+    found = process_frame(filtered, truth[k], scenario.world, frame.landmark_ids,
+                          replace(config, use_filter=False)).detections
+    return CameraFrame(
+        step=k,
+        raw=frame.image,
+        mask=frame_light_mask(frame.image, roi),
+        filtered=filtered,
+        detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
+        detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),
+        polarity=np.array([d.white for d in found], bool),
+    )
+
+
+_SCENARIO: list[Scenario] = []  # a worker's scenario (set once, at its start)
+
+
+def _start(scenario: Scenario) -> None:
+    _SCENARIO[:] = [scenario]
+
+
+def _frame_in_worker(k: int, exposure: float) -> CameraFrame:
+    return camera_frame(_SCENARIO[0], k, exposure)
+
+
+def camera_frames(scenario: Scenario, every: int, workers: int = 1) -> Iterator[CameraFrame]:
+    """Every `every`-th frame of the route in order, rendered in `workers` processes."""
+    steps = list(range(0, len(scenario.route.truth), every))
+    exposure = stream_exposures(len(scenario.route.truth), scenario.stream_config)[steps]
+    if workers <= 1:
+        yield from (camera_frame(scenario, k, e) for k, e in zip(steps, exposure))
+        return
+    with parallel_pool(workers, _start, (scenario,)) as pool:
+        yield from pool.map(_frame_in_worker, steps, exposure, chunksize=8)
 
 
 def tracks(benchmark: Benchmark) -> list[EstimatorTrack]:
@@ -53,7 +75,8 @@ def tracks(benchmark: Benchmark) -> list[EstimatorTrack]:
     return out
 
 
-def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5) -> Path:
+def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5,
+                  workers: int = 1) -> Path:
     grid = scenario.route.grid
     return write_recording(
         path,
@@ -62,7 +85,7 @@ def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_ev
         landmarks_truth=scenario.building.landmark_map,
         walls=scenario.building.walls,
         tracks=tracks(benchmark),
-        frames=camera_frames(scenario, frame_every),
+        frames=camera_frames(scenario, frame_every, workers),
         plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, scenario.route.plan),
         frame_every=1,
     )

@@ -37,3 +37,14 @@ def test_the_recording_shows_the_frames_the_stream_saw():
     detections = [len(f.detections_px) for f in shown]
     assert detections == [int(stream.counts[f.step, 0]) for f in shown]
     assert sum(detections) > 0
+
+
+def test_frames_rendered_in_workers_equal_those_rendered_here():
+    scenario = Scenario(max_steps=STEPS, cache_dir=None)
+    here = list(camera_frames(scenario, every=8))
+    there = list(camera_frames(scenario, every=8, workers=2))
+    assert [f.step for f in there] == [f.step for f in here] == [0, 8, 16, 24]
+    for a, b in zip(here, there):
+        np.testing.assert_array_equal(a.raw, b.raw)
+        np.testing.assert_array_equal(a.filtered, b.filtered)
+        np.testing.assert_array_equal(a.detections_px, b.detections_px)
