@@ -5,10 +5,12 @@ A filter subclasses `GaussianFilter` and supplies only how uncertainty moves: `_
 `_predict`, `_correct` (one joint update from observations of landmarks already in the state),
 `_augment` (a new landmark) and `_marginal` (a marginal covariance). EKF, CKF and SRCKF thus
 differ in nothing else. State layout: x = [x, y, theta, l1x, l1y, l2x, l2y, ...]; landmark ids
-map to offsets in order of first sight.
+map to offsets in order of first sight. `CovarianceFilter` is the common part of the two that
+store P itself (EKF, CKF): the storage (`estimators.local_area`) and the Kalman update on it.
 
 All re-observations of one `update` call are fused at once, so a dense camera frame costs one
-O(n^2) pass over the covariance (a rank-2m change for m observations) instead of m passes.
+O(n^2) pass over the covariance (a rank-2m change for m observations) instead of m passes, or
+one O(n_A^2) pass over a local area of n_A states (`estimators.local_area`).
 """
 
 from __future__ import annotations
@@ -20,16 +22,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from estimators.cubature import cholesky
+from estimators.local_area import POSE, LocalCovariance, local_landmarks_parameter
 from estimators.messages import Observation, Odometry, _covariance, _vector
-from estimators.models import observe, observe_jacobians, wrap_angle
-from estimators.square_buffer import state_capacity, subtract_gram
+from estimators.models import observe_jacobians, observe_many, wrap_angle
+from estimators.square_buffer import state_capacity
 
 
-POSE = np.arange(3)
 # The Huber threshold on an observation's innovation, in standard deviations (Mahalanobis
 # distance under the predicted innovation covariance): sqrt of the chi-square 99.9 % point with
 # 2 dof, so a consistent stream has 0.1 % of its observations down-weighted.
 HUBER = 3.7169
+# The landmarks in the P-form filters' local area when it is chosen (estimators.local_area,
+# where the measurements that picked it are quoted).
+LOCAL_LANDMARKS = 32
 
 
 class GaussianFilter(ABC):
@@ -108,35 +113,38 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _weighted(self, observations: list[Observation]) -> list[Observation]:
+    def _weighted(self, st: Stacked, observations: list[Observation]) -> list[Observation]:
         """The observations with Huber weights applied (their covariance inflated beyond the
         threshold), judged on the linearised measurement model for every filter alike (pose and
-        landmark marginal, the models' Jacobians)."""
-        offsets = np.array([self.index[obs.landmark] for obs in observations])
-        st = Stacked.of(offsets, observations)
-        p_active = self._marginal(st.active)
-        pose = self.x[:3]
-        out = []
-        for obs, offset, slot in zip(observations, offsets, st.slots):
-            rows = np.r_[POSE, 3 + 2 * slot, 4 + 2 * slot]
-            lm = self.x[offset : offset + 2]
-            h = np.hstack(observe_jacobians(pose, lm))
-            s = h @ p_active[np.ix_(rows, rows)] @ h.T + obs.cov
-            r = obs.xy - observe(pose, lm)
-            d = float(np.sqrt(r @ np.linalg.solve(s, r)))
-            if d > self.robust:
-                obs = Observation(obs.landmark, obs.xy, obs.cov * (d / self.robust))
-                self.downweighted += 1
-            out.append(obs)
+        landmark marginal, the models' Jacobians): observation j's innovation covariance is the
+        j-th 2 x 2 diagonal block of H P_active H^T plus its own (st: the observations stacked)."""
+        h, innovation = linearised(self.x, st)
+        m = len(observations)
+        s = (h @ self._marginal(st.active) @ h.T).reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :] + st.covs
+        r = innovation.reshape(m, 2)
+        distance = np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(s, r[:, :, None])[:, :, 0]))
+        out = list(observations)
+        for j in np.flatnonzero(distance > self.robust):
+            obs = out[j]
+            out[j] = Observation(obs.landmark, obs.xy, obs.cov * (distance[j] / self.robust))
+            self.downweighted += 1
         return out
 
     def _fuse(self, observations: list[Observation]) -> None:
         """One joint `_correct` from observations of landmarks in the state (if any), Huber-weighted."""
-        if observations and self.robust is not None:
-            observations = self._weighted(observations)
-        if observations:
-            self._correct(np.array([self.index[obs.landmark] for obs in observations]), observations)
-            self.x[2] = wrap_angle(self.x[2])
+        if not observations:
+            return
+        offsets = np.array([self.index[obs.landmark] for obs in observations])
+        st = Stacked.of(offsets, observations)
+        self._focus(st.active)
+        if self.robust is not None:
+            observations = self._weighted(st, observations)
+        self._correct(offsets, observations)
+        self.x[2] = wrap_angle(self.x[2])
+
+    def _focus(self, active: np.ndarray) -> None:
+        """Called before a joint update touching x[active] (a sorted array of state indices):
+        a filter working on a local area moves it there. Nothing by default."""
 
     # -- what a filter supplies ---------------------------------------------------------------
     @abstractmethod
@@ -178,8 +186,8 @@ class Stacked:
     @classmethod
     def of(cls, offsets: np.ndarray, observations: Sequence[Observation]) -> Stacked:
         landmarks, slots = np.unique(offsets, return_inverse=True)
-        active = np.concatenate([np.arange(3), (landmarks[:, None] + np.arange(2)).ravel()])
         z = np.concatenate([obs.xy for obs in observations])
+        active = np.concatenate([POSE, (landmarks[:, None] + np.arange(2)).ravel()])
         return cls(active, slots.ravel(), z, np.stack([obs.cov for obs in observations]))
 
     def noise(self) -> np.ndarray:
@@ -199,14 +207,71 @@ def block_diagonal(blocks: np.ndarray) -> np.ndarray:
     return out.reshape(m * d, m * d)
 
 
-def kalman_update(p: np.ndarray, x: np.ndarray, pht: np.ndarray, s: np.ndarray, innovation: np.ndarray,
-                  what: str) -> None:
-    """x += K innovation and P -= K S K^T, in place, for K = P H^T S^-1 (pht = P H^T, n x q).
+def linearised(x: np.ndarray, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked measurement's Jacobian H on the active states (2m x active) at x, and the
+    innovation z - h(x) (2m,)."""
+    pose = x[:3]
+    lms = x[st.active[3:]].reshape(-1, 2)[st.slots]  # m x 2, observation j's landmark
+    h = np.zeros((st.z.shape[0], st.active.shape[0]))
+    for j, (slot, lm) in enumerate(zip(st.slots, lms)):
+        h_pose, h_lm = observe_jacobians(pose, lm)
+        h[2 * j : 2 * j + 2, :3] = h_pose
+        h[2 * j : 2 * j + 2, 3 + 2 * slot : 5 + 2 * slot] = h_lm
+    return h, st.z - observe_many(np.broadcast_to(pose, lms.shape[:1] + (3,)), lms).ravel()
 
-    With S = L L^T and M = P H^T L^-T, K S K^T = M M^T, which `subtract_gram` takes off P
-    keeping it exactly symmetric. For the optimal gain this equals the Joseph form up to a
-    second-order term in the gain's rounding error. `what` names S in an error."""
+
+def whiten(h: np.ndarray, s: np.ndarray, innovation: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """C = H^T L^-T and w = L^-1 innovation for S = L L^T (H is q x active): the Kalman update
+    on the active columns, x += M w and P -= M M^T with M = P[:, active] C (= K L), so that
+    K S K^T = M M^T comes off P exactly symmetrically. For the optimal gain this equals the
+    Joseph form up to a second-order term in the gain's rounding error. `what` names S in an
+    error."""
     l = cholesky(0.5 * (s + s.T), what)
-    m = np.linalg.solve(l, pht.T).T
-    x += m @ np.linalg.solve(l, innovation)
-    subtract_gram(p, m)
+    return np.linalg.solve(l, h).T, np.linalg.solve(l, innovation)
+
+
+class CovarianceFilter(GaussianFilter):
+    """A filter storing the covariance P itself (EKF, CKF), in a `LocalCovariance`.
+
+    local_landmarks: the landmarks of the local area the updates work on between write-backs
+    (Guivant & Nebot's compressed filter, exact: see `estimators.local_area`); None keeps the
+    whole P dense. Other parameters: see `GaussianFilter`.
+    """
+
+    def __init__(self, *, initial_capacity: int = 16, robust: float | None = HUBER,
+                 local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
+        self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
+        super().__init__(initial_capacity=initial_capacity, robust=robust)
+
+    @property
+    def flushes(self) -> int:
+        """How often a local area was written back into the dense P since the last reset."""
+        return self._p.flushes
+
+    def _init_cov(self, cov: np.ndarray) -> None:
+        self._p = LocalCovariance(cov, self._capacity, self.local_landmarks)
+
+    def _marginal(self, indices: np.ndarray) -> np.ndarray:
+        return self._p.block(indices)
+
+    def _focus(self, active: np.ndarray) -> None:
+        self._p.focus(active, self.x)
+
+    def _move_pose(self, mean: np.ndarray, f: np.ndarray, p_pp: np.ndarray) -> None:
+        """A prediction to pose `mean` with pose Jacobian f (3 x 3) and pose covariance p_pp."""
+        self.x[:3] = mean
+        self._p.transform_pose(f, p_pp)
+
+    def _kalman(self, active: np.ndarray, h: np.ndarray, s: np.ndarray, innovation: np.ndarray, what: str) -> None:
+        """The Kalman update by a measurement with Jacobian h on x[active] (q x active),
+        innovation covariance s and innovation (see `whiten`)."""
+        c, w = whiten(h, s, innovation, what)
+        self._p.downdate(active, c, w, self.x)
+
+    def _append(self, mean: np.ndarray, g: np.ndarray, p_ll: np.ndarray) -> int:
+        """A new landmark at `mean` with Jacobian g (2 x 3) on the pose and covariance p_ll;
+        returns its offset."""
+        n = self.n
+        self._p.append(g, p_ll)
+        self.x = np.concatenate([self.x, mean])
+        return n

@@ -10,7 +10,8 @@ from test_ckf import kalman_reference, run, scenario
 from estimators import Observation, Odometry
 from estimators.ckf import CKFSLAM
 from estimators.ekf import EKFSLAM
-from estimators.gaussian import Stacked, kalman_update
+from estimators.gaussian import Stacked, whiten
+from estimators.local_area import LocalCovariance
 from estimators.square_buffer import subtract_gram
 from estimators.srckf import SRCKFSLAM
 
@@ -134,20 +135,25 @@ def test_stacked_observations_name_each_landmark_once():
     np.testing.assert_allclose(st.noise_sqrt() @ st.noise_sqrt().T, st.noise(), atol=1e-15)
 
 
-def test_kalman_update_is_the_kalman_update_and_names_a_bad_innovation():
+def test_whitened_downdate_is_the_kalman_update_and_names_a_bad_innovation():
     rng = np.random.default_rng(8)
     a = rng.normal(size=(7, 7))
     p, x = a @ a.T + np.eye(7), rng.normal(size=7)
-    h, r, nu = rng.normal(size=(4, 7)), np.diag([0.1, 0.2, 0.3, 0.4]), rng.normal(size=4)
+    active = np.array([0, 1, 2, 5, 6])
+    h_active, r, nu = rng.normal(size=(4, 5)), np.diag([0.1, 0.2, 0.3, 0.4]), rng.normal(size=4)
+    h = np.zeros((4, 7))
+    h[:, active] = h_active
     s = h @ p @ h.T + r
     k = p @ h.T @ np.linalg.inv(s)
     want_x, want_p = x + k @ nu, p - k @ s @ k.T
-    kalman_update(p, x, p @ h.T, s, nu, "test S")
+    store = LocalCovariance(p, 7, None)
+    store.downdate(active, *whiten(h_active, s, nu, "test S"), x)
+    got = store.full()
     np.testing.assert_allclose(x, want_x, atol=1e-12)
-    np.testing.assert_allclose(p, want_p, atol=1e-12)
-    assert np.array_equal(p, p.T)
+    np.testing.assert_allclose(got, want_p, atol=1e-12)
+    assert np.array_equal(got, got.T)
     with pytest.raises(ValueError, match="EKF innovation covariance is not positive definite"):
-        kalman_update(p, x, p[:, :2], np.array([[1.0, 2.0], [2.0, 1.0]]), np.zeros(2), "EKF innovation covariance")
+        whiten(h_active[:2], np.array([[1.0, 2.0], [2.0, 1.0]]), np.zeros(2), "EKF innovation covariance")
 
 
 @pytest.mark.parametrize(("n", "rank", "rows"), [(1, 1, 256), (5, 3, 2), (300, 26, 64), (513, 8, 256), (130, 4, 64), (40, 60, 7)])
