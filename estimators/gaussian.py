@@ -24,7 +24,7 @@ import numpy as np
 from estimators.cubature import cholesky
 from estimators.local_area import POSE, LocalCovariance, local_landmarks_parameter
 from estimators.messages import Observation, Odometry, _covariance, _vector
-from estimators.models import observe_jacobians, observe_many, wrap_angle
+from estimators.models import observe_jacobians_many, observe_many, wrap_angle
 from estimators.square_buffer import state_capacity
 
 
@@ -212,12 +212,14 @@ def linearised(x: np.ndarray, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
     innovation z - h(x) (2m,)."""
     pose = x[:3]
     lms = x[st.active[3:]].reshape(-1, 2)[st.slots]  # m x 2, observation j's landmark
-    h = np.zeros((st.z.shape[0], st.active.shape[0]))
-    for j, (slot, lm) in enumerate(zip(st.slots, lms)):
-        h_pose, h_lm = observe_jacobians(pose, lm)
-        h[2 * j : 2 * j + 2, :3] = h_pose
-        h[2 * j : 2 * j + 2, 3 + 2 * slot : 5 + 2 * slot] = h_lm
-    return h, st.z - observe_many(np.broadcast_to(pose, lms.shape[:1] + (3,)), lms).ravel()
+    poses = np.broadcast_to(pose, lms.shape[:1] + (3,))
+    h_pose, h_lm = observe_jacobians_many(poses, lms)
+    m = lms.shape[0]
+    h = np.zeros((m, 2, st.active.shape[0]))
+    h[:, :, :3] = h_pose
+    cols = 3 + 2 * st.slots[:, None] + np.arange(2)  # m x 2: observation j's landmark columns
+    h[np.arange(m)[:, None, None], np.arange(2)[None, :, None], cols[:, None, :]] = h_lm
+    return h.reshape(2 * m, -1), st.z - observe_many(poses, lms).ravel()
 
 
 def whiten(h: np.ndarray, s: np.ndarray, innovation: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:

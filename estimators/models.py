@@ -97,6 +97,16 @@ def observe_many(poses: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     return np.stack([c * d0 + s * d1, -s * d0 + c * d1], axis=1)
 
 
+def observe_jacobians_many(poses: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise `observe_jacobians` for poses (N, 3) and landmarks (N, 2): (N, 2, 3), (N, 2, 2)."""
+    d0 = landmarks[:, 0] - poses[:, 0]
+    d1 = landmarks[:, 1] - poses[:, 1]
+    c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+    h_l = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)
+    h_pose = np.concatenate([-h_l, np.stack([-s * d0 + c * d1, -c * d0 - s * d1], axis=1)[:, :, None]], axis=2)
+    return h_pose, h_l
+
+
 def inverse_observe_many(poses: np.ndarray, z: np.ndarray) -> np.ndarray:
     """Row-wise `inverse_observe` for poses (N, 3) and measurements (N, 2)."""
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])

@@ -95,7 +95,11 @@ def test_many_variants_equal_the_single_ones_row_by_row():
     composed = models.compose_many(POSES, DELTAS)
     observed = models.observe_many(POSES, POINTS)
     placed = models.inverse_observe_many(POSES, POINTS)
+    h_poses, h_lms = models.observe_jacobians_many(POSES, POINTS)
     for k in range(len(POSES)):
+        h_pose, h_lm = models.observe_jacobians(POSES[k], POINTS[k])
+        np.testing.assert_allclose(h_poses[k], h_pose, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(h_lms[k], h_lm)
         np.testing.assert_array_equal(composed[k], models.compose(POSES[k], DELTAS[k]))
         np.testing.assert_array_equal(observed[k], models.observe(POSES[k], POINTS[k]))
         np.testing.assert_array_equal(placed[k], models.inverse_observe(POSES[k], POINTS[k]))
