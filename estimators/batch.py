@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from estimators.factors import landmark_key, pose_array, pose_cov_from_gtsam, pose_key, time_series
+from estimators.factors import landmark_marginals, pose_marginal, time_series
 from estimators.isam2 import HUBER, ISAM2SLAM
 from estimators.messages import Observation, Odometry
 
@@ -49,7 +49,7 @@ class BatchSLAM:
         max_iterations: int = 100,
         relative_tolerance: float = 1e-9,
         absolute_tolerance: float = 1e-9,
-        update_every: int = 20,
+        update_every: int = 50,
         relinearize_threshold: float = 0.1,
         relinearize_skip: int = 10,
         robust: float | None = None,
@@ -82,18 +82,12 @@ class BatchSLAM:
             self._forget()
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
-        key = pose_key(self.initializer.graph.step)
-        mean = pose_array(self.optimum().values.atPose2(key))
-        return mean, pose_cov_from_gtsam(mean, self._marginals().marginalCovariance(key))
+        values = self.optimum().values
+        return pose_marginal(values, self._marginals().marginalCovariance, self.initializer.graph.step)
 
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        values, marginals = self.optimum().values, self._marginals()
-        out = {}
-        for lid in sorted(self.initializer.graph.landmark_ids):
-            key = landmark_key(lid)
-            cov = marginals.marginalCovariance(key)
-            out[lid] = np.array(values.atPoint2(key), dtype=float), 0.5 * (cov + cov.T)
-        return out
+        values = self.optimum().values
+        return landmark_marginals(values, self._marginals().marginalCovariance, self.initializer.graph.landmark_ids)
 
     def trajectory(self) -> np.ndarray:
         return time_series(self.initializer.graph.pose_keys(), self.optimum().values)

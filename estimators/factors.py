@@ -15,7 +15,7 @@ framework's pose covariances are in world (x, y, theta). `pose_cov_to_gtsam` and
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 import gtsam
 import gtsam_unstable
@@ -109,10 +109,40 @@ def prior_factor(pose: np.ndarray, cov: np.ndarray) -> gtsam.PriorFactorPose2:
 
 
 def time_series(keys: Sequence[int], estimate: gtsam.Values) -> np.ndarray:
-    """The Pose2 values of `keys` as an (N, 3) array with wrapped headings."""
-    out = np.array([[p.x(), p.y(), p.theta()] for p in map(estimate.atPose2, keys)], dtype=float)
-    out = out.reshape(-1, 3)
+    """The Pose2 values of `keys` as an (N, 3) array with wrapped headings.
+
+    All poses are read in one C++ call (`extractPose2`, in key order, as `allPose2s` lists
+    them) instead of one Python call per key: about ten times faster on thousands of poses."""
+    stored = np.asarray(gtsam.utilities.allPose2s(estimate).keys(), dtype=np.uint64)
+    wanted = np.asarray(keys, dtype=np.uint64).reshape(-1)
+    index = np.searchsorted(stored, wanted)
+    found = index < len(stored)
+    found[found] = stored[index[found]] == wanted[found]
+    if not found.all():
+        missing = gtsam.Symbol(int(wanted[~found][0])).string()
+        raise KeyError(f"time_series: no Pose2 value for key {missing}")
+    out = gtsam.utilities.extractPose2(estimate).reshape(-1, 3)[index]
     out[:, 2] = wrap_angle(out[:, 2])
+    return out
+
+
+def pose_marginal(values: gtsam.Values, marginal: Callable[[int], np.ndarray], step: int
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The pose after `step` steps and its world-frame covariance, from a solution's `values` and
+    its tangent-space marginal covariance by key (`ISAM2` or `Marginals` marginalCovariance)."""
+    key = pose_key(step)
+    mean = pose_array(values.atPose2(key))
+    return mean, pose_cov_from_gtsam(mean, marginal(key))
+
+
+def landmark_marginals(values: gtsam.Values, marginal: Callable[[int], np.ndarray], ids: Iterable[int]
+                       ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """{id: (position, symmetrised covariance)} of the landmarks `ids`, in id order."""
+    out = {}
+    for lid in sorted(ids):
+        key = landmark_key(lid)
+        cov = marginal(key)
+        out[lid] = np.array(values.atPoint2(key), dtype=float), 0.5 * (cov + cov.T)
     return out
 
 

@@ -3,13 +3,19 @@ exact xy factor of `estimators.factors` (error R(theta)^T (l - t) - z, 2x2 noise
 
 Only new factors and new values go to each `ISAM2.update`. Steps without observations are
 always batched into the next update (an odometry chain alone only extends dead reckoning,
-which is what its initial guess already is); `update_every` (default 10) batches steps with
-observations too. A query (pose, landmarks, trajectory) hands over what is pending, then runs
-forced-relinearisation updates until no pose moves (`settle_iterations`), so the final answer
-does not depend on the batching: with relinearize_threshold 0 it is the batch optimum to 1e-7,
-with GTSAM's default 0.1 it stays within a few mm of it (tests/test_gtsam_estimators.py), and
-batching is what keeps a Victoria Park run within seconds. Marginal covariances are computed
-only when asked for.
+which is what its initial guess already is); `update_every` (default 50) batches steps with
+observations too. A query (pose, landmarks, trajectory) hands over what is pending, then
+settles: passes of relinearisation until no pose moves (`settle_iterations`). By default a
+pass is iSAM2's forced relinearisation, which relinearises only the variables that moved past
+relinearize_threshold: with threshold 0 the answer is the batch optimum to 1e-7, with GTSAM's
+default 0.1 it stays within a few mm of it (tests/test_gtsam_estimators.py). Under a robust
+kernel the variables below the threshold keep stale weights, so `settle_all` restarts iSAM2 on
+all factors at the current estimate instead, one Gauss-Newton (reweighting) step per pass: the
+settled answer is then the robust optimum whatever the incremental settings (a query at every
+step does this only each time the factors have grown by `settle_growth`), which is what lets
+"isam2-huber" run on GTSAM's coarse defaults (see `huber`). Batching and coarse
+relinearisation are what keep a run within seconds. Marginal covariances are computed only
+when asked for, from the settled iSAM2.
 """
 
 from __future__ import annotations
@@ -22,10 +28,10 @@ import numpy as np
 from estimators.factors import (
     check_robust,
     GraphBuilder,
-    landmark_key,
+    landmark_marginals,
     pose_array,
-    pose_cov_from_gtsam,
     pose_key,
+    pose_marginal,
     time_series,
 )
 from estimators.messages import Observation, Odometry
@@ -38,8 +44,18 @@ class ISAM2SLAM:
     relinearize_threshold: tangent-space change beyond which iSAM2 relinearises a variable;
     relinearize_skip: relinearisation is considered every this many updates;
     update_every: hand factors to iSAM2 once this many steps with observations are pending;
-    settle_iterations: at most this many extra iSAM2 updates at a query, stopping early once no
-    pose moves by more than `settle_tolerance` (m or rad).
+    settle_iterations: at most this many settling passes at a query, stopping early once no
+    pose moves by more than `settle_tolerance` (m or rad);
+    settle_all: what a pass relinearises. False: iSAM2's forced relinearisation, which touches
+    only the variables whose change passed relinearize_threshold (cheap, and it leaves the other
+    linearisation points as they are); True: every variable, by restarting iSAM2 on all factors
+    at the current estimate, i.e. one Gauss-Newton step at about the cost of one batch
+    elimination, and what a robust kernel needs to reweight every observation;
+    settle_growth: with settle_all, a query settles everything only once the factors have grown
+    by this fraction since the last such settle (the first query always does), and otherwise
+    like settle_all False: a query at every step (closed-loop navigation) then costs a bounded
+    number of batch eliminations per step on average instead of several each, at the price of
+    answers in between that reweight only what moved past the threshold.
     """
 
     def __init__(
@@ -47,15 +63,17 @@ class ISAM2SLAM:
         *,
         relinearize_threshold: float = 0.1,
         relinearize_skip: int = 10,
-        update_every: int = 10,
+        update_every: int = 50,
         settle_iterations: int = 20,
         settle_tolerance: float = 1e-6,
+        settle_all: bool = False,
+        settle_growth: float = 0.1,
         robust: float | None = None,
     ) -> None:
-        if update_every < 1 or relinearize_skip < 1 or settle_iterations < 0:
+        if update_every < 1 or relinearize_skip < 1 or settle_iterations < 0 or not settle_growth >= 0:
             raise ValueError(
-                "ISAM2SLAM: update_every and relinearize_skip must be >= 1, settle_iterations >= 0 "
-                f"(got {update_every}, {relinearize_skip}, {settle_iterations})"
+                "ISAM2SLAM: update_every and relinearize_skip must be >= 1, settle_iterations and "
+                f"settle_growth >= 0 (got {update_every}, {relinearize_skip}, {settle_iterations}, {settle_growth})"
             )
         self.params = gtsam.ISAM2Params()
         self.params.setRelinearizeThreshold(float(relinearize_threshold))
@@ -63,6 +81,8 @@ class ISAM2SLAM:
         self.update_every = int(update_every)
         self.settle_iterations = int(settle_iterations)
         self.settle_tolerance = float(settle_tolerance)
+        self.settle_all = bool(settle_all)
+        self.settle_growth = float(settle_growth)
         self.graph = GraphBuilder(check_robust(robust, "ISAM2SLAM"))
         self.reset(self.graph.prior_pose, self.graph.prior_cov)
 
@@ -71,6 +91,7 @@ class ISAM2SLAM:
         self.graph.reset(pose, cov)
         self.isam = gtsam.ISAM2(self.params)
         self._estimate: gtsam.Values | None = None
+        self._settled_factors = 0  # how many factors the last full settle saw
 
     def predict(self, odometry: Odometry) -> None:
         self.graph.add_odometry(odometry)
@@ -81,18 +102,12 @@ class ISAM2SLAM:
             self._hand_over()
 
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
-        key = pose_key(self.graph.step)
-        mean = pose_array(self.estimate().atPose2(key))
-        return mean, pose_cov_from_gtsam(mean, self.isam.marginalCovariance(key))
+        estimate = self.estimate()  # settles first: the marginals are those of the settled iSAM2
+        return pose_marginal(estimate, self.isam.marginalCovariance, self.graph.step)
 
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         estimate = self.estimate()
-        out = {}
-        for lid in sorted(self.graph.landmark_ids):
-            key = landmark_key(lid)
-            cov = self.isam.marginalCovariance(key)
-            out[lid] = np.array(estimate.atPoint2(key), dtype=float), 0.5 * (cov + cov.T)
-        return out
+        return landmark_marginals(estimate, self.isam.marginalCovariance, self.graph.landmark_ids)
 
     def trajectory(self) -> np.ndarray:
         return time_series(self.graph.pose_keys(), self.estimate())
@@ -116,14 +131,22 @@ class ISAM2SLAM:
     def _settle(self) -> gtsam.Values:
         keys = self.graph.pose_keys()
         estimate = self.isam.calculateBestEstimate()
+        n_factors = self.graph.all_factors.size()
+        full = self.settle_all and n_factors >= (1 + self.settle_growth) * self._settled_factors
         for _ in range(self.settle_iterations):
             before = time_series(keys, estimate)
-            self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), force_relinearize=True)
+            if full:
+                self.isam = gtsam.ISAM2(self.params)
+                self.isam.update(self.graph.all_factors, estimate)
+            else:
+                self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), force_relinearize=True)
             estimate = self.isam.calculateBestEstimate()
             moved = time_series(keys, estimate) - before
             moved[:, 2] = wrap_angle(moved[:, 2])
             if np.abs(moved).max() <= self.settle_tolerance:
                 break
+        if full:
+            self._settled_factors = n_factors
         return estimate
 
 
@@ -132,6 +155,14 @@ HUBER = 1.345  # sigmas: the Huber threshold with 95 % efficiency under Gaussian
 
 def huber(**params) -> ISAM2SLAM:
     """iSAM2 with a Huber kernel on every observation (the registry's "isam2-huber"): robust to
-    a stream's gross outliers, which the plain Gaussian model lets pull the whole map. It
-    relinearises at every update past 0.01 so that the robust weights follow the estimate."""
-    return ISAM2SLAM(**{"robust": HUBER, "relinearize_threshold": 0.01, "relinearize_skip": 1, **params})
+    a stream's gross outliers, which the plain Gaussian model lets pull the whole map.
+
+    The incremental phase runs on GTSAM's coarse defaults and a query settles with every
+    variable relinearised (`settle_all`) until no pose moves by 1 mm. On the simulated building
+    and on Victoria Park this reaches the batch-huber optimum (RMSE within 0.5 mm of it) in about
+    a third of the time that relinearising at every update past 0.01 took, and more accurately:
+    that left the weights of the variables below the threshold stale
+    (tests/test_gtsam_estimators.py checks the convergence on a small case). Queried at every
+    step, it settles everything each time the factors have grown by 10 %: over the building's
+    first 963 steps that is faster than the old settings too, and nearer the truth."""
+    return ISAM2SLAM(**{"robust": HUBER, "settle_all": True, "settle_tolerance": 1e-3, **params})

@@ -11,10 +11,10 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from bench.datasets import load
-from estimators import Observation, Odometry, models
+from estimators import Observation, Odometry, create, models
 from estimators.batch import BatchSLAM, ConvergenceError
-from estimators.factors import landmark_key, pose_key, time_series, xy_factor
-from estimators.isam2 import ISAM2SLAM
+from estimators.factors import landmark_key, pose_array, pose_key, time_series, xy_factor
+from estimators.isam2 import HUBER, ISAM2SLAM
 from estimators.testing import check_estimator, run, square_loop
 
 RNG_SEED = 20240611
@@ -312,3 +312,72 @@ def test_huber_kernel_resists_gross_outliers_that_drag_the_gaussian_optimum() ->
     assert err(robust) < 2 * err(reference) + 0.02
     with pytest.raises(ValueError, match="robust"):
         BatchSLAM(robust=-1.0)
+
+
+def _wrapped_max_diff(a: np.ndarray, b: np.ndarray) -> float:
+    d = np.array(a, float) - b
+    d[..., -1] = models.wrap_angle(d[..., -1])
+    return float(np.abs(d).max())
+
+
+def _run_querying(est, scenario):
+    """`run`, asking for pose() after every step as closed-loop navigation does."""
+    est.reset(scenario.prior_pose, scenario.prior_cov)
+    est.update(scenario.initial_observations)
+    for odometry, observations in scenario.steps:
+        est.predict(odometry)
+        est.update(observations)
+        est.pose()
+    return est
+
+
+@pytest.mark.parametrize(
+    "settings, feed",
+    [({}, run), ({"update_every": 5}, run), ({"settle_growth": 0.0}, _run_querying)],
+    ids=["one hand-over", "many hand-overs", "a query every step"],
+)
+def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
+    """isam2-huber's coarse incremental settings plus a settle that relinearises everything
+    land on the batch-huber optimum: queried once at the end after one hand-over (the default
+    batching on 96 steps) or many, or queried at every step with every query settling fully (so
+    that iSAM2 carries on from each restart). Tolerance: the settle stops once a pass moves no
+    pose by more than 1 mm and the passes contract (Gauss-Newton reweighting, ratio below 1/2
+    here), so what is left is below 1 mm; LM stops at 1e-9 relative. 2 mm leaves a factor 2;
+    without the full settle the same settings end more than 1 cm away, so the check tells the
+    two apart."""
+    dirty = _with_outliers(square_loop(4, noise=1.0, seed=3))
+    optimum = run(BatchSLAM(robust=HUBER), dirty)
+    path, points = optimum.trajectory(), optimum.landmarks()
+
+    def distance(est) -> float:
+        found = est.landmarks()
+        assert sorted(found) == sorted(points)
+        moved = max(float(np.abs(found[i][0] - points[i][0]).max()) for i in points)
+        return max(_wrapped_max_diff(est.trajectory(), path), moved)
+
+    assert distance(feed(create("isam2-huber", **settings), dirty)) < 2e-3
+    assert distance(feed(create("isam2-huber", **settings, settle_all=False), dirty)) > 1e-2
+
+
+def test_time_series_equals_reading_each_pose() -> None:
+    """The one-call pose extraction against `Values.atPose2` per key: keys inserted out of
+    order, landmarks (whose keys sort before the poses) mixed in, headings past +-pi, any
+    subset in any order; a key with no Pose2 is an error naming it."""
+    rng = np.random.default_rng(RNG_SEED + 2)
+    values = gtsam.Values()
+    steps = rng.permutation(40)
+    for k in steps:
+        values.insert(pose_key(int(k)), gtsam.Pose2(*rng.uniform([-50, -50, -7], [50, 50, 7])))
+        if k % 3 == 0:
+            values.insert(landmark_key(int(k)), rng.normal(size=2))
+    keys = [pose_key(int(k)) for k in rng.permutation(40)[:25]]
+    per_key = np.array([pose_array(values.atPose2(key)) for key in keys])
+    np.testing.assert_array_equal(time_series(keys, values), per_key)
+    assert np.all(np.abs(per_key[:, 2]) <= np.pi)
+    est = run(ISAM2SLAM(update_every=3), square_loop(2, seed=4))
+    poses = est.estimate()
+    expected = np.array([pose_array(poses.atPose2(key)) for key in est.graph.pose_keys()])
+    np.testing.assert_array_equal(est.trajectory(), expected)
+    for missing, name in ((pose_key(40), "x40"), (landmark_key(3), "l3")):
+        with pytest.raises(KeyError, match=f"no Pose2 value for key {name}"):
+            time_series(keys + [missing], values)
