@@ -185,11 +185,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from bench.sweep import markdown as sweep_markdown, run_sweep, write_sweep
 
     names = estimator_names(args.estimators)
-    cells = run_sweep(names, args.lights, args.seeds, _scenario(args), args.workers, _run_cache(args))
-    written = write_sweep(cells, names, args.seeds, args.out, args.command)
-    print(sweep_markdown(cells, names, args.seeds, args.command), end="")
+    sweep = run_sweep(names, args.lights, args.seeds, _scenario(args), args.workers, _run_cache(args))
+    written = write_sweep(sweep, names, args.out, args.command)
+    print(sweep_markdown(sweep, names, args.command), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
-    return EXIT_FAILED if any(not r.ok for c in cells for r in c.rows) else EXIT_OK
+    return EXIT_FAILED if any(not r.ok for c in sweep.cells for r in c.rows) else EXIT_OK
 
 
 def configure_export(parser: argparse.ArgumentParser) -> None:

@@ -9,6 +9,7 @@ over the same Monte Carlo odometry seeds.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from bench.simulation import Scenario
 from bench.jobs import EstimatorSpec, run_all, spec_name
 from bench.run_cache import RunCache
 from bench.table2 import Row, section, simulated_sources, simulated_title
+from bench.table2_report import runs_text
 
 DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
 
@@ -33,8 +35,19 @@ class Cell:
     rows: tuple[Row, ...]
 
 
+@dataclass(frozen=True)
+class Sweep:
+    """Every cell, the seeds per cell, and where the runs came from (see `bench.jobs.Outcome`)."""
+
+    cells: tuple[Cell, ...]
+    seeds: int
+    computed_runs: int
+    cached_runs: int
+    cache_notes: tuple[str, ...]
+
+
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
-              workers: int | None = None, cache: RunCache | None = None) -> list[Cell]:
+              workers: int | None = None, cache: RunCache | None = None) -> Sweep:
     """Every (light, filter) cell's rows; all cells' runs share one pool (and the run cache)."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
@@ -49,15 +62,17 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
         benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]
         rows = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks).rows
         cells.append(Cell(sc.light, sc.use_filter, stream.config_hash[:16], stream.totals(), rows))
-    return cells
+    return Sweep(tuple(cells), seeds, outcome.computed, outcome.cached, outcome.cache_notes)
 
 
-def markdown(cells: list[Cell], specs: list[EstimatorSpec], seeds: int, command: str) -> str:
+def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
     names = [spec_name(s) for s in specs]
+    cells, seeds = sweep.cells, sweep.seeds
     lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
              f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
              f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
-             "against ground truth (m). Each cell names its observation stream.", ""]
+             "against ground truth (m). Each cell names its observation stream.", "",
+             runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), ""]
     lines.append("| light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
     lines.append("|" + "---|" * (5 + len(names)))
     for c in cells:
@@ -88,7 +103,7 @@ def markdown(cells: list[Cell], specs: list[EstimatorSpec], seeds: int, command:
     return "\n".join(lines) + "\n"
 
 
-def plot(cells: list[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
+def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
     names = [spec_name(s) for s in specs]
     import matplotlib
 
@@ -111,11 +126,11 @@ def plot(cells: list[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def write_sweep(cells: list[Cell], names: list[str], seeds: int, out: Path, command: str) -> list[Path]:
+def write_sweep(sweep: Sweep, names: list[str], out: Path, command: str) -> list[Path]:
     out.mkdir(parents=True, exist_ok=True)
     md = out / "light_ablation.md"
-    md.write_text(markdown(cells, names, seeds, command))
+    md.write_text(markdown(sweep, names, command))
     js = out / "light_ablation.json"
-    js.write_text(json.dumps({"command": command, "machine": machine_line(), "seeds": seeds,
-                              "cells": [asdict(c) for c in cells]}, indent=2, default=float) + "\n")
-    return [md, js, plot(cells, names, out / "light_ablation.png")]
+    js.write_text(json.dumps({"command": command, "machine": machine_line(), **asdict(sweep)},
+                             indent=2, default=float) + "\n")
+    return [md, js, plot(sweep.cells, names, out / "light_ablation.png")]

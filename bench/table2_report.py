@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
@@ -45,17 +46,16 @@ def _section_md(section: Section) -> list[str]:
     return lines + [""]
 
 
-def runs_text(table: Table2) -> str:
+def runs_text(computed: int, cached: int, notes: Sequence[str] = ()) -> str:
     """Where the runs came from: computed now, or read from the run cache (and why that is the
     same result); cache entries that could not be read are named."""
-    total = table.computed_runs + table.cached_runs
-    text = f"Runs: {total}, {table.computed_runs} computed by this command"
-    if table.cached_runs:
-        text += (f", {table.cached_runs} read from the run cache (made earlier by the same code, "
+    text = f"Runs: {computed + cached}, {computed} computed by this command"
+    if cached:
+        text += (f", {cached} read from the run cache (made earlier by the same code, "
                  "same versions, on the same streams: identical numbers; their seconds are those "
                  "measured then; `--recompute` runs everything again)")
     text += "."
-    for note in table.cache_notes:
+    for note in notes:
         text += f" Unreadable run-cache entry, re-run: {note}."
     return text
 
@@ -74,7 +74,7 @@ def markdown(table: Table2, command: str) -> str:
         "The paper's column is what the paper reports: its EKF on the real DLR data, and CKF/SRCKF "
         "numbers copied from another paper (an underwater robot), so those were never measured under "
         "one condition. Ours are.", "",
-        runs_text(table), "",
+        runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
     lines += _section_md(table.simulated)
     if table.victoria_park is not None:

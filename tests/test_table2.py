@@ -137,6 +137,7 @@ def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, 
     assert (out / "light_ablation.png").stat().st_size > 10_000
     text = (out / "light_ablation.md").read_text()
     assert "positive means the filter helped" in text and "| 2 |" in text
+    assert (data["computed_runs"], data["cached_runs"]) == (4, 0) and "Runs: 4, 4 computed" in text
 
 
 def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tmp_path: Path, capsys):
