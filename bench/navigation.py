@@ -38,6 +38,7 @@ from bench.sim.render import render
 from bench.sim.route import LOOKAHEAD, ODOMETRY_SIGMA, ROBOT_RADIUS, SPEED, STEP, occupancy
 from bench.simulation import Scenario
 from estimators import Odometry
+from estimators.messages import PRIOR_COV
 from estimators.models import between
 from planners import OccupancyGrid, PlanningError, PurePursuit, astar, smooth, unicycle_step
 
@@ -47,7 +48,6 @@ REPLAN_OFFSET = 0.4  # m of cross-track error of the estimate that triggers a ne
 SNAP_REACH = 1.5  # m: how far from free space an estimated start may be snapped onto it
 # actuation noise per step: relative speed error and turn-rate error (rad/s), 1-sigma
 ACTUATION_SIGMA = (0.03, 0.03)
-PRIOR_COV = np.diag([1e-6, 1e-6, 1e-8])  # the start pose is known, as in the data sets
 EXCLUDED_BY_DEFAULT = ("batch", "batch-huber")  # re-optimise the whole problem at every pose() call
 
 

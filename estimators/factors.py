@@ -22,10 +22,9 @@ import gtsam_unstable
 import numpy as np
 from gtsam.symbol_shorthand import L, X
 
-from estimators.messages import Observation, Odometry, _covariance, _vector
+from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import compose, inverse_observe, rotation, wrap_angle
 
-DEFAULT_PRIOR_COV = np.diag([1e-6, 1e-6, 1e-8])
 
 
 def pose_key(step: int) -> int:
@@ -152,12 +151,10 @@ class GraphBuilder:
 
     def __init__(self, robust: float | None = None) -> None:
         self.robust = robust
-        self.reset(np.zeros(3), DEFAULT_PRIOR_COV)
+        self.reset(np.zeros(3), PRIOR_COV)
 
     def reset(self, pose, cov) -> None:
-        pose = np.array(_vector("reset pose", pose, 3))
-        cov = np.array(_covariance("reset cov", cov, 3))
-        pose[2] = wrap_angle(pose[2])
+        pose, cov = prior(pose, cov)
         self.prior_pose, self.prior_cov = pose, cov
         self.step = 0
         self.landmark_ids: set[int] = set()

@@ -23,7 +23,7 @@ import numpy as np
 
 from estimators.cubature import cholesky
 from estimators.local_area import POSE, LocalCovariance, local_landmarks_parameter
-from estimators.messages import Observation, Odometry, _covariance, _vector
+from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import observe_jacobians_many, observe_many, wrap_angle
 from estimators.square_buffer import state_capacity
 
@@ -54,13 +54,11 @@ class GaussianFilter(ABC):
         if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
             raise ValueError(f"{type(self).__name__} robust: expected a positive threshold or None, got {robust!r}")
         self.robust = None if robust is None else float(robust)
-        self.reset(np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
+        self.reset(np.zeros(3), PRIOR_COV)
 
     # -- the Estimator protocol -------------------------------------------------------------
     def reset(self, pose, cov) -> None:
-        pose = np.array(_vector("reset pose", pose, 3))
-        cov = np.array(_covariance("reset cov", cov, 3))
-        pose[2] = wrap_angle(pose[2])
+        pose, cov = prior(pose, cov)
         self.x = pose
         self.index: dict[int, int] = {}
         self._history: list[np.ndarray] = []

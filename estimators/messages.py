@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.models import wrap_angle
+
 
 def _array(name: str, value) -> np.ndarray:
     try:
@@ -102,3 +104,19 @@ class Observation:
         )
 
     __hash__ = None  # type: ignore[assignment]
+
+
+# The prior of a start pose known to within a millimetre and a hundredth of a degree: what an
+# estimator resets to before it is told otherwise, and the data sets' default.
+PRIOR_COV = np.diag([1e-6, 1e-6, 1e-8])
+PRIOR_COV.setflags(write=False)
+
+
+def prior(pose, cov) -> tuple[np.ndarray, np.ndarray]:
+    """A reset's arguments checked (pose (3,), cov 3x3, finite, symmetric positive definite) and
+    copied, the heading wrapped into [-pi, pi)."""
+    pose = np.array(_vector("reset pose", pose, 3))
+    cov = np.array(_covariance("reset cov", cov, 3))
+    pose[2] = wrap_angle(pose[2])
+    return pose, cov
+

@@ -19,7 +19,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from estimators.messages import Observation, Odometry
+from estimators.messages import PRIOR_COV, Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
 from estimators.protocol import Estimator
 from estimators.registry import create
@@ -79,7 +79,7 @@ def simulate(
         steps.append((Odometry(measured, odometry_cov), seen(truth[-1])))
     return Scenario(
         prior_pose=_read_only(truth[0].copy()),
-        prior_cov=_read_only(np.diag([1e-6, 1e-6, 1e-8])),
+        prior_cov=_read_only(PRIOR_COV.copy()),
         initial_observations=initial,
         steps=tuple(steps),
         truth=_read_only(np.array(truth)),
@@ -233,10 +233,10 @@ def check_reobservation(make: Factory) -> None:
     """A landmark seen again: its covariance shrinks and its mean moves toward the new sight."""
     cov = np.eye(2) * 0.04
     est = make()
-    est.reset(np.zeros(3), np.diag([1e-6, 1e-6, 1e-8]))
+    est.reset(np.zeros(3), PRIOR_COV)
     est.update([Observation(5, [3.0, 1.0], cov)])
     mean1, cov1 = est.landmarks()[5]
-    est.predict(Odometry([0.0, 0.0, 0.0], np.diag([1e-6, 1e-6, 1e-8])))
+    est.predict(Odometry([0.0, 0.0, 0.0], PRIOR_COV))
     est.update([Observation(5, [3.4, 0.8], cov)])
     mean2, cov2 = est.landmarks()[5]
     target = inverse_observe(est.pose()[0], np.array([3.4, 0.8]))

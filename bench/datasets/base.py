@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from estimators import Observation, Odometry
+from estimators.messages import PRIOR_COV
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class Dataset:
     truth: np.ndarray | None = None
     landmarks_truth: dict[int, np.ndarray] | None = None
     prior_pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    prior_cov: np.ndarray = field(default_factory=lambda: np.diag([1e-6, 1e-6, 1e-8]))
+    prior_cov: np.ndarray = field(default_factory=PRIOR_COV.copy)
     initial_observations: tuple[Observation, ...] = ()
     meta: Mapping[str, Any] = field(default_factory=dict)
 
