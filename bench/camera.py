@@ -104,13 +104,18 @@ class Camera:
         v, u = np.mgrid[0 : self.height : stride, 0 : self.width : stride].astype(float)
         return np.column_stack([u.ravel() + off, v.ravel() + off])
 
+    def hides(self, floor_xy: np.ndarray) -> np.ndarray:
+        """bool (N,): which floor points (N, 2, robot frame) the robot's body hides from the
+        camera: all the floor behind the camera's foot point."""
+        return floor_xy[:, 0] < self.mount_forward
+
     def floor_roi(self, max_range: float | None = None, margin_px: int = 7) -> np.ndarray:
         """bool (H, W): pixels that see the floor ahead of the robot's body, at least margin_px
         away from the body's edge, within max_range (default the sensor range) of the camera."""
         reach = self.max_range if max_range is None else max_range
         xy, down = self.backproject(self.pixel_grid())
         ahead = np.nan_to_num(xy) - self.position[:2]  # relative to the camera's foot point
-        front = (down & (ahead[:, 0] > 0.0)).reshape(self.height, self.width).astype(np.uint8)
+        front = (down & ~self.hides(xy)).reshape(self.height, self.width).astype(np.uint8)
         if margin_px > 0:
             front = cv2.erode(front, np.ones((2 * margin_px + 1, 2 * margin_px + 1), np.uint8),
                               borderType=cv2.BORDER_CONSTANT, borderValue=1)

@@ -206,12 +206,12 @@ class Renderer:
         self.az_bin = ((az + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
         self.bin_az = -np.pi + (np.arange(AZIMUTH_BINS) + 0.5) * (2 * np.pi / AZIMUTH_BINS)
         # the robot's body hides all floor behind the camera's own foot point
-        self.body = floor_ray & (floor_xy[:, 0] < camera.mount_forward)
+        self.body = floor_ray & camera.hides(floor_xy)
         self.body_idx = np.flatnonzero(self.body)
         self.used_bins = np.unique(self.az_bin[~self.body])
         self.solid_shade = np.where(self.body, AMBIENT, WALL_SHADE).astype(np.float32)
         coarse_floor, coarse_xy = _floor_points(camera, camera.pixel_grid(COARSE))
-        self.coarse_idx = np.flatnonzero(coarse_floor & (coarse_xy[:, 0] >= camera.mount_forward))
+        self.coarse_idx = np.flatnonzero(coarse_floor & ~camera.hides(coarse_xy))
         self.coarse_xy = coarse_xy[self.coarse_idx].astype(np.float32)
         view = np.column_stack([cam[:2] - self.coarse_xy, np.full(len(self.coarse_xy), cam[2])])
         self.coarse_view = (view / np.linalg.norm(view, axis=1, keepdims=True)).T.astype(np.float32)
