@@ -152,10 +152,13 @@ def _free_point(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
 
 
 def _pursuit(grid: OccupancyGrid, xy: np.ndarray, goal: np.ndarray) -> PurePursuit:
-    """A smoothed A* plan from the estimated position to the goal, to be followed."""
+    """A smoothed A* plan from the estimated position to the goal, to be followed (the
+    position already tracked on it)."""
     path = smooth(grid, astar(grid, _free_point(grid, xy), goal).points)
     path[-1] = goal
-    return PurePursuit(path, LOOKAHEAD, SPEED)
+    pursuit = PurePursuit(path, LOOKAHEAD, SPEED)
+    pursuit.track(xy)
+    return pursuit
 
 
 class _Timed:
@@ -219,7 +222,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
         planned = 0
         for k in range(1, max_steps + 1):
             stage = f"step {k}"
-            v, omega = pursuit.command(est_path[-1])
+            v, omega = pursuit.steer(est_path[-1])  # its position is tracked on the plan
             v *= 1.0 + actuation_rng.normal(0.0, ACTUATION_SIGMA[0])
             omega += actuation_rng.normal(0.0, ACTUATION_SIGMA[1])
             true = unicycle_step(true_path[-1], v, omega, dt)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planners.checks import positive
 from planners.errors import PlanningError
 
 # How far (in cells) a point on a cell border is nudged to each side: a segment that touches a
@@ -42,13 +43,6 @@ def _finite_points(points, what: str) -> np.ndarray:
     return pts
 
 
-def _positive_metres(value, what: str) -> float:
-    v = float(value)
-    if not (np.isfinite(v) and v > 0.0):
-        raise PlanningError(f"{what} must be a positive number of metres, got {value!r}")
-    return v
-
-
 @dataclass(frozen=True, eq=False)
 class OccupancyGrid:
     """occupied[row, col] is True where the robot's centre may not be; rows go along y, columns
@@ -63,7 +57,7 @@ class OccupancyGrid:
         occ = np.array(self.occupied, dtype=bool)
         if occ.ndim != 2 or occ.size == 0:
             raise PlanningError(f"occupied must be a non-empty 2-D array, got shape {occ.shape}")
-        res = _positive_metres(self.resolution, "resolution")
+        res = positive(self.resolution, "resolution", "metres")
         origin = _finite_points(self.origin, "origin")
         if origin.shape != (2,):
             raise PlanningError(f"origin must be one (x, y) point, got {self.origin!r}")
@@ -84,7 +78,7 @@ class OccupancyGrid:
         x0, y0, x1, y1 = (float(b) for b in bounds)
         if not (x1 > x0 and y1 > y0):
             raise PlanningError(f"bounds must be (x_min, y_min, x_max, y_max) with max > min, got {bounds}")
-        resolution = _positive_metres(resolution, "resolution")
+        resolution = positive(resolution, "resolution", "metres")
         shape = tuple(int(np.ceil(span / resolution - 1e-9)) for span in (y1 - y0, x1 - x0))
         grid = cls(np.zeros(shape, dtype=bool), resolution, (x0, y0))
         occ = np.zeros(shape, dtype=bool)

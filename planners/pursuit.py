@@ -9,14 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planners.checks import polyline, positive
 from planners.errors import PlanningError
-
-
-def _positive(value: float, what: str) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v > 0.0):
-        raise PlanningError(f"{what} must be a positive finite number, got {value!r}")
-    return v
 
 
 def _pose(pose) -> np.ndarray:
@@ -48,13 +42,11 @@ class PurePursuit:
     """
 
     def __init__(self, path, lookahead: float, speed: float, max_omega: float = 2.0):
-        pts = np.asarray(path, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0 or not np.all(np.isfinite(pts)):
-            raise PlanningError(f"a path must be a finite (K >= 1, 2) array of points, got shape {pts.shape}")
+        pts = polyline(path)
         self.path = pts if len(pts) > 1 else np.repeat(pts, 2, axis=0)
-        self.lookahead = _positive(lookahead, "lookahead")
-        self.speed = _positive(speed, "speed")
-        self.max_omega = _positive(max_omega, "max_omega")
+        self.lookahead = positive(lookahead, "lookahead")
+        self.speed = positive(speed, "speed")
+        self.max_omega = positive(max_omega, "max_omega")
         self.arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(self.path, axis=0).T))])
         self.progress = 0.0
         self.cross_track = 0.0
@@ -91,9 +83,15 @@ class PurePursuit:
         return self.progress, self.cross_track
 
     def command(self, pose) -> tuple[float, float]:
-        """(v, omega) for the robot at pose (x, y, theta)."""
+        """(v, omega) for the robot at pose (x, y, theta): `track` its position, then `steer`."""
+        self.track(_pose(pose)[:2])
+        return self.steer(pose)
+
+    def steer(self, pose) -> tuple[float, float]:
+        """(v, omega) for the robot at pose (x, y, theta) whose position was just `track`ed:
+        towards the path point one lookahead beyond the progress."""
         x, y, th = _pose(pose)
-        s, _ = self.track((x, y))
+        s = self.progress
         end = self.path[-1]
         to_go = max(self.length - s, math.hypot(end[0] - x, end[1] - y))
         target = self.point_at(s + self.lookahead)
@@ -143,8 +141,8 @@ def follow(
     is within goal_tolerance of the end with its progress within one lookahead of the end
     (reached), or max_steps steps (default: three times the path's length at full speed)."""
     pp = PurePursuit(path, lookahead, speed, max_omega)
-    dt = _positive(dt, "dt")
-    goal_tolerance = _positive(goal_tolerance, "goal_tolerance")
+    dt = positive(dt, "dt")
+    goal_tolerance = positive(goal_tolerance, "goal_tolerance")
     if max_steps is None:
         max_steps = int(math.ceil(3.0 * (pp.length + lookahead) / (speed * dt))) + 100
     end = pp.path[-1]
@@ -155,6 +153,6 @@ def follow(
         reached = goal_error <= goal_tolerance and pp.progress >= pp.length - lookahead
         if reached or len(commands) >= max_steps:
             break
-        commands.append(pp.command(poses[-1]))
+        commands.append(pp.steer(poses[-1]))
         poses.append(unicycle_step(poses[-1], *commands[-1], dt))
     return FollowResult(np.array(poses), np.array(commands).reshape(-1, 2), np.array(cross), reached, goal_error)

@@ -6,20 +6,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from planners.checks import polyline, positive
 from planners.errors import PlanningError
 from planners.grid import OccupancyGrid
 
 
-def _polyline(points) -> np.ndarray:
-    pts = np.asarray(points, dtype=float)
-    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) == 0 or not np.all(np.isfinite(pts)):
-        raise PlanningError(f"a path must be a finite (K >= 1, 2) array of points, got shape {pts.shape}")
-    return pts
-
-
 def path_length(points) -> float:
     """The length of a polyline (K, 2) in metres."""
-    return float(np.sum(np.hypot(*np.diff(_polyline(points), axis=0).T)))
+    return float(np.sum(np.hypot(*np.diff(polyline(points), axis=0).T)))
 
 
 def shortcut(grid: OccupancyGrid, points) -> np.ndarray:
@@ -29,7 +23,7 @@ def shortcut(grid: OccupancyGrid, points) -> np.ndarray:
     in view whose successor is not: O(log K) checks per kept point, every accepted segment
     checked. Ends are kept; the segment leaving each kept point must be free (an A* path's all
     are)."""
-    pts = _polyline(points)
+    pts = polyline(points)
     last = len(pts) - 1
     kept = [0]
     while kept[-1] < last:
@@ -56,9 +50,8 @@ def shortcut(grid: OccupancyGrid, points) -> np.ndarray:
 def resample(points, spacing: float) -> np.ndarray:
     """The same polyline with each segment cut into equal pieces no longer than `spacing`
     metres; every vertex is kept, so the shape (hence freedom from collision) is unchanged."""
-    pts = _polyline(points)
-    if not (np.isfinite(spacing) and spacing > 0.0):
-        raise PlanningError(f"spacing must be a positive number of metres, got {spacing!r}")
+    pts = polyline(points)
+    spacing = positive(spacing, "spacing", "metres")
     seg = np.diff(pts, axis=0)
     pieces = np.maximum(1, np.ceil(np.hypot(*seg.T) / spacing - 1e-9)).astype(int)
     start = np.repeat(np.arange(len(seg)), pieces)
