@@ -55,6 +55,7 @@ def configure_run(parser: argparse.ArgumentParser) -> None:
     _estimator_option(parser, "all available")
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
+    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
 
 
 def estimator_names(requested: list[str] | None) -> list[str]:
@@ -75,6 +76,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("results") / "runs" / dataset.name
     benchmark = run_estimators(dataset, names, progress=args.progress)
     written = write_outputs(benchmark, out, args.command)
+    if not args.no_rerun:
+        from bench.recording import tracks_of, write_recording
+
+        written.append(write_recording(out / "run.rrd", name=f"vslam-bench run {benchmark.stream_hash}",
+                                       truth=dataset.truth, landmarks_truth=dataset.landmarks_truth,
+                                       walls=None, tracks=tracks_of(benchmark)))
     print(markdown(benchmark, args.command), end="")
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)
     for r in benchmark.failed:

@@ -24,14 +24,16 @@ import math
 import sys
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 import estimators
 from bench.errors import ConfigError
+from bench.frame_record import frame_record
 from bench.frontend import exposures, process_frame
+from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.runner import Factory
 from bench.sim.building import CENTRE_X, RING, Building
 from bench.sim.render import render
@@ -44,6 +46,7 @@ from planners import OccupancyGrid, PlanningError, PurePursuit, astar, smooth, u
 
 GOAL_TOLERANCE = 0.1  # m: the estimated position this close to a goal has reached it
 REPLAN_EVERY = 25  # steps (about 3.7 m at full speed)
+RECORDED_FRAME_EVERY = 5  # steps between the camera frames a drive's recording keeps
 REPLAN_OFFSET = 0.4  # m of cross-track error of the estimate that triggers a new plan
 SNAP_REACH = 1.5  # m: how far from free space an estimated start may be snapped onto it
 # actuation noise per step: relative speed error and turn-rate error (rad/s), 1-sigma
@@ -109,7 +112,8 @@ class NavigationResult:
     """One estimator's drive. reach_errors (reached,): the true distance to each goal reached;
     collisions: steps with the true centre in a wall, in `collision_episodes` runs; driven and
     optimal lengths (m); seconds: the whole loop, estimator_seconds: inside the estimator;
-    error None or 'step k: reason'; true_path and estimated_path (steps + 1, 3)."""
+    error None or 'step k: reason'; true_path and estimated_path (steps + 1, 3); plans: every
+    A* plan it made (K, 2), in order; frames: the camera frames kept for a recording."""
 
     name: str
     goals: int
@@ -125,6 +129,8 @@ class NavigationResult:
     error: str | None
     true_path: np.ndarray
     estimated_path: np.ndarray
+    plans: tuple[np.ndarray, ...] = ()
+    frames: tuple[CameraFrame, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -186,12 +192,13 @@ def _estimate(timed: _Timed) -> np.ndarray:
 
 def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
              max_steps: int | None = None, factory: Factory | None = None,
-             tour: Tour | None = None) -> NavigationResult:
+             tour: Tour | None = None, frame_every: int | None = None) -> NavigationResult:
     """Drive the tour (default goals: `default_goals`) with `estimator_name` (or `factory`) in
     the loop, for at most max_steps steps (default: enough for three times the optimal
     length); a failure of the estimator, or of planning from its estimate, ends the run with
     an error naming the step. Bad goals raise ConfigError before anything runs; `tour`, when
-    given, is `plan_tour` of the goals already made (`navigate_all` shares one)."""
+    given, is `plan_tour` of the goals already made (`navigate_all` shares one). With
+    `frame_every`, every such step's camera frame is kept for a recording (`frames`)."""
     tour = plan_tour(scenario.building, goals) if tour is None else tour
     if max_steps is None:
         max_steps = int(math.ceil(3.0 * tour.optimal / STEP)) + 100 * len(tour.goals)
@@ -203,10 +210,22 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
     odometry_cov = np.diag(np.square(ODOMETRY_SIGMA))
     dt = STEP / SPEED
 
+    kept: list[CameraFrame] = []
+    plans: list[np.ndarray] = []
+
     def observe(pose: np.ndarray, k: int):
         frame = render(world, pose, config.light, image_rng, exposure=float(exposure[k]),
                        camera=config.camera)
-        return process_frame(frame.image, pose, world, frame.landmark_ids, config).observations
+        if frame_every is None or k % frame_every:
+            return process_frame(frame.image, pose, world, frame.landmark_ids, config).observations
+        record, result = frame_record(frame.image, pose, k, world, frame.landmark_ids, config)
+        kept.append(record)
+        return result.observations
+
+    def plan(xy: np.ndarray) -> PurePursuit:
+        pursuit = _pursuit(tour.grid, xy, tour.goals[goal])
+        plans.append(pursuit.path)
+        return pursuit
 
     true_path, est_path, errors = [tour.start.copy()], [tour.start.copy()], []
     error, stage, k, timed = None, "create", 0, None
@@ -218,7 +237,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
         timed("update", observe(tour.start, 0))
         est_path[0] = _estimate(timed)
         goal = 0
-        pursuit = _pursuit(tour.grid, est_path[-1][:2], tour.goals[goal])
+        pursuit = plan(est_path[-1][:2])
         planned = 0
         for k in range(1, max_steps + 1):
             stage = f"step {k}"
@@ -241,7 +260,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
                     break
             elif planned < REPLAN_EVERY and cross <= REPLAN_OFFSET:
                 continue
-            pursuit, planned = _pursuit(tour.grid, est[:2], tour.goals[goal]), 0
+            pursuit, planned = plan(est[:2]), 0
     except Exception as exc:  # one estimator must not take the others down
         error = f"{stage}: {type(exc).__name__}: {exc}"
     seconds = time.perf_counter() - t_start
@@ -263,23 +282,51 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
         error=error,
         true_path=true_arr,
         estimated_path=est_arr,
+        plans=tuple(plans),
+        frames=tuple(kept),
     )
 
 
 def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario, goals=None,
-                 seed: int = 0, max_steps: int | None = None, quiet: bool = True
-                 ) -> tuple[Tour, tuple[NavigationResult, ...]]:
-    """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour."""
+                 seed: int = 0, max_steps: int | None = None, quiet: bool = True,
+                 recordings: Path | None = None) -> tuple[Tour, tuple[NavigationResult, ...]]:
+    """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour;
+    with `recordings`, each drive is written to recordings/navigate-<name>.rrd as soon as it
+    ends (its frames are then dropped, so memory holds one drive's frames at a time)."""
     tour = plan_tour(scenario.building, goals)
     results = []
     for spec in specs:
         name, factory = (spec, None) if isinstance(spec, str) else spec
-        results.append(navigate(name, scenario, goals, seed, max_steps, factory, tour))
+        result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
+                          frame_every=None if recordings is None else RECORDED_FRAME_EVERY)
+        if recordings is not None:
+            record_drive(result, scenario, tour, recordings / f"navigate-{name}.rrd")
+            result = replace(result, frames=())
+        results.append(result)
         if not quiet:
             r = results[-1]
             print(f"navigate {name}: {r.reached}/{r.goals} goals, {r.steps} steps, {r.seconds:.1f} s"
                   + ("" if r.ok else f", failed: {r.error}"), file=sys.stderr)
     return tour, tuple(results)
+
+
+def record_drive(result: NavigationResult, scenario: Scenario, tour: Tour, path: Path) -> Path:
+    """One drive as a Rerun recording: the building, the drive's true and estimated paths, the
+    A* plans it made (joined, on the inflated grid) and the camera frames it kept."""
+    track = EstimatorTrack(result.name, result.estimated_path, failed=result.error)
+    plans = np.vstack(result.plans) if result.plans else np.zeros((0, 2))
+    grid = tour.grid
+    return write_recording(
+        path,
+        name=f"vslam-bench navigate {result.name}",
+        truth=result.true_path,
+        landmarks_truth=scenario.building.landmark_map,
+        walls=scenario.building.walls,
+        tracks=[track],
+        frames=result.frames,
+        plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, plans),
+        frame_every=1,
+    )
 
 
 def _goal(text: str) -> tuple[float, float]:
@@ -312,6 +359,8 @@ def configure_navigate(parser: argparse.ArgumentParser) -> None:
                         help="steps per estimator (default: three times the optimal length)")
     parser.add_argument("--out", type=Path, default=Path("results"),
                         help="output directory (default results)")
+    parser.add_argument("--no-rerun", action="store_true",
+                        help="do not write the Rerun recordings (OUT/navigate-<estimator>.rrd)")
 
 
 def cmd_navigate(args: argparse.Namespace) -> int:
@@ -324,8 +373,12 @@ def cmd_navigate(args: argparse.Namespace) -> int:
     if not names:
         raise ConfigError("no estimator to navigate with ('batch' and 'batch-huber' run only when asked for)")
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
-    tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False)
+    recordings = None if args.no_rerun else args.out
+    tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
+                                 recordings=recordings)
     written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
+    if recordings is not None:
+        written += [recordings / f"navigate-{r.name}.rrd" for r in results]
     print(markdown(results, tour, scenario, args.command, args.seed), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
     failed = [r for r in results if not r.ok]

@@ -28,6 +28,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from bench.runner import Benchmark
+
 APPLICATION_ID = "vslam-bench"
 TIMELINE = "step"
 SIGMA = 2.0  # covariance ellipses are drawn at this many standard deviations
@@ -387,3 +389,16 @@ def write_recording(
         raise
     rec.disconnect()  # flushes and closes the file
     return out
+
+
+def tracks_of(benchmark: Benchmark) -> list[EstimatorTrack]:
+    """Every run of a benchmark as a track (its pose covariances where recorded, its final
+    landmarks; a failed run as an empty track saying why)."""
+    out = []
+    for r in benchmark.results:
+        if r.ok:
+            out.append(EstimatorTrack(r.name, r.trajectory, r.pose_covariances, {r.n_steps: r.landmarks}, None))
+        else:
+            out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
+    return out
+

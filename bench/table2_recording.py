@@ -9,37 +9,22 @@ estimators saw and never holds the whole image sequence.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from bench.frontend import floor_roi, process_frame, render_frame, stream_exposures
+from bench.frame_record import frame_record
+from bench.frontend import render_frame, stream_exposures
 from bench.pool import parallel_pool
-from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
+from bench.recording import CameraFrame, PlanLayer, tracks_of, write_recording
 from bench.runner import Benchmark
 from bench.simulation import Scenario
-from filters.light import frame_light_mask, remove_light
 
 
 def camera_frame(scenario: Scenario, k: int, exposure: float) -> CameraFrame:
     """Step k's frame as the stream saw it: raw, light mask, filtered and the detections."""
-    truth = scenario.route.truth
     config = scenario.stream_config
-    roi = floor_roi(config.camera)
-    frame = render_frame(scenario.world, truth[k], k, config, exposure)
-    filtered = remove_light(frame.image, roi) if scenario.use_filter else frame.image
-    found = process_frame(filtered, truth[k], scenario.world, frame.landmark_ids,
-                          replace(config, use_filter=False)).detections
-    return CameraFrame(
-        step=k,
-        raw=frame.image,
-        mask=frame_light_mask(frame.image, roi),
-        filtered=filtered,
-        detections_px=np.array([d.centre for d in found], float).reshape(-1, 2),
-        detection_radii=np.array([float(np.mean(d.axes)) for d in found], float),
-        polarity=np.array([d.white for d in found], bool),
-    )
+    pose = scenario.route.truth[k]
+    frame = render_frame(scenario.world, pose, k, config, exposure)
+    return frame_record(frame.image, pose, k, scenario.world, frame.landmark_ids, config)[0]
 
 
 _SCENARIO: list[Scenario] = []  # a worker's scenario (set once, at its start)
@@ -64,17 +49,6 @@ def camera_frames(scenario: Scenario, every: int, workers: int = 1) -> Iterator[
         yield from pool.map(_frame_in_worker, steps, exposure, chunksize=8)
 
 
-def tracks(benchmark: Benchmark) -> list[EstimatorTrack]:
-    out = []
-    for r in benchmark.results:
-        if r.ok:
-            covs = r.pose_covariances
-            out.append(EstimatorTrack(r.name, r.trajectory, covs, {r.n_steps: r.landmarks}, None))
-        else:
-            out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
-    return out
-
-
 def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5,
                   workers: int = 1) -> Path:
     grid = scenario.route.grid
@@ -84,7 +58,7 @@ def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_ev
         truth=scenario.route.truth,
         landmarks_truth=scenario.building.landmark_map,
         walls=scenario.building.walls,
-        tracks=tracks(benchmark),
+        tracks=tracks_of(benchmark),
         frames=camera_frames(scenario, frame_every, workers),
         plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, scenario.route.plan),
         frame_every=1,

@@ -82,6 +82,11 @@ def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys
     assert "| dead-reckoning | ok |" in table
     csv_lines = (out_dir / "table.csv").read_text().splitlines()
     assert csv_lines[0].startswith("name,status,rmse,") and csv_lines[1].startswith("dead-reckoning,ok,")
+    import rerun.chunk as rc
+
+    paths = {p.lstrip("/") for p in rc.RrdReader(out_dir / "run.rrd").store().schema().entity_paths()}
+    for entity in ("world/truth", "world/landmarks", "world/dead-reckoning/path", "world/dead-reckoning/pose"):
+        assert any(p == entity or p.startswith(entity + "/") for p in paths), entity
 
 
 def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_path: Path, capsys) -> None:

@@ -230,3 +230,21 @@ def test_bad_options_are_rejected_by_the_parser(argv):
 def test_unknown_estimator_is_a_config_error():
     with pytest.raises(ConfigError, match="unknown estimator 'nope'"):
         cmd_navigate(_args(["--estimator", "nope"]))
+
+
+def test_a_recorded_drive_is_the_same_drive_and_its_recording_reads_back(scenario, drive, tmp_path):
+    import rerun.chunk as rc
+
+    tour, (plain, _) = drive
+    _, (recorded, failed) = navigate_all(["ekf", ("failing", FailingEKF)], scenario, SHORT_TOUR, seed=3,
+                                         recordings=tmp_path)
+    np.testing.assert_array_equal(recorded.true_path, plain.true_path)  # keeping frames changes nothing
+    np.testing.assert_array_equal(recorded.estimated_path, plain.estimated_path)
+    assert recorded.frames == () and len(recorded.plans) >= 1  # frames dropped once written
+    for name in ("ekf", "failing"):
+        rrd = tmp_path / f"navigate-{name}.rrd"
+        paths = {p.lstrip("/") for p in rc.RrdReader(rrd).store().schema().entity_paths()}
+        for entity in ("world/truth", f"world/{name}/path", "plan/grid", "plan/path"):
+            assert any(p == entity or p.startswith(entity + "/") for p in paths), (name, entity)
+    ekf_paths = {p.lstrip("/") for p in rc.RrdReader(tmp_path / "navigate-ekf.rrd").store().schema().entity_paths()}
+    assert {"camera/raw", "camera/filtered", "camera/mask"} <= {p.split("/detections")[0] for p in ekf_paths}
