@@ -30,6 +30,16 @@ from estimators.models import compose, compose_jacobians, observe, rotation, wra
 RESULTS = Path("results")
 COMMAND = "python -m bench.perf_scaling"
 OURS = ("ekf", "ckf", "srckf")
+# The P-form filters with their local area switched off: every update a downdate of the whole
+# P, the cost a local area saves (and what a flush of one costs).
+DENSE = {"ekf dense": ("ekf", {"local_landmarks": None}), "ckf dense": ("ckf", {"local_landmarks": None})}
+TIMED = (*OURS, *DENSE)
+
+
+def make(name: str):
+    """A new estimator of TIMED by its label."""
+    registered, params = DENSE.get(name, (name, {}))
+    return create(registered, **params)
 SIZES = (50, 100, 200, 400, 800, 1400, 2000)
 NAIVE_SIZES = (50, 100, 200, 400)
 
@@ -229,10 +239,10 @@ def time_step(est, odometry: Odometry, obs: Observation, repeats: int) -> float:
 
 def scaling_times(sizes: Sequence[int] = SIZES, naive_sizes: Sequence[int] = NAIVE_SIZES) -> dict[str, dict[int, float]]:
     """Median seconds per step: estimator -> landmarks -> seconds."""
-    out: dict[str, dict[int, float]] = {name: {} for name in (*OURS, "naive")}
+    out: dict[str, dict[int, float]] = {name: {} for name in (*TIMED, "naive")}
     for k in sizes:
-        for name in OURS:
-            est, odometry, obs = synthetic_map(lambda: create(name), k)
+        for name in TIMED:
+            est, odometry, obs = synthetic_map(lambda: make(name), k)
             out[name][k] = time_step(est, odometry, obs, repeats=15 if k <= 400 else 7)
             if name == "ckf" and k in naive_sizes:
                 naive = FullStateCKF.like(est)
@@ -309,19 +319,27 @@ def scaling_section() -> str:
         f"Synthetic map of N random landmarks (`synthetic_map`), n = 3 + 2N; the naive peer is "
         f"filterpy's `CubatureKalmanFilter` on the full state, up to N = {big}. ![scaling]({figure.relative_to(RESULTS)})",
         "",
+        "ekf and ckf update a local area around the robot (`estimators.local_area`, Guivant & "
+        "Nebot's compressed filter, exact), so re-observing a landmark near the robot costs the "
+        "same whatever the map's size; what grows with n there is only the O(n) mean update, and "
+        "a write-back of the area into the whole P (O(n^2) per landmark of the area) when the robot "
+        "leaves it, which this one-landmark loop never triggers. The dense rows are the same "
+        "filters with `local_landmarks=None`: every update a downdate of the whole P, O(n^2); "
+        "srckf keeps a square-root factor S and has no local form, so it is always O(n^2).",
+        "",
     ]
     rows = []
     for k in SIZES:
         rows.append([str(k), str(3 + 2 * k)] + [
-            f"{times[name][k] * 1e3:.2f}" if k in times[name] else "-" for name in (*OURS, "naive")
+            f"{times[name][k] * 1e3:.2f}" if k in times[name] else "-" for name in (*TIMED, "naive")
         ])
-    lines += _table(["N", "n", "ekf ms", "ckf ms", "srckf ms", "naive ms"], rows)
+    lines += _table(["N", "n"] + [f"{name} ms" for name in (*TIMED, "naive")], rows)
     top = SIZES[-3:]
     lines += ["", "Fitted log-log slope of time against n:", ""]
     lines += _table(
         ["estimator", "all sizes", f"N >= {top[0]}"],
         [[name, f"{slope(times[name]):.2f}", f"{slope(times[name], top):.2f}" if name != "naive" else "-"]
-         for name in (*OURS, "naive")],
+         for name in (*TIMED, "naive")],
     )
     lines += ["", f"Speed ratio at N = {big} (n = {3 + 2 * big}): naive / ckf = "
               f"{times['naive'][big] / times['ckf'][big]:.0f}x, naive / srckf = "
