@@ -33,6 +33,7 @@ class Row:
     name: str
     runs: int
     failures: tuple[str, ...]
+    rmse_per_seed: tuple[float, ...]  # in the order of the seeds that ran
     rmse_mean: float | None
     rmse_std: float | None
     max_error_x: float | None
@@ -95,6 +96,7 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         name=name,
         runs=len(metrics),
         failures=tuple(failures),
+        rmse_per_seed=tuple(rmse),
         rmse_mean=_mean(rmse),
         rmse_std=float(np.std(rmse)) if rmse else None,
         max_error_x=max((m.max_error_x for m in metrics if m.max_error_x is not None), default=None),

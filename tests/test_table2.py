@@ -94,6 +94,8 @@ def test_table2_rows_over_seeds_with_a_failed_estimator(scenario):
     ekf = rows["ekf"]
     assert ekf.ok and ekf.runs == 2 and ekf.paper_rmse == 0.13
     assert 0 < ekf.rmse_mean < 0.5 and ekf.rmse_std >= 0
+    assert len(ekf.rmse_per_seed) == 2 and np.mean(ekf.rmse_per_seed) == pytest.approx(ekf.rmse_mean)
+    assert ekf.rmse_per_seed[0] != ekf.rmse_per_seed[1]  # the seeds' odometry differs
     low, high = ekf.nees_bounds
     assert low < 3 < high and ekf.nees > 0
     broken = rows["broken"]
