@@ -7,8 +7,9 @@ exact for a circle on a plane; the ellipse's own centre would be biased towards 
 left over are clutter, counted and reported) -> `Observation`s whose covariance is the pixel
 noise, measured on rendered frames, pushed through the back-projection's Jacobian.
 
-The whole stream is materialised once per configuration, cached on disk under the SHA-256 of
-everything that shapes it (world, route, odometry, light, filter, seed, camera, settings and
+Each frame's image noise is seeded by (seed, frame), so the stream is built in parallel chunks
+of frames with the same result. The whole stream is materialised once per configuration,
+cached on disk under the SHA-256 of everything that shapes it (world, route, odometry, light, filter, seed, camera, settings and
 CODE_VERSION) and reported with that hash, so two runs are comparable only when it matches.
 """
 
@@ -26,6 +27,7 @@ import numpy as np
 from bench.camera import DEFAULT_CAMERA, Camera
 from bench.datasets.base import Dataset, Step
 from bench.errors import ConfigError, DataError
+from bench.pool import parallel_pool
 from bench.sim.render import World, render
 from estimators import Observation, Odometry
 from estimators.models import inverse_observe_many
@@ -297,8 +299,6 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str,
     if len(chunks) == 1:
         parts = [_compute_chunk(*chunks[0])]
     else:
-        from bench.pool import parallel_pool
-
         with parallel_pool(len(chunks)) as pool:
             parts = list(pool.map(_compute_chunk, *zip(*chunks)))
     observations = [obs for part_obs, _ in parts for obs in part_obs]
