@@ -9,8 +9,9 @@ noise, measured on rendered frames, pushed through the back-projection's Jacobia
 
 Each frame's image noise is seeded by (seed, frame), so the stream is built in parallel chunks
 of frames with the same result. The whole stream is materialised once per configuration,
-cached on disk under the SHA-256 of everything that shapes it (world, route, odometry, light, filter, seed, camera, settings and
-CODE_VERSION) and reported with that hash, so two runs are comparable only when it matches.
+cached on disk under the SHA-256 of everything that shapes it (world, route, odometry, light,
+filter, seed, camera, settings and CODE_VERSION) and reported with that hash, so two runs are
+comparable only when it matches.
 """
 
 from __future__ import annotations
