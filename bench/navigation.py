@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from collections.abc import Iterable
@@ -33,6 +34,7 @@ import estimators
 from bench.errors import ConfigError
 from bench.frame_record import frame_record
 from bench.frontend import exposures, process_frame
+from bench.pool import parallel_pool
 from bench.recording import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.runner import Factory
 from bench.sim.building import CENTRE_X, RING, Building
@@ -287,27 +289,40 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
     )
 
 
+def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int, max_steps: int | None,
+           tour: Tour, recordings: Path | None) -> NavigationResult:
+    """One estimator's drive (in a worker, or here), written as a recording if asked and then
+    returned without its frames."""
+    name, factory = (spec, None) if isinstance(spec, str) else spec
+    result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
+                      frame_every=None if recordings is None else RECORDED_FRAME_EVERY)
+    if recordings is not None:
+        record_drive(result, scenario, tour, recordings / f"navigate-{name}.rrd")
+    return replace(result, frames=())
+
+
 def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario, goals=None,
                  seed: int = 0, max_steps: int | None = None, quiet: bool = True,
-                 recordings: Path | None = None) -> tuple[Tour, tuple[NavigationResult, ...]]:
-    """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour;
-    with `recordings`, each drive is written to recordings/navigate-<name>.rrd as soon as it
-    ends (its frames are then dropped, so memory holds one drive's frames at a time)."""
+                 recordings: Path | None = None, workers: int = 1
+                 ) -> tuple[Tour, tuple[NavigationResult, ...]]:
+    """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour,
+    `workers` drives at a time in parallel processes; with `recordings`, each drive is written
+    to recordings/navigate-<name>.rrd as soon as it ends (its frames are then dropped, so a
+    process holds one drive's frames at a time)."""
     tour = plan_tour(scenario.building, goals)
-    results = []
-    for spec in specs:
-        name, factory = (spec, None) if isinstance(spec, str) else spec
-        result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
-                          frame_every=None if recordings is None else RECORDED_FRAME_EVERY)
-        if recordings is not None:
-            record_drive(result, scenario, tour, recordings / f"navigate-{name}.rrd")
-            result = replace(result, frames=())
-        results.append(result)
+    specs = list(specs)
+    jobs = [(spec, scenario, goals, seed, max_steps, tour, recordings) for spec in specs]
+
+    def report(r: NavigationResult) -> NavigationResult:
         if not quiet:
-            r = results[-1]
-            print(f"navigate {name}: {r.reached}/{r.goals} goals, {r.steps} steps, {r.seconds:.1f} s"
+            print(f"navigate {r.name}: {r.reached}/{r.goals} goals, {r.steps} steps, {r.seconds:.1f} s"
                   + ("" if r.ok else f", failed: {r.error}"), file=sys.stderr)
-    return tour, tuple(results)
+        return r
+
+    if workers <= 1 or len(jobs) <= 1:
+        return tour, tuple(report(_drive(*job)) for job in jobs)
+    with parallel_pool(min(workers, len(jobs))) as pool:
+        return tour, tuple(report(r) for r in pool.map(_drive, *zip(*jobs)))
 
 
 def record_drive(result: NavigationResult, scenario: Scenario, tour: Tour, path: Path) -> Path:
@@ -361,6 +376,8 @@ def configure_navigate(parser: argparse.ArgumentParser) -> None:
                         help="output directory (default results)")
     parser.add_argument("--no-rerun", action="store_true",
                         help="do not write the Rerun recordings (OUT/navigate-<estimator>.rrd)")
+    parser.add_argument("--workers", type=_positive_int,
+                        help="drives in parallel processes (default: CPU count)")
 
 
 def cmd_navigate(args: argparse.Namespace) -> int:
@@ -375,7 +392,7 @@ def cmd_navigate(args: argparse.Namespace) -> int:
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
     recordings = None if args.no_rerun else args.out
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
-                                 recordings=recordings)
+                                 recordings=recordings, workers=args.workers or os.cpu_count() or 1)
     written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
     if recordings is not None:
         written += [recordings / f"navigate-{r.name}.rrd" for r in results]

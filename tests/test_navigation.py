@@ -248,3 +248,13 @@ def test_a_recorded_drive_is_the_same_drive_and_its_recording_reads_back(scenari
             assert any(p == entity or p.startswith(entity + "/") for p in paths), (name, entity)
     ekf_paths = {p.lstrip("/") for p in rc.RrdReader(tmp_path / "navigate-ekf.rrd").store().schema().entity_paths()}
     assert {"camera/raw", "camera/filtered", "camera/mask"} <= {p.split("/detections")[0] for p in ekf_paths}
+
+
+def test_drives_in_parallel_processes_are_the_same_drives(scenario, drive):
+    _, serial = drive
+    _, parallel = navigate_all(["ekf", ("failing", FailingEKF)], scenario, SHORT_TOUR, seed=3, workers=2)
+    assert [r.name for r in parallel] == ["ekf", "failing"]
+    for a, b in zip(serial, parallel):
+        np.testing.assert_array_equal(a.true_path, b.true_path)
+        np.testing.assert_array_equal(a.estimated_path, b.estimated_path)
+        assert a.error == b.error and a.reached == b.reached
