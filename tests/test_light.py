@@ -67,13 +67,14 @@ def test_valley_emphasis_threshold_by_hand():
     assert valley_emphasis_threshold(values.astype(np.uint8), bins=5) == pytest.approx(2.4)
 
 
-def _brute_force_threshold(values: np.ndarray, bins: int) -> float:
-    """Ng 2006 transcribed literally: every split t, both classes' weights and means."""
+def _brute_force_scores(values: np.ndarray, bins: int) -> np.ndarray:
+    """Ng 2006 transcribed literally: the score of every split t from both classes' weights
+    and means."""
     low, high = values.min(), values.max()
     width = (high - low) / bins
     index = np.minimum(((values - low) / (high - low) * bins).astype(int), bins - 1)
     centres = low + (np.arange(bins) + 0.5) * width
-    best, best_t = -np.inf, None
+    scores = []
     for t in range(bins - 1):
         p_t = np.mean(index == t)
         score = 0.0
@@ -81,10 +82,8 @@ def _brute_force_threshold(values: np.ndarray, bins: int) -> float:
             weight = members.mean()
             if weight > 0:
                 score += weight * np.mean(centres[index[members]]) ** 2
-        score *= 1.0 - p_t
-        if score > best:
-            best, best_t = score, t
-    return low + (best_t + 1) * width
+        scores.append(score * (1.0 - p_t))
+    return np.array(scores)
 
 
 @settings(max_examples=40, deadline=None)
@@ -96,7 +95,13 @@ def test_valley_emphasis_threshold_matches_brute_force(values, bins):
     if values.min() == values.max():
         assert valley_emphasis_threshold(values, bins) == values.max()
         return
-    assert valley_emphasis_threshold(values, bins) == pytest.approx(_brute_force_threshold(values, bins))
+    # the threshold is the upper edge of a best split (splits that tie in exact arithmetic may
+    # differ in the last bit, so either is right)
+    low, high = values.min(), values.max()
+    split = (valley_emphasis_threshold(values, bins) - low) / ((high - low) / bins) - 1
+    assert split == pytest.approx(round(split), abs=1e-6) and 0 <= round(split) < bins - 1
+    scores = _brute_force_scores(values, bins)
+    assert scores[round(split)] >= scores.max() * (1 - 1e-9), (round(split), scores)
 
 
 def test_valley_emphasis_threshold_constant_and_bad_input():
