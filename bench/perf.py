@@ -193,6 +193,9 @@ def report(results: dict[str, list[dict]], dataset: Dataset, command: str, repea
         "",
         f"Command: `{command}` (from the repository root).",
         "",
+        "The main job's own time and memory (`vslam-bench table2` cold, warm and with `--recompute`) "
+        "are in `perf_table2.md` (`python -m bench.perf_table2`).",
+        "",
         f"- machine: {machine_line([usable_cpus()])}",
         f"- data: {dataset.name}, {len(dataset.steps)} steps, {dataset.n_observations} observations, "
         f"{len(dataset.landmark_ids())} landmarks, stream hash {dataset.stream_hash()}",
