@@ -10,7 +10,6 @@ that fails gets a row saying why; the others still run.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import resource
 import statistics
@@ -227,9 +226,7 @@ def report(results: dict[str, list[dict]], dataset: Dataset, command: str, repea
 
 
 def scaling() -> list[str]:
-    """bench.perf_scaling's section, when that module exists."""
-    if importlib.util.find_spec("bench.perf_scaling") is None:
-        return []
+    """bench.perf_scaling's section (or why it failed)."""
     try:
         from bench.perf_scaling import scaling_section
 
