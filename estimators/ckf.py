@@ -14,7 +14,6 @@ O(n^3) per step.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -55,8 +54,7 @@ class CKFSLAM(CovarianceFilter):
                           st.noise_sqrt(), st.slots)
         return reg, reg.covariance(p_aa)
 
-    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
-        st = Stacked.of(offsets, observations)
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
         reg, z_cov = self._regression(st)
         self._kalman(st.active, reg.gain, z_cov, st.z - reg.mean, "CKF innovation covariance")
 

@@ -14,7 +14,6 @@ the update on it are the CKF's too (`estimators.gaussian.CovarianceFilter`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -41,9 +40,8 @@ class EKFSLAM(CovarianceFilter):
         p_pp = f @ self._p.block(POSE) @ f.T + g @ odometry.cov @ g.T
         self._move_pose(compose(pose, odometry.delta), f, p_pp)
 
-    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
-        st = Stacked.of(offsets, observations)
-        h, innovation = linearised(self.x, st)
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
+        h, innovation = lin if lin is not None else linearised(self.x, st)
         s = h @ self._p.block(st.active) @ h.T + st.noise()
         self._kalman(st.active, h, s, innovation, "EKF innovation covariance")
 

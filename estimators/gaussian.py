@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -111,33 +111,34 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _weighted(self, st: Stacked, observations: list[Observation]) -> list[Observation]:
-        """The observations with Huber weights applied (their covariance inflated beyond the
-        threshold), judged on the linearised measurement model for every filter alike (pose and
-        landmark marginal, the models' Jacobians): observation j's innovation covariance is the
-        j-th 2 x 2 diagonal block of H P_active H^T plus its own (st: the observations stacked)."""
-        h, innovation = linearised(self.x, st)
-        m = len(observations)
+    def _weighted(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> Stacked:
+        """The stacked observations with Huber weights applied (covariances inflated beyond the
+        threshold), judged on the linearised measurement model `lin` = (H, innovation) for
+        every filter alike (pose and landmark marginal, the models' Jacobians): observation j's
+        innovation covariance is the j-th 2 x 2 diagonal block of H P_active H^T plus its own."""
+        h, innovation = lin
+        m = st.covs.shape[0]
         s = (h @ self._marginal(st.active) @ h.T).reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :] + st.covs
         r = innovation.reshape(m, 2)
         distance = np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(s, r[:, :, None])[:, :, 0]))
-        out = list(observations)
-        for j in np.flatnonzero(distance > self.robust):
-            obs = out[j]
-            out[j] = Observation(obs.landmark, obs.xy, obs.cov * (distance[j] / self.robust))
-            self.downweighted += 1
-        return out
+        beyond = distance > self.robust
+        if not beyond.any():
+            return st
+        self.downweighted += int(beyond.sum())
+        scale = np.where(beyond, distance / self.robust, 1.0)
+        return replace(st, covs=st.covs * scale[:, None, None])
 
     def _fuse(self, observations: list[Observation]) -> None:
         """One joint `_correct` from observations of landmarks in the state (if any), Huber-weighted."""
         if not observations:
             return
-        offsets = np.array([self.index[obs.landmark] for obs in observations])
-        st = Stacked.of(offsets, observations)
+        st = Stacked.of(np.array([self.index[obs.landmark] for obs in observations]), observations)
         self._focus(st.active)
+        lin = None
         if self.robust is not None:
-            observations = self._weighted(st, observations)
-        self._correct(offsets, observations)
+            lin = linearised(self.x, st)
+            st = self._weighted(st, lin)
+        self._correct(st, lin)
         self.x[2] = wrap_angle(self.x[2])
 
     def _focus(self, active: np.ndarray) -> None:
@@ -154,9 +155,9 @@ class GaussianFilter(ABC):
         """Move the pose x[:3] by odometry and propagate the uncertainty."""
 
     @abstractmethod
-    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
-        """Fuse, jointly, observations[j] of the landmark stored at x[offsets[j]:offsets[j] + 2]
-        (offsets may repeat)."""
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """Fuse, jointly, the stacked observations `st` of landmarks in the state; `lin` is
+        `linearised(self.x, st)` where already computed (else None)."""
 
     @abstractmethod
     def _augment(self, obs: Observation) -> int:

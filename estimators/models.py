@@ -102,8 +102,11 @@ def observe_jacobians_many(poses: np.ndarray, landmarks: np.ndarray) -> tuple[np
     d0 = landmarks[:, 0] - poses[:, 0]
     d1 = landmarks[:, 1] - poses[:, 1]
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    h_l = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)
-    h_pose = np.concatenate([-h_l, np.stack([-s * d0 + c * d1, -c * d0 - s * d1], axis=1)[:, :, None]], axis=2)
+    h_l = np.empty((len(c), 2, 2))
+    h_l[:, 0, 0], h_l[:, 0, 1], h_l[:, 1, 0], h_l[:, 1, 1] = c, s, -s, c
+    h_pose = np.empty((len(c), 2, 3))
+    h_pose[:, :, :2] = -h_l
+    h_pose[:, 0, 2], h_pose[:, 1, 2] = -s * d0 + c * d1, -c * d0 - s * d1
     return h_pose, h_l
 
 

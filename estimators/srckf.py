@@ -19,7 +19,6 @@ rows (P = S S^T then reads "pose given the rest" in those columns). With it
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -71,8 +70,7 @@ class SRCKFSLAM(GaussianFilter):
         s[:3, :3] = tria(np.hstack([reg.gain @ s[:3, :3], reg.noise]))
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
-    def _correct(self, offsets: np.ndarray, observations: Sequence[Observation]) -> None:
-        st = Stacked.of(offsets, observations)
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
         s = self._s.matrix
         s_a = s[st.active]  # (3 + 2k) x n
         reg = measurement(self.x[st.active], tria(s_a), st.noise_sqrt(), st.slots)

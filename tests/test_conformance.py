@@ -88,7 +88,7 @@ class NonSymmetricLandmarks(EKFSLAM):
 
 
 class NeverCorrects(EKFSLAM):
-    def _correct(self, offset, obs):
+    def _correct(self, st, lin):
         pass
 
 
