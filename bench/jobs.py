@@ -126,6 +126,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
     workers = min(workers or os.cpu_count() or 1, len(jobs))
     if workers <= 1:
         _start(tuple(sources))
+        _DATASETS.update(enumerate(datasets))  # built above: not again
         try:
             for i, spec in jobs:
                 finish(i, spec, _run_job(i, spec))
