@@ -44,7 +44,7 @@ from bench.simulation import Scenario
 from estimators import Odometry
 from estimators.messages import PRIOR_COV
 from estimators.models import between
-from planners import OccupancyGrid, PlanningError, PurePursuit, astar, smooth, unicycle_step
+from planners import OccupancyGrid, PlanningError, PurePursuit, astar, path_length, smooth, unicycle_step
 
 GOAL_TOLERANCE = 0.1  # m: the estimated position this close to a goal has reached it
 REPLAN_EVERY = 25  # steps (about 3.7 m at full speed)
@@ -276,7 +276,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
         reach_errors=np.array(errors, float),
         collisions=collisions,
         collision_episodes=episodes,
-        driven=float(np.sum(np.hypot(*np.diff(true_arr[:, :2], axis=0).T))),
+        driven=path_length(true_arr[:, :2]),
         optimal=tour.optimal,
         steps=len(true_arr) - 1,
         seconds=seconds,

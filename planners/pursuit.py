@@ -11,6 +11,7 @@ import numpy as np
 
 from planners.checks import polyline, positive
 from planners.errors import PlanningError
+from planners.smoothing import path_length
 
 
 def _pose(pose) -> np.ndarray:
@@ -124,7 +125,7 @@ class FollowResult:
     @property
     def length(self) -> float:
         """The distance driven, in metres."""
-        return float(np.sum(np.hypot(*np.diff(self.poses[:, :2], axis=0).T)))
+        return path_length(self.poses[:, :2])
 
 
 def follow(

@@ -16,7 +16,7 @@ import numpy as np
 from bench.sim.building import Building, route_waypoints
 from estimators import Odometry
 from estimators.models import between
-from planners import OccupancyGrid, follow, plan_through
+from planners import OccupancyGrid, follow, path_length, plan_through
 
 SPEED = 0.93  # m/s, the paper's Table 1
 STEP = 0.15  # m between camera frames
@@ -37,7 +37,7 @@ class Route:
 
     @property
     def length(self) -> float:
-        return float(np.sum(np.hypot(*np.diff(self.truth[:, :2], axis=0).T)))
+        return path_length(self.truth[:, :2])
 
 
 def occupancy(building: Building, robot_radius: float = ROBOT_RADIUS) -> OccupancyGrid:
