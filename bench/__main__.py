@@ -2,7 +2,7 @@
 
 import sys
 
-from bench.cli import main
+from bench.cli.main import main
 
 if __name__ == "__main__":  # worker processes started by spawn import this module too
     sys.exit(main())

@@ -1,13 +1,13 @@
 """One timed full EKF run over a data set, for the tests that need the estimator after it.
 
 The EKF's Victoria Park run time (target <= 2 s) is reported in results/perf.md by
-`python -m bench.perf`, beside the other estimators'; this module only keeps `timed_run`.
+`python -m bench.experiments.perf`, beside the other estimators'; this module only keeps `timed_run`.
 """
 
 from __future__ import annotations
 
-from bench import perf
-from bench.datasets import Dataset
+from bench.experiments import perf
+from bench.data import Dataset
 
 
 def timed_run(data: Dataset) -> tuple[float, object]:

@@ -2,7 +2,7 @@
 
 A pure function of the image (numpy and OpenCV only, no camera): the perspective-correct
 centre needs the floor homography, so the caller back-projects the ellipse returned here
-(`bench.frontend` does, exactly, through the conic).
+(`bench.frontend.stream` does, exactly, through the conic).
 
 Method ("moments", the default): a black-hat (closing minus image) and a top-hat (image
 minus opening) with a square larger than any circle's image give each pixel's contrast against

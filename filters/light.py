@@ -86,7 +86,7 @@ def light_mask(
 
     With a bool H x W `roi` (the floor region) t* is the threshold of the histogram of the
     ROI's dark channel only, and no pixel outside the ROI is masked. Two optional additions,
-    each measured on rendered frames (`bench.frontend_eval`): `min_chroma` > 0 (fraction of
+    each measured on rendered frames (`bench.experiments.frontend_eval`): `min_chroma` > 0 (fraction of
     full scale) leaves unmasked every pixel whose chroma max_c I_c - min_c I_c is below it
     unless it is saturated (see `colourful`): pale walls, the ceiling and grey landmarks have a
     high dark channel but little colour, while a white highlight leaves the floor's chroma as
@@ -132,7 +132,7 @@ def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.nda
     """A soft eq. 3: float32 H x W weights in [0, 1] rising linearly from 0 at
     dark = t* (1 - ramp / 2) to 1 at t* (1 + ramp / 2), t* the valley-emphasis threshold of
     the dark channel. Used as `specular_to_diffuse`'s mask, it spares the pixels the light
-    does not reach without a hard seam at the threshold (measured in `bench.filters_eval`)."""
+    does not reach without a hard seam at the threshold (measured in `bench.experiments.light_filter`)."""
     if not ramp > 0:
         raise ValueError(f"ramp must be positive, got {ramp!r}")
     dark = to_float(dark_channel(image, patch)[..., None])[..., 0]
@@ -145,7 +145,7 @@ def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.nda
 REMOVE_LIGHT = Settings(
     sigma_space=None, noise=0.01, min_chroma=10 / 255, ratio=2.0, guide_blur=1, scale=4, max_iterations=2
 )
-"""The per-frame settings of `remove_light` (measured in `bench.filters_eval`): the fast path
+"""The per-frame settings of `remove_light` (measured in `bench.experiments.light_filter`): the fast path
 (the specular part estimated at a quarter of the resolution, where 4 x 4 averaging already
 quiets the guide, with a global range-only filter and two iterations) for the simulated
 camera, whose sensor noise is 0.01 of full scale (so the noise margin is 0.01, and chroma
@@ -155,7 +155,7 @@ ratio cap of 2."""
 
 FRAME_PATCH = 7
 FRAME_MIN_CHROMA = 30 / 255
-"""The light mask `remove_light` uses on camera frames (measured in `bench.frontend_eval`):
+"""The light mask `remove_light` uses on camera frames (measured in `bench.experiments.frontend_eval`):
 a 7 px patch (the paper's 15 px erodes the lamps' small highlights away), pixels with less
 chroma than 30 levels (the pale walls and ceiling; the floor has 45 and more) never masked,
 and the mask reopened by the patch."""

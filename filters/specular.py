@@ -8,7 +8,7 @@ I_D = I - s. Lambda is unknown at a highlight: Yang estimates it by repeatedly r
 max_c sigma_c by its joint bilateral average over pixels of the same specular-free
 chromaticity, keeping the larger value, until nothing rises by more than a tolerance.
 
-What we change, each measured on the four standard images (see `bench.filters_eval`):
+What we change, each measured on the four standard images (see `bench.experiments.light_filter`):
 - the range guide is the specular-free *hue* (where a pixel sits on the boundary of the
   chromaticity triangle, a circular coordinate) rather than Yang's lambda_max, which maps a
   pure red and a pure green to the same value and so mixes their chromaticities;
@@ -43,7 +43,7 @@ GUIDES = ("hue", "lambda")
 @dataclass(frozen=True)
 class Settings:
     """Parameters of the specular filter; the defaults are the ones measured in
-    `bench.filters_eval`, the same for every image."""
+    `bench.experiments.light_filter`, the same for every image."""
 
     sigma_space: float | None = 0.25  # spatial sigma, fraction of min(H, W) (Yang: 0.25); None: global
     sigma_range: float = 0.02  # range sigma in guide units (Yang: 0.04 on lambda_max)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.camera import DEFAULT_CAMERA, Camera
+from bench.sim.camera import DEFAULT_CAMERA, Camera
 
 CAM = DEFAULT_CAMERA
 RNG = np.random.default_rng(31)

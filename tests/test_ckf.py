@@ -4,7 +4,7 @@ EKF, each other, exact moments and filterpy's full-state CKF."""
 import numpy as np
 import pytest
 
-from bench.perf_scaling import accuracy_rows, exact_moments, measurement_matrix, motion_matrix, small_problem
+from bench.experiments.perf_scaling import accuracy_rows, exact_moments, measurement_matrix, motion_matrix, small_problem
 from estimators import Observation, Odometry, create
 from estimators.ckf import CKFSLAM
 from estimators.models import compose, compose_many, observe, observe_many, rotation
@@ -108,7 +108,7 @@ def test_ckf_approaches_the_ekf_as_the_noise_vanishes():
 
 
 def test_ckf_and_srckf_agree_on_victoria_park():
-    from bench.datasets import load
+    from bench.data import load
 
     data = load("victoria-park")
     out = []

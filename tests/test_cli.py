@@ -16,12 +16,12 @@ from evo.tools import file_interface
 
 import estimators
 import estimators.registry
-from bench.cli import main
-from bench.datasets import DATASETS
-from bench.datasets.dlr import read_dlr, write_dlr
-from bench.metrics import position_rmse
-from bench.report import JSON_FIELDS
-from bench.tum import read_tum
+from bench.cli.main import main
+from bench.data import DATASETS
+from bench.data.dlr import read_dlr, write_dlr
+from bench.core.metrics import position_rmse
+from bench.reports.run import JSON_FIELDS
+from bench.data.tum import read_tum
 from test_runner import simulated
 
 PLUGINS = {"dead-reckoning": "DeadReckoning", "fails-at-3": "FailsAtStep3"}

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.camera import DEFAULT_CAMERA as CAM
+from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.sim.render import demo_world, render
 from filters.detection import Detection, Limits, detect_circles
 

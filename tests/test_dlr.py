@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.datasets import Dataset, Step, load
-from bench.datasets.dlr import read_dlr, truth_path, write_dlr
-from bench.errors import DataError
+from bench.data import Dataset, Step, load
+from bench.data.dlr import read_dlr, truth_path, write_dlr
+from bench.core.errors import DataError
 from estimators import Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
 

@@ -162,7 +162,7 @@ def test_covariance_stays_symmetric_psd_on_a_long_random_run(observation_sigma):
 
 
 def test_victoria_park_full_run_keeps_a_psd_covariance():
-    from bench.datasets import load
+    from bench.data import load
     from bench.ekf_timing import timed_run
 
     data = load("victoria-park")

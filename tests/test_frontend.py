@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench import frontend
-from bench.camera import DEFAULT_CAMERA as CAM
-from bench.errors import DataError
-from bench.frontend import StreamConfig, associate, build_stream, process_frame, to_dataset
-from bench.frontend_eval import drive, match_pixels, odometry_of
+from bench.frontend import stream as frontend
+from bench.sim.camera import DEFAULT_CAMERA as CAM
+from bench.core.errors import DataError
+from bench.frontend.stream import StreamConfig, associate, build_stream, process_frame, to_dataset
+from bench.experiments.frontend_eval import drive, match_pixels, odometry_of
 from bench.sim.render import World, demo_world, render
 from estimators.models import observe_many
 from filters.detection import Detection

@@ -10,7 +10,7 @@ import pytest
 import scipy.sparse
 import scipy.sparse.linalg
 
-from bench.datasets import load
+from bench.data import load
 from estimators import Observation, Odometry, create, models
 from estimators.batch import BatchSLAM, ConvergenceError
 from estimators.factors import landmark_key, pose_array, pose_key, time_series, xy_factor

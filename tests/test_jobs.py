@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench import run_cache
-from bench.cli import main
-from bench.jobs import Source, run_all
-from bench.run_cache import RunCache, code_fingerprint
-from bench.runner import run_estimators
-from bench.simulation import Scenario
+from bench.core import run_cache
+from bench.cli.main import main
+from bench.core.jobs import Source, run_all
+from bench.core.run_cache import RunCache, code_fingerprint
+from bench.core.runner import run_estimators
+from bench.frontend.scenario import Scenario
 
 STEPS = 30
 DLR_EXCERPT = "dlr:" + str(Path(__file__).resolve().parents[2] / "shared" / "data" / "dlr" / "real_excerpt.txt")

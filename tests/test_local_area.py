@@ -87,7 +87,7 @@ def test_compressed_equals_dense_where_areas_switch(cls, k, world):
 
 
 def test_victoria_park_compressed_equals_dense():
-    from bench.datasets import load
+    from bench.data import load
 
     data = load("victoria-park")
     out = []

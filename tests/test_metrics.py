@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from bench.metrics import (
+from bench.core.metrics import (
     chi2_quantile,
     compute_metrics,
     landmark_rmse,

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import estimators
-from bench.errors import ConfigError
-from bench import cli
-from bench.navigation import (
+from bench.core.errors import ConfigError
+from bench.cli import main as cli
+from bench.experiments.navigation import (
     GOAL_TOLERANCE,
     SNAP_REACH,
     _free_point,
@@ -24,7 +24,7 @@ from bench.navigation import (
     navigate_all,
     plan_tour,
 )
-from bench.simulation import Scenario
+from bench.frontend.scenario import Scenario
 from planners import OccupancyGrid, PlanningError
 
 # 20 m east along the south corridor, then round the south-east corner and 4 m north
@@ -211,7 +211,7 @@ def test_default_estimators_leave_out_batch(monkeypatch):
         seen.extend(names)
         raise ConfigError("stop here")
 
-    monkeypatch.setattr("bench.navigation.navigate_all", fake_navigate_all)
+    monkeypatch.setattr("bench.experiments.navigation.navigate_all", fake_navigate_all)
     with pytest.raises(ConfigError, match="stop here"):
         cmd_navigate(_args([]))
     assert seen and "batch" not in seen

@@ -12,7 +12,7 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
-from bench.planning_eval import expansion_section, office_grid, random_grid
+from bench.experiments.planning import expansion_section, office_grid, random_grid
 from planners import (
     OccupancyGrid,
     PlanningError,

@@ -1,4 +1,4 @@
-"""Rerun recordings: written with bench.recording, read back with Rerun's own chunk reader."""
+"""Rerun recordings: written with bench.recordings.rerun, read back with Rerun's own chunk reader."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import rerun.chunk as rc  # noqa: E402
 
-from bench.recording import (  # noqa: E402
+from bench.recordings.rerun import (  # noqa: E402
     COLOURS,
     CameraFrame,
     EstimatorTrack,

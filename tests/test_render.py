@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.camera import DEFAULT_CAMERA as CAM
+from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.sim.render import HIGHLIGHT_LEVEL, World, demo_world, render
 
 WORLD = demo_world(3)

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import estimators
-from bench.datasets import Dataset, Step
-from bench.metrics import position_rmse
-from bench.progress import Progress
-from bench.runner import Reference, cheap_covariance, evaluate, run_estimators, run_one
+from bench.data import Dataset, Step
+from bench.core.metrics import position_rmse
+from bench.core.progress import Progress
+from bench.core.runner import Reference, cheap_covariance, evaluate, run_estimators, run_one
 from estimators import Observation, Odometry
 from estimators.models import compose, compose_jacobians, inverse_observe, observe
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench.frontend import build_stream
-from bench.simulation import Scenario, true_odometry
-from bench.table2_recording import camera_frames
+from bench.frontend.stream import build_stream
+from bench.frontend.scenario import Scenario, true_odometry
+from bench.recordings.table2 import camera_frames
 
 STEPS = 24
 

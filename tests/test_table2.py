@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.cli import main
-from bench.runner import run_estimators
-from bench.simulation import Scenario
-from bench.table2 import run_table2
+from bench.cli.main import main
+from bench.core.runner import run_estimators
+from bench.frontend.scenario import Scenario
+from bench.experiments.table2 import run_table2
 from estimators.models import compose
 
 STEPS = 40
@@ -143,7 +143,7 @@ def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, 
 
 
 def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tmp_path: Path, capsys):
-    from bench.datasets import load
+    from bench.data import load
 
     out = tmp_path / "sim.txt"
     code = main(["export-dlr", "--steps", str(STEPS), "--seed", "3", "--out", str(out),

@@ -10,9 +10,9 @@ from evo.core import metrics as evo_metrics
 from evo.core.trajectory import PoseTrajectory3D
 from evo.tools import file_interface
 
-from bench.errors import DataError
-from bench.metrics import position_rmse
-from bench.tum import read_tum, write_tum
+from bench.core.errors import DataError
+from bench.core.metrics import position_rmse
+from bench.data.tum import read_tum, write_tum
 from estimators.models import wrap_angle
 
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.datasets import load
-from bench.datasets.victoria import read_g2d, victoria_park_path
-from bench.errors import DataError
+from bench.data import load
+from bench.data.victoria import read_g2d, victoria_park_path
+from bench.core.errors import DataError
 from estimators.models import compose
 
 

@@ -28,7 +28,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from bench.camera import DEFAULT_CAMERA, Camera
+from bench.sim.camera import DEFAULT_CAMERA, Camera
 from estimators.models import observe_many
 
 HIGHLIGHT_LEVEL = 0.05  # specular term (fraction of full scale) above which a pixel is a highlight

@@ -1,0 +1,149 @@
+"""Many estimators on many data sets at once: every (data set, estimator) run is one job in one
+pool of worker processes, so two cores stay busy until the last run (a pool of whole Monte Carlo
+seeds left one core idle while the odd seed ran alone), and runs already made by the same code on
+the same stream come from the run cache (`bench.core.run_cache`) instead of being repeated.
+
+A data set is named by a `Source` (a simulated scenario and seed, or a loader spec) and built
+once in the parent (for the stream hashes the cache keys on; a data set that cannot be built
+is bad input, raised before any run) and once per worker; the observation stream of a simulated
+source travels to each worker once, in the pool's start-up arguments. A run's failure, or a
+worker's crash, becomes that run's failed result: the other runs still finish.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import as_completed
+from dataclasses import dataclass
+
+from bench.data import load
+from bench.core.dataset import Dataset
+from bench.frontend.stream import Stream
+from bench.core.pool import parallel_pool
+from bench.core.run_cache import RunCache
+from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of, named_spec,
+                          needs_batch, run_one)
+from bench.frontend.scenario import Scenario
+
+EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
+
+
+def spec_name(spec: EstimatorSpec) -> str:
+    return spec if isinstance(spec, str) else spec[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Source:
+    """Where one data set comes from: Monte Carlo seed `seed` of `scenario` on its `stream`, or
+    (scenario None) the loader spec `spec`, e.g. "victoria-park"."""
+
+    scenario: Scenario | None = None
+    stream: Stream | None = None
+    seed: int = 0
+    spec: str = ""
+
+    def dataset(self) -> Dataset:
+        if self.scenario is None:
+            return load(self.spec)
+        return self.scenario.dataset(self.seed, self.stream)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What `run_all` did: one benchmark per source (in order), and how many runs it computed
+    now or read from the run cache."""
+
+    benchmarks: tuple[Benchmark, ...]
+    computed: int
+    cached: int
+    cache_notes: tuple[str, ...] = ()
+
+
+# -- the worker side -------------------------------------------------------------------------
+_SOURCES: tuple[Source, ...] = ()
+_DATASETS: dict[int, Dataset] = {}
+
+
+def _start(sources: tuple[Source, ...]) -> None:
+    global _SOURCES
+    _SOURCES = sources
+    _DATASETS.clear()
+
+
+def _run_job(index: int, spec: EstimatorSpec) -> RunResult:
+    """Run `spec` on source `index` (in a worker, or inline)."""
+    if index not in _DATASETS:
+        _DATASETS[index] = _SOURCES[index].dataset()
+    name, factory = named_spec(spec)
+    return run_one(name, factory, _DATASETS[index], progress="never")
+
+
+# -- the parent side -------------------------------------------------------------------------
+def _crashed(spec: EstimatorSpec, exc: BaseException) -> RunResult:
+    return RunResult(spec_name(spec), f"worker: {type(exc).__name__}: {exc}", None, None, None, None, 0.0, 0)
+
+
+def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache: RunCache | None = None,
+            workers: int | None = None, label: str = "runs", names: Sequence[str] | None = None
+            ) -> Outcome:
+    """Every estimator of `specs` on every source; a source without truth also gets the batch
+    optimum it is measured against. `label` prefixes the progress lines on stderr; `names`
+    labels the sources there (default "source i")."""
+    cache = cache or RunCache(None)
+    names = list(names) if names is not None else [f"source {i}" for i in range(len(sources))]
+    datasets = [s.dataset() for s in sources]
+    spec_names = [spec_name(s) for s in specs]
+    if len(set(spec_names)) != len(spec_names):
+        raise ValueError(f"estimator names must be unique, got {spec_names}")
+    wanted: list[tuple[int, EstimatorSpec]] = [(i, s) for i in range(len(sources)) for s in specs]
+    wanted += [(i, REFERENCE_ESTIMATOR) for i, d in enumerate(datasets) if needs_batch(d, spec_names)]
+    results: dict[tuple[int, str], RunResult] = {}
+    keys: dict[tuple[int, str], str | None] = {}
+    jobs = []
+    for i, spec in wanted:
+        name = spec_name(spec)
+        key = cache.key(name, datasets[i].stream_hash()) if isinstance(spec, str) else None
+        hit = cache.get(key, name)
+        if hit is not None:
+            results[(i, name)] = hit
+        else:
+            keys[(i, name)] = key
+            jobs.append((i, spec))
+    cached = len(results)
+    if cached:
+        print(f"{label}: {cached} of {len(wanted)} runs read from the run cache {cache.directory} "
+              "(same stream, same code; --recompute runs them again)", file=sys.stderr)
+
+    def finish(i: int, spec: EstimatorSpec, result: RunResult) -> None:
+        name = spec_name(spec)
+        results[(i, name)] = result
+        cache.put(keys[(i, name)], result)
+        state = f"{result.seconds:.1f} s" if result.ok else "FAILED"
+        print(f"{label}: {len(results) - cached}/{len(jobs)} {name} on {names[i]} done ({state})", file=sys.stderr)
+
+    workers = min(workers or os.cpu_count() or 1, len(jobs))
+    if workers <= 1:
+        _start(tuple(sources))
+        _DATASETS.update(enumerate(datasets))  # built above: not again
+        try:
+            for i, spec in jobs:
+                finish(i, spec, _run_job(i, spec))
+        finally:
+            _start(())
+    elif jobs:
+        with parallel_pool(workers, _start, (tuple(sources),)) as pool:
+            futures = {pool.submit(_run_job, i, s): (i, s) for i, s in jobs}
+            for future in as_completed(futures):
+                i, spec = futures[future]
+                try:
+                    result = future.result()
+                except Exception as exc:  # a worker died or lost its data set: this run fails, the others go on
+                    result = _crashed(spec, exc)
+                finish(i, spec, result)
+    benchmarks = tuple(
+        benchmark_of(d, tuple(results[(i, n)] for n in spec_names), results.get((i, REFERENCE_ESTIMATOR)))
+        for i, d in enumerate(datasets)
+    )
+    return Outcome(benchmarks, len(jobs), cached, tuple(cache.unreadable))

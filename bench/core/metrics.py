@@ -1,0 +1,141 @@
+"""Accuracy and consistency of an estimate against a reference: pure functions of arrays.
+
+- `position_rmse`: the paper's eq. 9, sqrt(1/N sum_t (x_t - x^_t)^2 + (y_t - y^_t)^2), taken
+  over all N = T + 1 poses (the start included), which is exactly evo's APE (translation part,
+  no alignment) on the same two TUM files.
+- `squared_errors`: eq. 10/11, the squared error per axis over the poses; the paper's maxima
+  (0.168 m in X, 0.494 m in Y) are read as the largest *absolute* error in metres,
+  `max |x_t - x^_t|` and `max |y_t - y^_t|` (the square root of the largest squared error).
+- `landmark_rmse`: sqrt of the mean squared distance over landmarks present in both maps
+  (matched by id).
+- `nees`: the pose normalised estimation error squared, e^T P^-1 e with the heading difference
+  wrapped; its average over N poses of a consistent filter lies inside `nees_bounds` (95%).
+Presentation (tables, JSON) lives in `bench.reports.run`; these know nothing of it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+
+from estimators.models import wrap_angle
+
+
+def pose_errors(estimate: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """estimate - reference, (N, 3), the heading difference wrapped to [-pi, pi)."""
+    estimate = np.asarray(estimate, float)
+    reference = np.asarray(reference, float)
+    if estimate.shape != reference.shape or estimate.ndim != 2 or estimate.shape[1] != 3:
+        raise ValueError(f"estimate {estimate.shape} and reference {reference.shape} must both be (N, 3)")
+    error = estimate - reference
+    error[:, 2] = wrap_angle(error[:, 2])
+    return error
+
+
+def position_rmse(estimate: np.ndarray, reference: np.ndarray) -> float:
+    """Eq. 9 over all N poses."""
+    e = pose_errors(estimate, reference)[:, :2]
+    return float(np.sqrt(np.mean(np.sum(e**2, axis=1))))
+
+
+def squared_errors(estimate: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Eq. 10/11: (N, 2) squared error in x and in y at each pose (m^2)."""
+    return pose_errors(estimate, reference)[:, :2] ** 2
+
+
+def max_abs_errors(estimate: np.ndarray, reference: np.ndarray) -> tuple[float, float]:
+    """max_t |x_t - x^_t| and max_t |y_t - y^_t| in metres."""
+    m = np.sqrt(np.max(squared_errors(estimate, reference), axis=0))
+    return float(m[0]), float(m[1])
+
+
+def landmark_rmse(estimate: Mapping[int, np.ndarray], reference: Mapping[int, np.ndarray]) -> float | None:
+    """RMSE of landmark positions over the ids in both maps; None when they share none."""
+    common = sorted(set(estimate) & set(reference))
+    if not common:
+        return None
+    d = np.array([np.asarray(estimate[i], float)[:2] - np.asarray(reference[i], float)[:2] for i in common])
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+
+def nees(estimate: np.ndarray, covariances: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(N,) pose NEES e_t^T P_t^-1 e_t for estimate (N, 3), covariances (N, 3, 3), truth (N, 3)."""
+    e = pose_errors(estimate, truth)
+    covariances = np.asarray(covariances, float)
+    if covariances.shape != (len(e), 3, 3):
+        raise ValueError(f"covariances have shape {covariances.shape}, expected ({len(e)}, 3, 3)")
+    return np.einsum("ni,ni->n", e, np.linalg.solve(covariances, e[:, :, None])[:, :, 0])
+
+
+def chi2_quantile(p: float, dof: float) -> float:
+    """The p-quantile of the chi-square distribution with `dof` degrees of freedom, by the
+    Wilson-Hilferty cube-root normal approximation; keeps scipy out of the runtime. For p in
+    [0.025, 0.975] its relative error is below 1e-2 from dof = 10 and below 1e-4 from dof = 100
+    (the average NEES over N poses uses dof = 3 N); it is poor in the lower tail for dof < 10."""
+    if not 0.0 < p < 1.0 or dof <= 0:
+        raise ValueError(f"chi2_quantile needs 0 < p < 1 and dof > 0, got p={p}, dof={dof}")
+    z = NormalDist().inv_cdf(p)
+    a = 2.0 / (9.0 * dof)
+    return dof * max(1.0 - a + z * math.sqrt(a), 0.0) ** 3
+
+
+def nees_bounds(n_poses: int, dof: int = 3, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided `confidence` bounds for the average NEES over `n_poses` of a consistent
+    estimator: chi2(n_poses * dof) quantiles divided by n_poses."""
+    if n_poses < 1:
+        raise ValueError(f"nees_bounds needs at least one pose, got {n_poses}")
+    tail = (1.0 - confidence) / 2.0
+    k = n_poses * dof
+    return chi2_quantile(tail, k) / n_poses, chi2_quantile(1.0 - tail, k) / n_poses
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Everything measured for one estimator on one run; None where it does not apply
+    (no reference, no common landmark, no covariance or no truth for NEES)."""
+
+    rmse: float | None
+    max_error_x: float | None
+    max_error_y: float | None
+    landmark_rmse: float | None
+    nees: float | None
+    nees_bounds: tuple[float, float] | None
+    seconds: float | None
+    seconds_per_step: float | None
+
+
+def compute_metrics(
+    trajectory: np.ndarray | None,
+    landmarks: Mapping[int, np.ndarray] | None,
+    *,
+    reference: np.ndarray | None,
+    reference_landmarks: Mapping[int, np.ndarray] | None,
+    pose_means: np.ndarray | None = None,
+    pose_covariances: np.ndarray | None = None,
+    truth: np.ndarray | None = None,
+    seconds: float | None = None,
+    n_steps: int = 0,
+) -> Metrics:
+    """The `Metrics` of one estimate; NEES uses the recorded (pose_means, pose_covariances)
+    against `truth` (never against a reference that is itself an estimate)."""
+    on_path = trajectory is not None and reference is not None
+    max_x, max_y = max_abs_errors(trajectory, reference) if on_path else (None, None)
+    have_nees = pose_means is not None and pose_covariances is not None and truth is not None
+    return Metrics(
+        rmse=position_rmse(trajectory, reference) if on_path else None,
+        max_error_x=max_x,
+        max_error_y=max_y,
+        landmark_rmse=(
+            landmark_rmse(landmarks, reference_landmarks)
+            if landmarks is not None and reference_landmarks is not None
+            else None
+        ),
+        nees=float(np.mean(nees(pose_means, pose_covariances, truth))) if have_nees else None,
+        nees_bounds=nees_bounds(len(truth)) if have_nees else None,
+        seconds=seconds,
+        seconds_per_step=seconds / n_steps if seconds is not None and n_steps else None,
+    )

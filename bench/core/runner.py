@@ -1,0 +1,241 @@
+"""Runs estimators on one data set's stream and collects what they produce, never letting one
+failure take the others down.
+
+Each estimator is created, reset to the data set's prior, given the initial observations, then
+`predict(odometry)` and `update(observations)` step by step. "step k" in a failure reason is
+the k-th odometry step (1-based, the pose index it reaches); "step 0" is the reset and the
+initial observations. `seconds` is the time spent inside the estimator (perf_counter): reset,
+every predict and update, and the final trajectory() and landmarks() calls (a smoother may
+optimise there); the per-step pose() calls recorded for NEES are not counted.
+
+The pose covariance is recorded after every update only where it is cheap: an estimator says
+so with a `cheap_pose_covariance` attribute (the Kalman-type filters do); without one (the
+smoothers) the NEES is n/a.
+
+The reference is the data set's truth, else the batch optimum (the 'batch' estimator's
+result, reused when 'batch' is among those run, otherwise run once on its own).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+import estimators
+from bench.core.dataset import Dataset
+from bench.core.metrics import Metrics, compute_metrics
+from bench.core.progress import Progress
+from estimators.protocol import Estimator
+
+Factory = Callable[[], Estimator]
+REFERENCE_ESTIMATOR = "batch"
+
+
+@dataclass(frozen=True, eq=False)
+class RunResult:
+    """One estimator's run. error is None on success, else the reason ("step k: Type: ...");
+    trajectory (T + 1, 3) and landmarks (id -> (mean, cov)) are None after a failure;
+    pose_means / pose_covariances ((T + 1, 3) / (T + 1, 3, 3)) are the pose() recorded after
+    each update, None where the covariance is not cheap."""
+
+    name: str
+    error: str | None
+    trajectory: np.ndarray | None
+    landmarks: dict[int, tuple[np.ndarray, np.ndarray]] | None
+    pose_means: np.ndarray | None
+    pose_covariances: np.ndarray | None
+    seconds: float
+    n_steps: int
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+    def landmark_means(self) -> dict[int, np.ndarray] | None:
+        return None if self.landmarks is None else {i: m for i, (m, _) in self.landmarks.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """What estimates are measured against. is_truth: ground truth (NEES applies) rather than
+    an estimate such as the batch optimum; landmarks may be None."""
+
+    source: str
+    trajectory: np.ndarray
+    landmarks: dict[int, np.ndarray] | None
+    is_truth: bool
+
+
+@dataclass(frozen=True, eq=False)
+class Benchmark:
+    """Every estimator's result on one stream, the reference and, if there is none, why."""
+
+    dataset: str
+    stream_hash: str
+    n_steps: int
+    results: tuple[RunResult, ...]
+    reference: Reference | None
+    reference_note: str
+
+    @property
+    def failed(self) -> tuple[RunResult, ...]:
+        return tuple(r for r in self.results if not r.ok)
+
+
+def cheap_covariance(estimator: Estimator) -> bool:
+    """Whether pose() after every update costs little (see the module docstring)."""
+    return bool(getattr(estimator, "cheap_pose_covariance", False))
+
+
+def named_spec(spec: str | tuple[str, Factory]) -> tuple[str, Factory]:
+    """A registry name or a (name, factory) pair, as (name, factory)."""
+    if isinstance(spec, str):
+        return spec, lambda: estimators.create(spec)
+    name, factory = spec
+    return name, factory
+
+
+def _finite(name: str, value: np.ndarray) -> None:
+    if not np.all(np.isfinite(value)):
+        raise FloatingPointError(f"{name} is not finite")
+
+
+def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "auto") -> RunResult:
+    """Run one estimator on `dataset`; any exception or non-finite output becomes a failed
+    result naming the step."""
+    n = len(dataset.steps)
+    seconds = 0.0
+    means: list[np.ndarray] = []
+    covs: list[np.ndarray] = []
+    stage = "create"
+
+    def failed(reason: str) -> RunResult:
+        return RunResult(name, reason, None, None, None, None, seconds, n)
+
+    def record(estimator: Estimator) -> None:
+        mean, cov = estimator.pose()
+        _finite("pose() mean", mean)
+        _finite("pose() covariance", cov)
+        means.append(np.array(mean, float))
+        covs.append(np.array(cov, float))
+
+    try:
+        estimator = factory()
+        stage = "step 0"
+        recording = cheap_covariance(estimator)
+        t0 = time.perf_counter()
+        estimator.reset(dataset.prior_pose, dataset.prior_cov)
+        estimator.update(dataset.initial_observations)
+        seconds += time.perf_counter() - t0
+        if recording:
+            record(estimator)
+        with Progress(n, name, mode=progress) as bar:
+            for k, step in enumerate(dataset.steps, start=1):
+                stage = f"step {k}"
+                t0 = time.perf_counter()
+                estimator.predict(step.odometry)
+                estimator.update(step.observations)
+                seconds += time.perf_counter() - t0
+                if recording:
+                    record(estimator)
+                bar.advance()
+        stage = "trajectory()"
+        t0 = time.perf_counter()
+        trajectory = np.array(estimator.trajectory(), float)
+        stage = "landmarks()"
+        landmarks = {
+            int(i): (np.array(m, float), np.array(c, float)) for i, (m, c) in estimator.landmarks().items()
+        }
+        seconds += time.perf_counter() - t0
+    except Exception as exc:  # one estimator must not take the benchmark down
+        return failed(f"{stage}: {type(exc).__name__}: {exc}")
+    if trajectory.shape != (n + 1, 3):
+        return failed(f"trajectory(): shape {trajectory.shape}, expected ({n + 1}, 3)")
+    bad_rows = np.flatnonzero(~np.all(np.isfinite(trajectory), axis=1))
+    if bad_rows.size:
+        return failed(f"step {bad_rows[0]}: trajectory() pose {bad_rows[0]} is not finite")
+    bad_landmarks = [i for i, (m, c) in landmarks.items() if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c)))]
+    if bad_landmarks:
+        return failed(f"landmarks(): landmark {sorted(bad_landmarks)[0]} is not finite")
+    return RunResult(
+        name,
+        None,
+        trajectory,
+        landmarks,
+        np.array(means) if recording else None,
+        np.array(covs) if recording else None,
+        seconds,
+        n,
+    )
+
+
+def truth_reference(dataset: Dataset) -> Reference | None:
+    if dataset.truth is None:
+        return None
+    return Reference("ground truth", np.asarray(dataset.truth, float), dataset.landmarks_truth, True)
+
+
+def run_estimators(
+    dataset: Dataset,
+    names_or_factories: Iterable[str | tuple[str, Factory]] | Mapping[str, Factory],
+    *,
+    reference: Reference | None = None,
+    progress: bool | str = True,
+) -> Benchmark:
+    """Every estimator on the same stream, and the reference they are measured against
+    (`reference` if given, else the truth, else the batch optimum).
+
+    names_or_factories: registry names and/or (name, factory) pairs, or a name -> factory map.
+    progress: True / "auto" draws a bar on a terminal, "always" forces it, False / "never"."""
+    mode = ("auto" if progress else "never") if isinstance(progress, bool) else progress
+    specs = list(names_or_factories.items()) if isinstance(names_or_factories, Mapping) else list(names_or_factories)
+    named = [named_spec(s) for s in specs]
+    names = [n for n, _ in named]
+    if len(set(names)) != len(names):
+        raise ValueError(f"estimator names must be unique, got {names}")
+    results = tuple(run_one(name, factory, dataset, progress=mode) for name, factory in named)
+    batch = None
+    if reference is None and needs_batch(dataset, names):
+        batch = run_one(REFERENCE_ESTIMATOR, named_spec(REFERENCE_ESTIMATOR)[1], dataset, progress=mode)
+    return benchmark_of(dataset, results, batch, reference)
+
+
+def needs_batch(dataset: Dataset, names: Iterable[str]) -> bool:
+    """Whether the reference must come from a batch run of its own: no truth, no 'batch' among
+    the estimators."""
+    return dataset.truth is None and REFERENCE_ESTIMATOR not in set(names)
+
+
+def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunResult | None = None,
+                 reference: Reference | None = None) -> Benchmark:
+    """The benchmark of `results` on `dataset`, measured against `reference` if given, else the
+    truth, else the batch optimum (`batch`, or the 'batch' estimator among the results)."""
+    note = ""
+    if reference is None:
+        reference = truth_reference(dataset)
+    if reference is None:
+        batch = batch or next((r for r in results if r.name == REFERENCE_ESTIMATOR), None)
+        if batch is not None and batch.ok:
+            reference = Reference("batch optimum", batch.trajectory, batch.landmark_means(), False)
+        else:
+            note = f"none, the batch optimum failed ({batch.error if batch else 'not run'})"
+    return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, note)
+
+
+def evaluate(result: RunResult, reference: Reference | None) -> Metrics:
+    """The metrics of one result against the reference (NEES only against ground truth)."""
+    on_truth = reference is not None and reference.is_truth
+    return compute_metrics(
+        result.trajectory,
+        result.landmark_means(),
+        reference=None if reference is None else reference.trajectory,
+        reference_landmarks=None if reference is None else reference.landmarks,
+        pose_means=result.pose_means,
+        pose_covariances=result.pose_covariances,
+        truth=reference.trajectory if on_truth else None,
+        seconds=result.seconds if result.ok else None,
+        n_steps=result.n_steps,
+    )

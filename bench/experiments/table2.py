@@ -1,0 +1,149 @@
+"""The paper's Table 2 under identical conditions: every estimator on ONE observation stream of
+the simulated building, over Monte Carlo seeds (run in parallel processes), then on Victoria
+Park against the batch optimum, with the paper's own numbers beside ours.
+
+Results are objects (`Table2`, `Row`); `bench.reports.table2` turns them into files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench.frontend.stream import Stream
+from bench.core.jobs import EstimatorSpec, Source, run_all, spec_name
+from bench.core.metrics import nees_bounds
+from bench.core.run_cache import RunCache
+from bench.core.runner import Benchmark, evaluate
+from bench.frontend.scenario import Scenario
+
+# Table 2 of the paper (m). The CKF and SRCKF values come from another paper (Li et al. 2017,
+# an underwater robot), so the paper itself says the conditions differ.
+PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
+DEFAULT_SEEDS = 5
+VICTORIA = "victoria-park"
+
+
+@dataclass(frozen=True)
+class Row:
+    """One estimator over the seeds it ran on; failures lists 'seed s: reason'."""
+
+    name: str
+    runs: int
+    failures: tuple[str, ...]
+    rmse_per_seed: tuple[float, ...]  # in the order of the seeds that ran
+    rmse_mean: float | None
+    rmse_std: float | None
+    max_error_x: float | None
+    max_error_y: float | None
+    landmark_rmse: float | None
+    nees: float | None
+    nees_bounds: tuple[float, float] | None
+    seconds: float | None
+    paper_rmse: float | None
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+
+@dataclass(frozen=True)
+class Section:
+    """One data set's rows: the stream hashes they saw and the reference they were measured on."""
+
+    title: str
+    stream_hashes: tuple[str, ...]
+    reference: str
+    seeds: tuple[int, ...]
+    rows: tuple[Row, ...]
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Table2:
+    simulated: Section
+    victoria_park: Section | None
+    observation_stream: str
+    stream_totals: dict
+    light: float
+    use_filter: bool
+    computed_runs: int = 0
+    cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
+    cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
+    """Aggregate one estimator's results over seeds."""
+    failures, metrics, n_poses = [], [], 0
+    for seed, bench in benchmarks:
+        result = next((r for r in bench.results if r.name == name), None)
+        if result is None:
+            continue
+        if not result.ok:
+            failures.append(f"seed {seed}: {result.error}")
+            continue
+        metrics.append(evaluate(result, bench.reference))
+        n_poses += bench.n_steps + 1
+    rmse = [m.rmse for m in metrics if m.rmse is not None]
+    nees = [m.nees for m in metrics if m.nees is not None]
+    return Row(
+        name=name,
+        runs=len(metrics),
+        failures=tuple(failures),
+        rmse_per_seed=tuple(rmse),
+        rmse_mean=_mean(rmse),
+        rmse_std=float(np.std(rmse)) if rmse else None,
+        max_error_x=max((m.max_error_x for m in metrics if m.max_error_x is not None), default=None),
+        max_error_y=max((m.max_error_y for m in metrics if m.max_error_y is not None), default=None),
+        landmark_rmse=_mean([m.landmark_rmse for m in metrics if m.landmark_rmse is not None]),
+        nees=_mean(nees),
+        nees_bounds=nees_bounds(n_poses) if nees else None,
+        seconds=_mean([m.seconds for m in metrics if m.seconds is not None]),
+        paper_rmse=PAPER_RMSE.get(name),
+    )
+
+
+def section(title: str, reference: str, seeds: Sequence[int], specs: Sequence[EstimatorSpec],
+            benchmarks: Sequence[Benchmark]) -> Section:
+    """The rows of `specs` over `benchmarks` (one per seed)."""
+    pairs = list(zip(seeds, benchmarks))
+    rows = tuple(summarise(spec_name(n), pairs) for n in specs)
+    return Section(title, tuple(b.stream_hash for b in benchmarks), reference, tuple(seeds), rows)
+
+
+def simulated_title(scenario: Scenario, seeds: int) -> str:
+    return (f"simulated DLR-like building, light {scenario.light:g}, filter "
+            f"{'on' if scenario.use_filter else 'off'}, {seeds} Monte Carlo seeds")
+
+
+def simulated_sources(scenario: Scenario, stream: Stream, seeds: Sequence[int]) -> list[Source]:
+    return [Source(scenario, stream, seed) for seed in seeds]
+
+
+def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
+               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None):
+    """Table 2 and the benchmarks behind it: (table, [(seed, benchmark)], Victoria Park's
+    benchmark or None); seed 0's feeds the figures and the recording. Every run of both
+    sections is one job of one pool (Victoria Park's first: its iSAM2 runs are long)."""
+    scenario = scenario or Scenario()
+    stream = scenario.stream()
+    seed_list = list(range(seeds))
+    sources = ([Source(spec=VICTORIA)] if victoria else []) + simulated_sources(scenario, stream, seed_list)
+    labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
+    outcome = run_all(sources, names, cache=cache, workers=workers, label="table2", names=labels)
+    vp_bench = outcome.benchmarks[0] if victoria else None
+    sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
+    sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
+    vp = None
+    if vp_bench is not None:
+        reference = vp_bench.reference.source if vp_bench.reference is not None else vp_bench.reference_note
+        vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
+    table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
+                   outcome.computed, outcome.cached, outcome.cache_notes)
+    return table, list(zip(seed_list, sim_benches)), vp_bench

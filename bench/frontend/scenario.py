@@ -1,0 +1,92 @@
+"""The simulated DLR-like experiment as data sets: the building, its route, ONE camera
+observation stream (rendered, light-filtered, detected, associated; cached by its hash), and one
+odometry draw per Monte Carlo seed.
+
+The camera sees the true poses, so the observation stream does not depend on the odometry
+noise: it is materialised once per (light, filter) configuration and shared by every seed and
+every estimator. A seed changes only the odometry noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from bench.core.dataset import Dataset
+from bench.frontend.stream import DEFAULT_CACHE, Stream, StreamConfig, build_stream, to_dataset
+from bench.sim.building import CEILING, CIRCLE_RADIUS, Building, build
+from bench.sim.render import World
+from bench.sim.route import Route, noisy_odometry, plan_and_drive
+from estimators import Odometry
+from estimators.models import between
+
+DEFAULT_LIGHT = 1.0  # "strong office lighting", the renderer's documented level 1
+DATASET_NAME = "dlr-sim"
+
+
+def world_of(building: Building) -> World:
+    """What the camera renders of the building."""
+    return World(
+        landmarks=building.landmarks,
+        polarity=building.polarity,
+        walls=building.walls,
+        lamps=building.lamps,
+        sun=building.sun,
+        ids=building.ids,
+        lamp_height=CEILING,
+        circle_radius=CIRCLE_RADIUS,
+        texture_seed=0,
+    )
+
+
+def true_odometry(truth: np.ndarray) -> list[Odometry]:
+    """The noiseless steps of the route (what the stream is keyed on; cov is a placeholder)."""
+    cov = np.eye(3)
+    return [Odometry(between(a, b), cov) for a, b in zip(truth[:-1], truth[1:])]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """The building, the route driven through it and one camera configuration."""
+
+    light: float = DEFAULT_LIGHT
+    use_filter: bool = True
+    world_seed: int = 0
+    image_seed: int = 0
+    cache_dir: Path | None = DEFAULT_CACHE
+    max_steps: int | None = None  # drive only the first steps of the route (quick runs, tests)
+
+    @cached_property
+    def building(self) -> Building:
+        return build(seed=self.world_seed)
+
+    @cached_property
+    def world(self) -> World:
+        return world_of(self.building)
+
+    @cached_property
+    def route(self) -> Route:
+        route = plan_and_drive(self.building)
+        if self.max_steps is not None:
+            route = replace(route, truth=route.truth[: self.max_steps + 1])
+        return route
+
+    @property
+    def stream_config(self) -> StreamConfig:
+        return StreamConfig(light=self.light, use_filter=self.use_filter, seed=self.image_seed)
+
+    def stream(self, quiet: bool = False) -> Stream:
+        """The observation stream (built once, then read from the cache)."""
+        truth = self.route.truth
+        return build_stream(self.world, truth, true_odometry(truth), self.stream_config,
+                            cache_dir=self.cache_dir, quiet=quiet)
+
+    def dataset(self, seed: int, stream: Stream | None = None) -> Dataset:
+        """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry."""
+        stream = self.stream(quiet=True) if stream is None else stream
+        truth = self.route.truth
+        odometry = noisy_odometry(truth, np.random.default_rng(seed))
+        return to_dataset(stream, truth, odometry, self.world, name=DATASET_NAME)

@@ -1,0 +1,404 @@
+"""Rerun recordings of a benchmark run: one .rrd per run, with its viewer layout built in code.
+
+A pure presentation layer over plain arrays, so it neither knows nor cares how the data was
+made (simulated building, DLR file, Victoria Park). The entity tree follows the data flow:
+
+    world/walls, world/landmarks, world/truth (+ /path)         the ground truth (static walls
+    world/<estimator>/{pose, pose/ellipse, path, landmarks, ellipses}      and landmarks)
+    camera/{raw, mask, filtered, detections}                     the image pipeline
+    plan/{grid, path}                                            the A* plan (static)
+    errors/<estimator>                                           position error against truth
+
+all on the sequence timeline "step" (step k is the pose after k odometry steps). Per-step
+series are sent in one `send_columns` call per entity; images are JPEG (the mask PNG) and
+taken every `frame_every` steps, which keeps a 3300-step run with five estimators far below
+100 MB. Rerun's 2-D views draw y downwards (rerun-io/rerun#1387), so the map appears mirrored
+top to bottom; the logged coordinates are the framework's own (x forward, y left, SI units).
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from bench.core.runner import Benchmark
+
+APPLICATION_ID = "vslam-bench"
+TIMELINE = "step"
+SIGMA = 2.0  # covariance ellipses are drawn at this many standard deviations
+ELLIPSE_VERTICES = 24
+ELLIPSE_BUDGET = 150_000  # landmark ellipses per recording by default: ~30 MB
+
+# One fixed colour per built-in estimator, so every recording (and figure) agrees; any other
+# name gets a colour from FALLBACK picked by a stable hash of the name.
+COLOURS: dict[str, tuple[int, int, int]] = {
+    "truth": (40, 40, 40),
+    "ekf": (228, 26, 28),
+    "ckf": (55, 126, 184),
+    "srckf": (77, 175, 74),
+    "isam2": (255, 127, 0),
+    "batch": (152, 78, 163),
+}
+FALLBACK: tuple[tuple[int, int, int], ...] = (
+    (166, 86, 40), (247, 129, 191), (0, 139, 139), (153, 153, 0), (102, 102, 255), (204, 0, 102),
+)
+_RESERVED = frozenset({"truth", "landmarks", "walls"})
+_LANDMARK_COLOUR = (120, 120, 120)
+_WALL_COLOUR = (90, 90, 90)
+_GRID_COLOUR = (200, 200, 200)
+_PLAN_COLOUR = (0, 170, 170)
+_POLARITY_COLOURS = np.array([(0, 255, 255), (255, 0, 255)], dtype=np.uint8)  # dark, bright
+_POINT = rr.Radius.ui_points(4.0)
+_LINE = rr.Radius.ui_points(1.5)
+
+Snapshot = Mapping[int, tuple[np.ndarray, np.ndarray]]
+
+
+def colour_for(name: str) -> tuple[int, int, int]:
+    """The fixed display colour of an estimator (or "truth")."""
+    return COLOURS.get(name, FALLBACK[zlib.crc32(name.encode()) % len(FALLBACK)])
+
+
+def _array(value, shape: tuple[int | None, ...], what: str, dtype=float) -> np.ndarray:
+    """value as a read-only array of the given shape (None: any length), or a ValueError."""
+    arr = np.array(value, dtype=dtype)
+    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
+        want = "x".join("N" if s is None else str(s) for s in shape)
+        raise ValueError(f"{what} must have shape ({want}), got {arr.shape}")
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite")
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class EstimatorTrack:
+    """What one estimator produced: poses (N, 3) for steps 0..N-1 (N < T+1 when it stopped
+    early), pose_covs (N, 3, 3) or None, landmark_snapshots {step: {id: (mean(2,), cov(2,2))}}
+    at a few steps (e.g. every 25 and the last), and failed: why it failed, or None."""
+
+    name: str
+    poses: np.ndarray
+    pose_covs: np.ndarray | None = None
+    landmark_snapshots: Mapping[int, Snapshot] | None = None
+    failed: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name or self.name in _RESERVED:
+            raise ValueError(f"estimator name {self.name!r} is empty or reserved ({sorted(_RESERVED)})")
+        poses = _array(self.poses, (None, 3), f"{self.name}: poses")
+        object.__setattr__(self, "poses", poses)
+        if self.pose_covs is not None:
+            covs = _array(self.pose_covs, (len(poses), 3, 3), f"{self.name}: pose_covs")
+            object.__setattr__(self, "pose_covs", covs)
+        for step in self.landmark_snapshots or {}:
+            if not 0 <= step < max(len(poses), 1):
+                raise ValueError(f"{self.name}: landmark snapshot at step {step} is outside 0..{len(poses) - 1}")
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One step's image pipeline: raw and filtered uint8 (H, W, 3) RGB, the light mask bool
+    (H, W), and the detected circles: centres detections_px (K, 2) in pixels (u right, v down),
+    radii (K,) in pixels and polarity (K,) True for a bright circle."""
+
+    step: int
+    raw: np.ndarray
+    mask: np.ndarray
+    filtered: np.ndarray
+    detections_px: np.ndarray
+    detection_radii: np.ndarray
+    polarity: np.ndarray
+
+    def __post_init__(self) -> None:
+        where = f"camera frame at step {self.step}"
+        raw = _array(self.raw, (None, None, 3), f"{where}: raw", np.uint8)
+        h, w = raw.shape[:2]
+        fields = {
+            "raw": raw,
+            "mask": _array(self.mask, (h, w), f"{where}: mask", bool),
+            "filtered": _array(self.filtered, (h, w, 3), f"{where}: filtered", np.uint8),
+            "detections_px": _array(self.detections_px, (None, 2), f"{where}: detections_px"),
+        }
+        k = len(fields["detections_px"])
+        fields["detection_radii"] = _array(self.detection_radii, (k,), f"{where}: detection_radii")
+        fields["polarity"] = _array(self.polarity, (k,), f"{where}: polarity", bool)
+        for key, value in fields.items():
+            object.__setattr__(self, key, value)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanLayer:
+    """An A* plan on an occupancy grid: occupied[row, col] with rows along y and columns along
+    x, cell (0, 0) having its lower-left corner at origin, cells resolution metres square (the
+    convention of planners.OccupancyGrid); path (K, 2) the planned way points in metres."""
+
+    occupied: np.ndarray
+    resolution: float
+    origin: tuple[float, float]
+    path: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "occupied", _array(self.occupied, (None, None), "plan: occupied", bool))
+        object.__setattr__(self, "path", _array(self.path, (None, 2), "plan: path"))
+        _array(self.origin, (2,), "plan: origin")
+        if not (np.isfinite(self.resolution) and self.resolution > 0):
+            raise ValueError(f"plan: resolution must be a positive number of metres, got {self.resolution!r}")
+
+
+def ellipse_polygons(means: np.ndarray, covs: np.ndarray, sigma: float = SIGMA,
+                     vertices: int = ELLIPSE_VERTICES) -> np.ndarray:
+    """(N, vertices + 1, 2) closed polygons of the sigma-contours of N 2-D Gaussians."""
+    values, vectors = np.linalg.eigh(covs)
+    radii = sigma * np.sqrt(np.clip(values, 0.0, None))
+    angle = np.linspace(0.0, 2.0 * np.pi, vertices + 1)
+    circle = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return means[:, None, :] + np.einsum("nvk,njk->nvj", circle[None] * radii[:, None, :], vectors)
+
+
+def cell_centres(occupied: np.ndarray, resolution: float, origin: tuple[float, float]) -> np.ndarray:
+    """(M, 2) world centres of the occupied cells of a grid (rows along y, columns along x)."""
+    rows, cols = np.nonzero(occupied)
+    return np.asarray(origin) + resolution * (np.stack([cols, rows], axis=1) + 0.5)
+
+
+def path_steps(n: int, every: int) -> np.ndarray:
+    """The steps at which a growing path of n poses is re-logged: every `every` and the last."""
+    return np.unique(np.append(np.arange(0, n, every), n - 1)) if n else np.zeros(0, dtype=int)
+
+
+def arrow_length(positions: Sequence[np.ndarray]) -> float:
+    """A heading-arrow length that reads well at the scale of the map: 2 % of its extent."""
+    xy = np.concatenate([p for p in positions if len(p)] or [np.zeros((1, 2))])
+    return max(0.02 * float(np.ptp(xy, axis=0).max()), 0.05)
+
+
+def blueprint() -> rrb.Blueprint:
+    """The default layout: the map (world and plan) with the error plot below it, and the image
+    pipeline (raw, light mask, filtered with detections) beside it, plus the event log."""
+    camera = [
+        rrb.Spatial2DView(name="raw image", origin="camera", contents="$origin/raw"),
+        rrb.Spatial2DView(name="light mask", origin="camera", contents="$origin/mask"),
+        rrb.Spatial2DView(name="filtered + detections", origin="camera",
+                          contents=["$origin/filtered", "$origin/detections"]),
+        rrb.TextLogView(name="events", origin="/"),
+    ]
+    world = [
+        rrb.Spatial2DView(name="map", origin="/", contents=["/world/**", "/plan/**"]),
+        rrb.TimeSeriesView(name="position error [m]", origin="errors"),
+    ]
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(*world, row_shares=[3, 1]), rrb.Vertical(*camera), column_shares=[2, 1]),
+    )
+
+
+def _steps(values: Iterable[int]) -> list[rr.TimeColumn]:
+    return [rr.TimeColumn(TIMELINE, sequence=np.asarray(list(values), dtype=np.int64))]
+
+
+def _colours(colour: tuple[int, int, int], n: int) -> np.ndarray:
+    return np.tile(np.array(colour, dtype=np.uint8), (n, 1))
+
+
+@dataclass(frozen=True)
+class _Density:
+    """How much of the run goes into the file: heading-arrow length (m), the path re-logging
+    stride (steps) and the number of landmark ellipses each estimator may log."""
+
+    arrow: float
+    path_every: int
+    ellipses_per_track: int
+
+
+def _send_track(rec: rr.RecordingStream, pose_entity: str, path_entity: str, poses: np.ndarray,
+                colour: tuple[int, int, int], density: _Density) -> None:
+    """Per-step pose (dot + heading arrow) and the path so far, re-logged every path_every."""
+    n = len(poses)
+    if n == 0:
+        return
+    heading = density.arrow * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=1)
+    colours = _colours(colour, n)
+    rec.send_columns(pose_entity, _steps(range(n)), [
+        *rr.Points2D.columns(positions=poses[:, :2], colors=colours, radii=np.full(n, _POINT)),
+        *rr.Arrows2D.columns(origins=poses[:, :2], vectors=heading, colors=colours),
+    ])
+    at = path_steps(n, density.path_every)
+    rec.send_columns(path_entity, _steps(at), rr.LineStrips2D.columns(
+        strips=[poses[: k + 1, :2] for k in at], colors=_colours(colour, len(at)), radii=np.full(len(at), _LINE)))
+
+
+def _snapshot_arrays(name: str, step: int, snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """(n, 2) means, (n, 2, 2) covariances and labels of one snapshot, in id order."""
+    ids = sorted(snapshot)
+    where = f"{name}: landmark snapshot at step {step}"
+    try:
+        means = np.array([snapshot[i][0] for i in ids], dtype=float).reshape(len(ids), 2)
+        covs = np.array([snapshot[i][1] for i in ids], dtype=float).reshape(len(ids), 2, 2)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: every landmark needs a (2,) mean and a (2, 2) cov ({err})") from None
+    bad = ~(np.isfinite(means).all(axis=1) & np.isfinite(covs).all(axis=(1, 2)))
+    if bad.any():
+        raise ValueError(f"{where}: landmark {ids[int(np.argmax(bad))]} is not finite")
+    return means, covs, [str(i) for i in ids]
+
+
+def thinned(steps: Sequence[int], counts: Sequence[int], budget: int) -> list[int]:
+    """Every s-th of the (sorted) steps plus the last, s the smallest stride that keeps the sum
+    of their counts within budget (give or take the last step's count)."""
+    stride = max(1, -(-int(sum(counts)) // max(budget, 1)))
+    return sorted({*steps[::stride], steps[-1]}) if steps else []
+
+
+def _send_landmarks(rec: rr.RecordingStream, base: str, track: EstimatorTrack, colour: tuple[int, int, int],
+                    ellipse_budget: int) -> None:
+    """Landmark estimates at every snapshot step and their covariance ellipses at as many of
+    them as ellipse_budget allows (ellipses are ~200 bytes each); one call per entity."""
+    snapshots = track.landmark_snapshots or {}
+    if not snapshots:
+        return
+    steps = sorted(snapshots)
+    means, covs, labels = zip(*(_snapshot_arrays(track.name, k, snapshots[k]) for k in steps))
+    counts = [len(m) for m in means]
+    n = sum(counts)
+    rec.send_columns(f"{base}/landmarks", _steps(steps), rr.Points2D.columns(
+        positions=np.concatenate(means), colors=_colours(colour, n), labels=[x for ls in labels for x in ls],
+        radii=np.full(n, _POINT)).partition(counts))
+    keep = set(thinned(steps, counts, ellipse_budget))
+    kept = [i for i, k in enumerate(steps) if k in keep]
+    polygons = ellipse_polygons(np.concatenate([means[i] for i in kept]), np.concatenate([covs[i] for i in kept]))
+    rec.send_columns(f"{base}/ellipses", _steps(steps[i] for i in kept), rr.LineStrips2D.columns(
+        strips=polygons, colors=_colours(colour, len(polygons)), radii=np.full(len(polygons), _LINE),
+    ).partition([counts[i] for i in kept]))
+
+
+def _send_estimator(rec: rr.RecordingStream, track: EstimatorTrack, truth: np.ndarray | None,
+                    density: _Density) -> None:
+    """Everything one estimator produced, under world/<name>, and its error under errors/<name>."""
+    part = rr.escape_entity_path_part(track.name)
+    base = f"world/{part}"
+    colour = colour_for(track.name)
+    if track.failed is not None:
+        rec.log(base, rr.TextLog(f"{track.name} failed: {track.failed}", level=rr.TextLogLevel.ERROR), static=True)
+    _send_track(rec, f"{base}/pose", f"{base}/path", track.poses, colour, density)
+    n = len(track.poses)
+    if track.pose_covs is not None and n:
+        rec.send_columns(f"{base}/pose/ellipse", _steps(range(n)), rr.LineStrips2D.columns(
+            strips=ellipse_polygons(track.poses[:, :2], track.pose_covs[:, :2, :2]),
+            colors=_colours(colour, n), radii=np.full(n, _LINE)))
+    _send_landmarks(rec, base, track, colour, density.ellipses_per_track)
+    m = 0 if truth is None else min(n, len(truth))
+    if m:
+        error = np.hypot(*(track.poses[:m, :2] - truth[:m, :2]).T)
+        rec.send_columns(f"errors/{part}", _steps(range(m)), rr.Scalars.columns(scalars=error))
+        rec.log(f"errors/{part}", rr.SeriesLines(colors=colour, names=track.name), static=True)
+
+
+def _encoded(image: np.ndarray, ext: str, params: list[int]) -> rr.EncodedImage:
+    bgr = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    ok, data = cv2.imencode(ext, bgr, params)
+    if not ok:
+        raise ValueError(f"could not encode an image of shape {image.shape} as {ext}")
+    return rr.EncodedImage(contents=data.tobytes(), media_type="image/jpeg" if ext == ".jpg" else "image/png")
+
+
+def _log_frame(rec: rr.RecordingStream, frame: CameraFrame, jpeg_quality: int) -> None:
+    jpeg = [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality]
+    rec.set_time(TIMELINE, sequence=frame.step)
+    rec.log("camera/raw", _encoded(frame.raw, ".jpg", jpeg))
+    rec.log("camera/mask", _encoded(frame.mask.astype(np.uint8) * 255, ".png", [cv2.IMWRITE_PNG_COMPRESSION, 3]))
+    rec.log("camera/filtered", _encoded(frame.filtered, ".jpg", jpeg))
+    r = frame.detection_radii
+    rec.log("camera/detections", rr.Ellipses2D(
+        centers=frame.detections_px, half_sizes=np.stack([r, r], axis=1),
+        colors=_POLARITY_COLOURS[frame.polarity.astype(int)], line_radii=_LINE))
+
+
+def _log_static(rec: rr.RecordingStream, landmarks_truth: Mapping[int, np.ndarray] | None,
+                walls: np.ndarray | None, plan: PlanLayer | None) -> None:
+    if walls is not None:
+        segs = _array(walls, (None, 2, 2), "walls")
+        rec.log("world/walls", rr.LineStrips2D(segs, colors=_WALL_COLOUR, radii=_LINE), static=True)
+    if landmarks_truth:
+        ids = sorted(landmarks_truth)
+        xy = np.array([_array(landmarks_truth[i], (2,), f"landmarks_truth[{i}]") for i in ids])
+        rec.log("world/landmarks", rr.Points2D(xy, labels=[str(i) for i in ids], colors=_LANDMARK_COLOUR,
+                                               radii=_POINT), static=True)
+    if plan is not None:
+        centres = cell_centres(plan.occupied, plan.resolution, plan.origin)
+        rec.log("plan/grid", rr.Points2D(centres, radii=plan.resolution / 2, colors=_GRID_COLOUR, draw_order=-10),
+                static=True)
+        rec.log("plan/path", rr.LineStrips2D([plan.path], colors=_PLAN_COLOUR, radii=rr.Radius.ui_points(2.5)),
+                static=True)
+
+
+def write_recording(
+    path: str | Path,
+    *,
+    name: str,
+    truth: np.ndarray | None,
+    landmarks_truth: Mapping[int, np.ndarray] | None,
+    walls: np.ndarray | None,
+    tracks: Sequence[EstimatorTrack],
+    frames: Iterable[CameraFrame] = (),
+    plan: PlanLayer | None = None,
+    frame_every: int = 5,
+    jpeg_quality: int = 75,
+    path_every: int = 10,
+    ellipse_budget: int = ELLIPSE_BUDGET,
+) -> Path:
+    """Write one run as a Rerun recording at path (an .rrd with the default blueprint inside).
+
+    truth (T+1, 3) or None; landmarks_truth {id: (2,)} or None; walls (M, 2, 2) segments or
+    None; frames is consumed lazily and only frames whose step is a multiple of frame_every are
+    kept; paths are re-logged every path_every steps; landmark ellipses are logged at as many
+    snapshot steps as keep their total within ellipse_budget (~200 bytes each; the default
+    bounds them to ~30 MB), landmark points at all of them. Returns the path written."""
+    if frame_every < 1 or path_every < 1 or not 1 <= jpeg_quality <= 100:
+        raise ValueError(f"need frame_every >= 1, path_every >= 1 and jpeg_quality in 1..100, got "
+                         f"{frame_every}, {path_every}, {jpeg_quality}")
+    names = [t.name for t in tracks]
+    if len(set(names)) != len(names):
+        raise ValueError(f"estimator names must be unique, got {names}")
+    truth_arr = None if truth is None else _array(truth, (None, 3), "truth")
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID)
+    rec.save(out, default_blueprint=blueprint())
+    try:
+        rec.send_recording_name(name)
+        _log_static(rec, landmarks_truth, walls, plan)
+        tracks_xy = [t.poses[:, :2] for t in tracks] + ([] if truth_arr is None else [truth_arr[:, :2]])
+        density = _Density(arrow_length(tracks_xy), path_every, ellipse_budget // max(len(tracks), 1))
+        if truth_arr is not None:
+            _send_track(rec, "world/truth", "world/truth/path", truth_arr, colour_for("truth"), density)
+        for track in tracks:
+            _send_estimator(rec, track, truth_arr, density)
+        for frame in frames:
+            if frame.step % frame_every == 0:
+                _log_frame(rec, frame, jpeg_quality)
+    except BaseException:
+        rec.disconnect()
+        out.unlink(missing_ok=True)  # no half-written recording is left behind
+        raise
+    rec.disconnect()  # flushes and closes the file
+    return out
+
+
+def tracks_of(benchmark: Benchmark) -> list[EstimatorTrack]:
+    """Every run of a benchmark as a track (its pose covariances where recorded, its final
+    landmarks; a failed run as an empty track saying why)."""
+    out = []
+    for r in benchmark.results:
+        if r.ok:
+            out.append(EstimatorTrack(r.name, r.trajectory, r.pose_covariances, {r.n_steps: r.landmarks}, None))
+        else:
+            out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
+    return out
+

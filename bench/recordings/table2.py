@@ -1,0 +1,65 @@
+"""The Rerun recording of a Table 2 run: the building, the A* plan, the truth, every estimator of
+seed 0 and, every few steps, the camera (raw, light mask, filtered, detections).
+
+Camera frames are re-rendered for display at the selected steps exactly as the observation
+stream rendered them (its per-frame seeds and exposures), so the recording shows what the
+estimators saw and never holds the whole image sequence.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+from bench.frontend.frames import frame_record
+from bench.frontend.stream import render_frame, stream_exposures
+from bench.core.pool import parallel_pool
+from bench.recordings.rerun import CameraFrame, PlanLayer, tracks_of, write_recording
+from bench.core.runner import Benchmark
+from bench.frontend.scenario import Scenario
+
+
+def camera_frame(scenario: Scenario, k: int, exposure: float) -> CameraFrame:
+    """Step k's frame as the stream saw it: raw, light mask, filtered and the detections."""
+    config = scenario.stream_config
+    pose = scenario.route.truth[k]
+    frame = render_frame(scenario.world, pose, k, config, exposure)
+    return frame_record(frame.image, pose, k, scenario.world, frame.landmark_ids, config)[0]
+
+
+_SCENARIO: list[Scenario] = []  # a worker's scenario (set once, at its start)
+
+
+def _start(scenario: Scenario) -> None:
+    _SCENARIO[:] = [scenario]
+
+
+def _frame_in_worker(k: int, exposure: float) -> CameraFrame:
+    return camera_frame(_SCENARIO[0], k, exposure)
+
+
+def camera_frames(scenario: Scenario, every: int, workers: int = 1) -> Iterator[CameraFrame]:
+    """Every `every`-th frame of the route in order, rendered in `workers` processes."""
+    steps = list(range(0, len(scenario.route.truth), every))
+    exposure = stream_exposures(len(scenario.route.truth), scenario.stream_config)[steps]
+    if workers <= 1:
+        yield from (camera_frame(scenario, k, e) for k, e in zip(steps, exposure))
+        return
+    with parallel_pool(workers, _start, (scenario,)) as pool:
+        yield from pool.map(_frame_in_worker, steps, exposure, chunksize=8)
+
+
+def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5,
+                  workers: int = 1) -> Path:
+    grid = scenario.route.grid
+    return write_recording(
+        path,
+        name=f"vslam-bench table2 {benchmark.stream_hash}",
+        truth=scenario.route.truth,
+        landmarks_truth=scenario.building.landmark_map,
+        walls=scenario.building.walls,
+        tracks=tracks_of(benchmark),
+        frames=camera_frames(scenario, frame_every, workers),
+        plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, scenario.route.plan),
+        frame_every=1,
+    )
