@@ -16,7 +16,7 @@ import gtsam
 import numpy as np
 
 from estimators.factors import landmark_marginals, pose_marginal, time_series
-from estimators.isam2 import HUBER, ISAM2SLAM
+from estimators.isam2 import HUBER_K, ISAM2SLAM
 from estimators.messages import Observation, Odometry
 
 
@@ -130,4 +130,4 @@ class BatchSLAM:
 def huber(**params) -> BatchSLAM:
     """The batch optimum under a Huber kernel on every observation (the registry's
     "batch-huber"): the robust counterpart of the exact Gaussian optimum."""
-    return BatchSLAM(**{"robust": HUBER, **params})
+    return BatchSLAM(**{"robust": HUBER_K, **params})

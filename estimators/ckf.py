@@ -28,10 +28,6 @@ class CKFSLAM(CovarianceFilter):
     Parameters (initial_capacity, robust, local_landmarks): see `CovarianceFilter`.
     """
 
-    def covariance(self) -> np.ndarray:
-        """The full covariance of [pose, landmarks] (a copy)."""
-        return self._p.full().copy()
-
     def _predict(self, odometry: Odometry) -> None:
         p_pp = self._p.block(POSE)
         reg = motion(self.x[:3], cholesky(p_pp, "CKF pose covariance"), odometry.delta,

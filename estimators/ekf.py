@@ -14,7 +14,6 @@ the update on it are the CKF's too (`estimators.gaussian.CovarianceFilter`).
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from estimators.gaussian import POSE, CovarianceFilter, Stacked, linearised
@@ -27,12 +26,6 @@ class EKFSLAM(CovarianceFilter):
 
     Parameters (initial_capacity, robust, local_landmarks): see `CovarianceFilter`.
     """
-
-    @property
-    def P(self) -> np.ndarray:
-        """The full covariance of [pose, landmarks] (a view: a write is honoured by the next
-        operation; the view is stale after it)."""
-        return self._p.full()
 
     def _predict(self, odometry: Odometry) -> None:
         pose = self.x[:3].copy()

@@ -28,10 +28,12 @@ from estimators.models import observe_jacobians_many, observe_many, wrap_angle
 from estimators.square_buffer import state_capacity
 
 
-# The Huber threshold on an observation's innovation, in standard deviations (Mahalanobis
-# distance under the predicted innovation covariance): sqrt of the chi-square 99.9 % point with
-# 2 dof, so a consistent stream has 0.1 % of its observations down-weighted.
-HUBER = 3.7169
+# The innovation distance beyond which the filters inflate an observation's covariance (a
+# Huber-type bounded influence), in standard deviations (Mahalanobis distance under the predicted
+# innovation covariance): sqrt of the chi-square 99.9 % point with 2 dof, so a consistent stream
+# has 0.1 % of its observations down-weighted. Not the smoothers' Huber M-estimator constant
+# (`estimators.isam2.HUBER_K`), which acts on whitened residuals.
+INFLATION_THRESHOLD = 3.7169
 # The landmarks in the P-form filters' local area when it is chosen (estimators.local_area,
 # where the measurements that picked it are quoted).
 LOCAL_LANDMARKS = 32
@@ -49,7 +51,7 @@ class GaussianFilter(ABC):
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
 
-    def __init__(self, *, initial_capacity: int = 16, robust: float | None = HUBER) -> None:
+    def __init__(self, *, initial_capacity: int = 16, robust: float | None = INFLATION_THRESHOLD) -> None:
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
         if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
             raise ValueError(f"{type(self).__name__} robust: expected a positive threshold or None, got {robust!r}")
@@ -105,6 +107,10 @@ class GaussianFilter(ABC):
 
     def trajectory(self) -> np.ndarray:
         return np.array(self._history + [self.x[:3]], dtype=float).reshape(-1, 3)
+
+    def covariance(self) -> np.ndarray:
+        """The full covariance of [pose, landmarks] (a copy), in the state's layout."""
+        return self._marginal(np.arange(self.n))
 
     @property
     def n(self) -> int:
@@ -239,7 +245,7 @@ class CovarianceFilter(GaussianFilter):
     whole P dense. Other parameters: see `GaussianFilter`.
     """
 
-    def __init__(self, *, initial_capacity: int = 16, robust: float | None = HUBER,
+    def __init__(self, *, initial_capacity: int = 16, robust: float | None = INFLATION_THRESHOLD,
                  local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
         self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
         super().__init__(initial_capacity=initial_capacity, robust=robust)
@@ -254,6 +260,9 @@ class CovarianceFilter(GaussianFilter):
 
     def _marginal(self, indices: np.ndarray) -> np.ndarray:
         return self._p.block(indices)
+
+    def covariance(self) -> np.ndarray:
+        return self._p.full().copy()
 
     def _focus(self, active: np.ndarray) -> None:
         self._p.focus(active, self.x)

@@ -150,7 +150,10 @@ class ISAM2SLAM:
         return estimate
 
 
-HUBER = 1.345  # sigmas: the Huber threshold with 95 % efficiency under Gaussian noise
+# The Huber M-estimator's threshold k on a whitened residual (sigmas) of the robust smoothers:
+# 95 % efficiency under Gaussian noise. Not the filters' inflation threshold
+# (`estimators.gaussian.INFLATION_THRESHOLD`), which acts on innovation distances.
+HUBER_K = 1.345
 
 
 def huber(**params) -> ISAM2SLAM:
@@ -165,4 +168,4 @@ def huber(**params) -> ISAM2SLAM:
     (tests/test_gtsam_estimators.py checks the convergence on a small case). Queried at every
     step, it settles everything each time the factors have grown by 10 %: over the building's
     first 963 steps that is faster than the old settings too, and nearer the truth."""
-    return ISAM2SLAM(**{"robust": HUBER, "settle_all": True, "settle_tolerance": 1e-3, **params})
+    return ISAM2SLAM(**{"robust": HUBER_K, "settle_all": True, "settle_tolerance": 1e-3, **params})

@@ -47,15 +47,6 @@ class SRCKFSLAM(GaussianFilter):
     Parameters (initial_capacity, robust): see `GaussianFilter`.
     """
 
-    def factor(self) -> np.ndarray:
-        """The square root S of the covariance, P = S S^T (a copy)."""
-        return self._s.matrix.copy()
-
-    def covariance(self) -> np.ndarray:
-        """The full covariance S S^T of [pose, landmarks], for inspection only."""
-        s = self._s.matrix
-        return s @ s.T
-
     def _init_cov(self, cov: np.ndarray) -> None:
         self._s = SquareBuffer(cholesky(cov, "reset cov"), self._capacity)
 

@@ -2,11 +2,11 @@
 
 In the spirit of scikit-learn's `check_estimator`: `check_estimator("my-filter")` (or a class,
 or a zero-argument factory) runs every check in `CHECKS` on fresh instances and raises an
-AssertionError naming the failed check and the estimator. The scenarios are tiny (tens of steps,
+AssertionError naming the failed check and the estimator. The problems are tiny (tens of steps,
 a handful of landmarks) and generated from fixed seeds, so the whole suite takes well under a
 second for a filter and stays affordable for smoothers. Smoothers (isam2, batch) answer the same
 checks: trajectory() is their smoothed path, pose() and landmarks() their current estimate with
-marginal covariances. The scenario builders (`simulate`, `square_loop`, `circles`) and `run` are
+marginal covariances. The problem builders (`simulate`, `square_loop`, `circles`) and `run` are
 public so that an estimator's own tests can reuse them.
 """
 
@@ -19,6 +19,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from estimators.feeding import drive
 from estimators.messages import PRIOR_COV, Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
 from estimators.protocol import Estimator
@@ -28,9 +29,9 @@ Factory = Callable[[], Estimator]
 PROTOCOL_METHODS = ("reset", "predict", "update", "pose", "landmarks", "trajectory")
 
 
-# -- scenarios ------------------------------------------------------------------------------
+# -- problems ------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Scenario:
+class Problem:
     """A simulated run: the prior, the steps (odometry, observations after it) and the truth.
     Read-only throughout, so that one instance can serve every check."""
 
@@ -53,7 +54,7 @@ def simulate(
     seed: int = 0,
     max_range: float = 8.0,
     half_fov: float = np.deg2rad(75.0),
-) -> Scenario:
+) -> Problem:
     """A run driving the true `moves` (T, 3) among `landmarks`, seen within range and field of
     view; measurements carry `noise` times the stated standard deviations (0: noiseless)."""
     rng = np.random.default_rng(seed)
@@ -77,7 +78,7 @@ def simulate(
         truth.append(compose(truth[-1], move))
         measured = move + noise * np.asarray(odometry_sigma) * rng.standard_normal(3)
         steps.append((Odometry(measured, odometry_cov), seen(truth[-1])))
-    return Scenario(
+    return Problem(
         prior_pose=_read_only(truth[0].copy()),
         prior_cov=_read_only(PRIOR_COV.copy()),
         initial_observations=initial,
@@ -93,7 +94,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
-def square_loop(loops: int = 2, *, noise: float = 1.0, seed: int = 0) -> Scenario:
+def square_loop(loops: int = 2, *, noise: float = 1.0, seed: int = 0) -> Problem:
     """Laps of a 6 m square in 1 m steps (turning left at each corner) among 6 landmarks."""
     side = [(1.0, 0.0, 0.0)] * 5 + [(1.0, 0.0, np.pi / 2)]
     landmarks = {
@@ -108,7 +109,7 @@ def square_loop(loops: int = 2, *, noise: float = 1.0, seed: int = 0) -> Scenari
 
 
 @lru_cache(maxsize=None)
-def circles(*, noise: float = 0.0, seed: int = 1) -> Scenario:
+def circles(*, noise: float = 0.0, seed: int = 1) -> Problem:
     """Two and a half circles starting near heading pi, so the heading crosses +-pi often."""
     moves = np.tile([0.5, 0.0, 2.0 * np.pi / 16.0], (40, 1))
     landmarks = {7: (-1.0, 4.0), 8: (-4.0, -1.0), 9: (2.0, -3.0), 12: (-1.5, 1.0)}
@@ -116,14 +117,10 @@ def circles(*, noise: float = 0.0, seed: int = 1) -> Scenario:
 
 
 # -- helpers --------------------------------------------------------------------------------
-def run(est: Estimator, scenario: Scenario, steps: int | None = None) -> Estimator:
-    """Reset `est` to the scenario's prior and feed it the first `steps` steps (all if None)."""
-    est.reset(scenario.prior_pose, scenario.prior_cov)
-    est.update(scenario.initial_observations)
-    for odometry, observations in scenario.steps[:steps]:
-        est.predict(odometry)
-        est.update(observations)
-    return est
+def run(est: Estimator, problem: Problem, steps: int | None = None) -> Estimator:
+    """Reset `est` to the problem's prior and feed it the first `steps` steps (all if None)."""
+    return drive(est, problem.prior_pose, problem.prior_cov, problem.initial_observations,
+                 problem.steps[:steps])
 
 
 def outputs(est: Estimator) -> dict[str, np.ndarray]:
@@ -155,10 +152,10 @@ def assert_symmetric_psd(cov: np.ndarray, what: str) -> None:
     assert low >= -1e-9 * scale, f"{what} is not positive semi-definite (eigenvalue {low:.3g})"
 
 
-def _trajectory_like_truth(est: Estimator, scenario: Scenario) -> np.ndarray:
+def _trajectory_like_truth(est: Estimator, problem: Problem) -> np.ndarray:
     traj = np.asarray(est.trajectory(), dtype=float)
-    assert traj.shape == scenario.truth.shape, (
-        f"trajectory() has shape {traj.shape} after {len(scenario.steps)} steps, expected {scenario.truth.shape}"
+    assert traj.shape == problem.truth.shape, (
+        f"trajectory() has shape {traj.shape} after {len(problem.steps)} steps, expected {problem.truth.shape}"
     )
     return traj
 
@@ -180,15 +177,15 @@ def check_protocol(make: Factory) -> None:
 
 def check_output_shapes(make: Factory) -> None:
     """pose(), landmarks() and trajectory() return finite float arrays of the documented shapes."""
-    scenario = square_loop(1)
-    est = run(make(), scenario)
+    problem = square_loop(1)
+    est = run(make(), problem)
     pose = est.pose()
     assert isinstance(pose, tuple) and len(pose) == 2, f"pose() must return (mean, cov), got {pose!r}"
     _assert_float_array(pose[0], (3,), "pose() mean")
     _assert_float_array(pose[1], (3, 3), "pose() cov")
     lms = est.landmarks()
     assert isinstance(lms, dict), f"landmarks() must return a dict, got {type(lms).__name__}"
-    assert set(lms) == set(scenario.landmarks), f"landmarks() ids {sorted(lms)}, expected {sorted(scenario.landmarks)}"
+    assert set(lms) == set(problem.landmarks), f"landmarks() ids {sorted(lms)}, expected {sorted(problem.landmarks)}"
     for lid, value in lms.items():
         assert isinstance(lid, int), f"landmarks() id {lid!r} is not an int"
         assert isinstance(value, tuple) and len(value) == 2, f"landmarks()[{lid}] must be (mean, cov)"
@@ -201,8 +198,8 @@ def check_output_shapes(make: Factory) -> None:
 
 def check_determinism(make: Factory) -> None:
     """Two fresh instances fed the same inputs report the same outputs."""
-    scenario = square_loop(1)
-    assert_same_outputs(outputs(run(make(), scenario)), outputs(run(make(), scenario)), "two fresh instances")
+    problem = square_loop(1)
+    assert_same_outputs(outputs(run(make(), problem)), outputs(run(make(), problem)), "two fresh instances")
 
 
 def check_reset(make: Factory) -> None:
@@ -254,28 +251,28 @@ def check_reobservation(make: Factory) -> None:
 def check_heading_wrap(make: Factory) -> None:
     """Driving in circles across +-pi: headings stay in [-pi, pi), the noiseless truth is
     tracked, and positions never jump."""
-    scenario = circles()
-    traj = _trajectory_like_truth(run(make(), scenario), scenario)
+    problem = circles()
+    traj = _trajectory_like_truth(run(make(), problem), problem)
     heading = traj[:, 2]
     outside = heading[(heading < -np.pi) | (heading >= np.pi)]
     assert outside.size == 0, f"headings outside [-pi, pi): {outside.tolist()}"
-    pos_err = np.linalg.norm(traj[:, :2] - scenario.truth[:, :2], axis=1)
-    ang_err = np.abs(wrap_angle(heading - scenario.truth[:, 2]))
+    pos_err = np.linalg.norm(traj[:, :2] - problem.truth[:, :2], axis=1)
+    ang_err = np.abs(wrap_angle(heading - problem.truth[:, 2]))
     assert pos_err.max() < 1e-3 and ang_err.max() < 1e-3, (
         f"noiseless circles: max position error {pos_err.max():.3g} m, heading error {ang_err.max():.3g} rad "
         f"(at step {int(np.argmax(pos_err + ang_err))})"
     )
     jumps = np.linalg.norm(np.diff(traj[:, :2], axis=0), axis=1)
-    true_step = np.linalg.norm(np.diff(scenario.truth[:, :2], axis=0), axis=1)
+    true_step = np.linalg.norm(np.diff(problem.truth[:, :2], axis=0), axis=1)
     assert np.all(jumps < 2.0 * true_step), f"the position jumps by {jumps.max():.3g} m in one step"
 
 
 def check_covariances_psd(make: Factory) -> None:
     """Pose and landmark covariances are symmetric positive semi-definite after many steps."""
-    scenario = square_loop(2)
+    problem = square_loop(2)
     est = make()
-    for steps in (len(scenario.steps) // 2, len(scenario.steps)):
-        run(est, scenario, steps)
+    for steps in (len(problem.steps) // 2, len(problem.steps)):
+        run(est, problem, steps)
         assert_symmetric_psd(np.asarray(est.pose()[1]), f"pose covariance after {steps} steps")
         for lid, (_, cov) in est.landmarks().items():
             assert_symmetric_psd(np.asarray(cov), f"landmark {lid} covariance after {steps} steps")
@@ -283,10 +280,10 @@ def check_covariances_psd(make: Factory) -> None:
 
 def check_trajectory_length(make: Factory) -> None:
     """trajectory() holds one pose more than the predicts since reset, empty updates included."""
-    scenario = square_loop(1)
+    problem = square_loop(1)
     est = make()
-    est.reset(scenario.prior_pose, scenario.prior_cov)
-    for k, (odometry, observations) in enumerate(scenario.steps[:8], start=1):
+    est.reset(problem.prior_pose, problem.prior_cov)
+    for k, (odometry, observations) in enumerate(problem.steps[:8], start=1):
         est.predict(odometry)
         est.update(observations if k % 2 else [])
         length = len(est.trajectory())
@@ -295,15 +292,15 @@ def check_trajectory_length(make: Factory) -> None:
 
 def check_accuracy(make: Factory) -> None:
     """On a gently noisy square loop the estimate stays close to the truth (a sanity bound)."""
-    scenario = square_loop(1, seed=7)
-    est = run(make(), scenario)
-    traj = _trajectory_like_truth(est, scenario)
-    rmse = float(np.sqrt(np.mean(np.sum((traj[:, :2] - scenario.truth[:, :2]) ** 2, axis=1))))
-    final = between(scenario.truth[-1], est.pose()[0])
+    problem = square_loop(1, seed=7)
+    est = run(make(), problem)
+    traj = _trajectory_like_truth(est, problem)
+    rmse = float(np.sqrt(np.mean(np.sum((traj[:, :2] - problem.truth[:, :2]) ** 2, axis=1))))
+    final = between(problem.truth[-1], est.pose()[0])
     assert rmse < 0.3, f"position RMSE {rmse:.3f} m on a gently noisy square loop (bound 0.3 m)"
     assert abs(final[2]) < 0.1, f"final heading off by {final[2]:.3f} rad (bound 0.1 rad)"
     for lid, (mean, _) in est.landmarks().items():
-        err = float(np.linalg.norm(np.asarray(mean) - scenario.landmarks[lid]))
+        err = float(np.linalg.norm(np.asarray(mean) - problem.landmarks[lid]))
         assert err < 0.5, f"landmark {lid} off by {err:.3f} m (bound 0.5 m)"
 
 

@@ -47,7 +47,7 @@ def test_factor_reproduces_the_covariance_and_keeps_its_invariant():
     ckf, sr = run(CKFSLAM(initial_capacity=1), prior, steps), run(SRCKFSLAM(initial_capacity=1), prior, steps)
     np.testing.assert_allclose(sr.covariance(), ckf.covariance(), atol=1e-9)
     np.testing.assert_allclose(sr.x, ckf.x, atol=1e-9)
-    assert np.all(sr.factor()[3:, :3] == 0.0)  # pose columns are zero outside the pose rows
+    assert np.all(sr._s.matrix[3:, :3] == 0.0)  # pose columns are zero outside the pose rows
 
 
 def kalman_reference(theta0, prior_xy, steps):
@@ -113,12 +113,7 @@ def test_ckf_and_srckf_agree_on_victoria_park():
     data = load("victoria-park")
     out = []
     for name in ("ckf", "srckf"):
-        est = create(name)
-        est.reset(data.prior_pose, data.prior_cov)
-        est.update(data.initial_observations)
-        for step in data.steps:
-            est.predict(step.odometry)
-            est.update(step.observations)
+        est = data.drive(create(name))
         out.append(est.trajectory())
     assert out[0].shape == (len(data.steps) + 1, 3)
     assert np.abs(out[0][:, :2] - out[1][:, :2]).max() < 1e-6
@@ -134,7 +129,7 @@ def test_srckf_stays_positive_definite_where_the_plain_form_breaks():
     with pytest.raises(ValueError, match="not positive definite"):
         run(CKFSLAM(), prior, steps)
     sr = run(SRCKFSLAM(), prior, steps)
-    s = sr.factor()
+    s = sr._s.matrix
     assert np.all(np.isfinite(s)) and np.all(s[3:, :3] == 0.0)
     assert np.linalg.svd(s, compute_uv=False).min() > 0.0  # S nonsingular: P = S S^T is PD
     pose, _ = sr.pose()

@@ -71,7 +71,7 @@ class IgnoresReset(EKFSLAM):
 class EmptyUpdateInflates(EKFSLAM):
     def update(self, observations):
         if not observations:
-            self.P[:3, :3] *= 1.5
+            self._p.full()[:3, :3] *= 1.5
         super().update(observations)
 
 

@@ -42,7 +42,7 @@ def test_landmark_initialisation_and_second_sight_match_a_hand_computed_kalman_s
     mean, cov = ekf.landmarks()[3]
     np.testing.assert_allclose(mean, [2.0, 1.0], atol=1e-12)
     np.testing.assert_allclose(cov, np.diag([0.05, 0.13]), atol=1e-12)
-    np.testing.assert_allclose(ekf.P[:2, 3:], np.diag([0.04, 0.09]), atol=1e-12)
+    np.testing.assert_allclose(ekf.covariance()[:2, 3:], np.diag([0.04, 0.09]), atol=1e-12)
 
     ekf.update([Observation(3, [2.2, 0.9], r)])
     # x axis: S = 0.04 + 0.05 - 2 * 0.04 + 0.01 = 0.02, P H^T = (0, 0.01): K = (0, 0.5)
@@ -128,7 +128,7 @@ def test_equals_a_dense_full_matrix_ekf_on_a_random_scenario(capacity):
         updates += sum(o.landmark in dense.index for o in observations)
         assert ekf.index == dense.index
         np.testing.assert_allclose(ekf.x, dense.x, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(ekf.P, dense.P, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(ekf.covariance(), dense.P, rtol=0, atol=1e-9)
     assert len(ekf.index) >= 8 and updates >= 60  # the scenario really exercises the update
     assert joint >= 3  # several re-observations fused in one update
     for lid, (mean, cov) in ekf.landmarks().items():
@@ -157,19 +157,18 @@ def test_covariance_stays_symmetric_psd_on_a_long_random_run(observation_sigma):
         ekf.predict(odometry)
         ekf.update(observations)
         if k % 100 == 0:
-            _assert_exactly_symmetric_psd(ekf.P, f"after {k} steps")
+            _assert_exactly_symmetric_psd(ekf.covariance(), f"after {k} steps")
     assert len(ekf.index) >= 20
 
 
 def test_victoria_park_full_run_keeps_a_psd_covariance():
     from bench.data import load
-    from bench.ekf_timing import timed_run
 
     data = load("victoria-park")
-    _, ekf = timed_run(data)
+    ekf = data.drive(EKFSLAM())
     assert len(ekf.landmarks()) == len(data.landmark_ids()) == 151
     assert ekf.trajectory().shape == (len(data.steps) + 1, 3)
-    _assert_exactly_symmetric_psd(ekf.P, "at the end of Victoria Park")
+    _assert_exactly_symmetric_psd(ekf.covariance(), "at the end of Victoria Park")
 
 
 def test_outputs_are_copies():
@@ -179,7 +178,7 @@ def test_outputs_are_copies():
     ekf.pose()[1][:] = 99.0
     ekf.landmarks()[1][0][:] = 99.0
     ekf.trajectory()[:] = 99.0
-    assert np.all(ekf.x < 99.0) and np.all(ekf.P < 99.0)
+    assert np.all(ekf.x < 99.0) and np.all(ekf.covariance() < 99.0)
 
 
 def test_parameters_are_validated():

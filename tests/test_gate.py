@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from estimators import Observation, Odometry, create
-from estimators.gaussian import HUBER
+from estimators.gaussian import INFLATION_THRESHOLD
 from estimators.models import observe, observe_jacobians
 
 FILTERS = ("ekf", "ckf", "srckf")
@@ -57,11 +57,11 @@ def test_the_filters_decide_alike_at_the_threshold():
     (lm, _), = est.landmarks().values()
     h = np.hstack(observe_jacobians(pose, lm))
     idx = np.r_[0:3, 3:5]
-    s = h @ est.P[np.ix_(idx, idx)] @ h.T + COV
+    s = h @ est.covariance()[np.ix_(idx, idx)] @ h.T + COV
     direction = np.array([1.0, 0.3])
     unit = direction / np.sqrt(direction @ np.linalg.solve(s, direction))
     for factor, inflated in ((0.99, 0), (1.01, 1)):
-        z = observe(pose, lm) + factor * HUBER * unit
+        z = observe(pose, lm) + factor * INFLATION_THRESHOLD * unit
         for name in FILTERS:
             f = _seeded(name)
             f.update([Observation(7, z, COV)])

@@ -14,7 +14,8 @@ from bench.data import load
 from estimators import Observation, Odometry, create, models
 from estimators.batch import BatchSLAM, ConvergenceError
 from estimators.factors import landmark_key, pose_array, pose_key, time_series, xy_factor
-from estimators.isam2 import HUBER, ISAM2SLAM
+from estimators.feeding import feed
+from estimators.isam2 import HUBER_K, ISAM2SLAM
 from estimators.testing import check_estimator, run, square_loop
 
 RNG_SEED = 20240611
@@ -322,11 +323,7 @@ def _wrapped_max_diff(a: np.ndarray, b: np.ndarray) -> float:
 
 def _run_querying(est, scenario):
     """`run`, asking for pose() after every step as closed-loop navigation does."""
-    est.reset(scenario.prior_pose, scenario.prior_cov)
-    est.update(scenario.initial_observations)
-    for odometry, observations in scenario.steps:
-        est.predict(odometry)
-        est.update(observations)
+    for _ in feed(est, scenario.prior_pose, scenario.prior_cov, scenario.initial_observations, scenario.steps):
         est.pose()
     return est
 
@@ -346,7 +343,7 @@ def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
     without the full settle the same settings end more than 1 cm away, so the check tells the
     two apart."""
     dirty = _with_outliers(square_loop(4, noise=1.0, seed=3))
-    optimum = run(BatchSLAM(robust=HUBER), dirty)
+    optimum = run(BatchSLAM(robust=HUBER_K), dirty)
     path, points = optimum.trajectory(), optimum.landmarks()
 
     def distance(est) -> float:

@@ -20,7 +20,7 @@ TINY = 1e-20  # a heading variance that makes the models linear in the rest of t
 
 
 def covariance(est) -> np.ndarray:
-    return est.P.copy() if isinstance(est, EKFSLAM) else est.covariance()
+    return est.covariance()
 
 
 def run_sequentially(est, prior_cov, steps):
@@ -83,7 +83,7 @@ def test_ekf_joint_is_close_to_sequential_when_nonlinear():
         joint, seq = run(EKFSLAM(robust=None), prior, steps), run_sequentially(EKFSLAM(robust=None), prior, steps)
         gap = np.abs(joint.trajectory() - seq.trajectory()).max()
         gaps.append(gap / np.sqrt(scale))
-        p_gaps.append(np.abs(joint.P - seq.P).max() / np.abs(seq.P).max())
+        p_gaps.append(np.abs(joint.covariance() - seq.covariance()).max() / np.abs(seq.covariance()).max())
         if scale == 1e-2:
             error = min(np.abs(est.trajectory()[:, :2] - truth[:, :2]).max() for est in (joint, seq))
             assert gap < 0.2 * error, (gap, error)

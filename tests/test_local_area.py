@@ -1,7 +1,7 @@
 """The compressed ("local area") covariance of the EKF and CKF (estimators/local_area.py): the
 same results as the dense filter to rounding, on runs whose areas really switch (flushes and
 admissions counted so no comparison passes vacuously), an exactly symmetric PSD covariance,
-writes through EKFSLAM.P honoured, the store's algebra against a dense reference, and the
+writes into the store honoured, the store's algebra against a dense reference, and the
 parameter's validation."""
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from test_ekf import _assert_exactly_symmetric_psd
 from estimators import Observation, Odometry, create
 from estimators.ckf import CKFSLAM
 from estimators.ekf import EKFSLAM
+from estimators.feeding import drive
 from estimators.gaussian import whiten
 from estimators.local_area import LocalCovariance
 from estimators.models import compose, observe_many
@@ -40,21 +41,13 @@ def spread_world(steps=400, landmarks=400, seed=3, half_width=35.0):
     return np.array([0.0, -15.0, 0.0]), np.diag([1e-4, 1e-4, 1e-5]), out
 
 
-def drive(est, prior_pose, prior_cov, steps):
-    est.reset(prior_pose, prior_cov)
-    for odometry, observations in steps:
-        est.predict(odometry)
-        est.update(observations)
-    return est
-
-
 def assert_close_cov(got: np.ndarray, want: np.ndarray, what: str = "") -> None:
     """Equal to rounding relative to the matrix's scale."""
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max(), err_msg=what)
 
 
 def full_covariance(est) -> np.ndarray:
-    return est.P.copy() if isinstance(est, EKFSLAM) else est.covariance()
+    return est.covariance()
 
 
 @pytest.fixture(scope="module")
@@ -92,12 +85,7 @@ def test_victoria_park_compressed_equals_dense():
     data = load("victoria-park")
     out = []
     for k in (None, 8):
-        est = EKFSLAM(local_landmarks=k)
-        est.reset(data.prior_pose, data.prior_cov)
-        est.update(data.initial_observations)
-        for step in data.steps:
-            est.predict(step.odometry)
-            est.update(step.observations)
+        est = data.drive(EKFSLAM(local_landmarks=k))
         out.append((est.trajectory(), est.landmarks(), est.flushes))
     (traj, lms, flushes), (local_traj, local_lms, local_flushes) = out
     assert flushes == 0 and local_flushes >= 10, local_flushes
@@ -111,7 +99,7 @@ def test_victoria_park_compressed_equals_dense():
 @pytest.mark.parametrize("cls", FILTERS)
 def test_long_compressed_run_keeps_p_exactly_symmetric_psd(cls):
     prior_pose, prior_cov, steps = spread_world(steps=1000, landmarks=300, seed=5, half_width=30.0)
-    est = drive(cls(local_landmarks=6), prior_pose, prior_cov, steps)
+    est = drive(cls(local_landmarks=6), prior_pose, prior_cov, (), steps)
     assert est.flushes >= 50 and est._p.compressed  # the run ends with an area open
     _assert_exactly_symmetric_psd(full_covariance(est), "after 1000 compressed steps")
     assert not est._p.compressed  # reading P wrote the area back
@@ -122,18 +110,18 @@ def test_a_write_through_p_is_honoured():
     head, tail = steps[:100], steps[100:]
     runs = {}
     for name, k, write in (("dense", None, True), ("local", 4, True), ("unwritten", 4, False)):
-        est = drive(EKFSLAM(local_landmarks=k), prior_pose, prior_cov, head)
+        est = drive(EKFSLAM(local_landmarks=k), prior_pose, prior_cov, (), head)
         if write:
-            est.P[:3, :3] *= 1.5
-            est.P[3:5, 3:5] *= 2.0
+            est._p.full()[:3, :3] *= 1.5  # the store's own view: a write is honoured
+            est._p.full()[3:5, 3:5] *= 2.0
         for odometry, observations in tail:
             est.predict(odometry)
             est.update(observations)
         runs[name] = est
     assert runs["local"].flushes >= 5
     np.testing.assert_allclose(runs["local"].x, runs["dense"].x, rtol=0, atol=1e-9)
-    assert_close_cov(runs["local"].P, runs["dense"].P)
-    assert np.abs(runs["unwritten"].P - runs["dense"].P).max() > 1e-6  # the write mattered
+    assert_close_cov(runs["local"].covariance(), runs["dense"].covariance())
+    assert np.abs(runs["unwritten"].covariance() - runs["dense"].covariance()).max() > 1e-6  # the write mattered
 
 
 @pytest.mark.parametrize("cls", FILTERS)

@@ -5,11 +5,13 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
-from estimators import Observation, Odometry
+from estimators import Estimator, Observation, Odometry
+from estimators.feeding import feed
 from estimators.messages import PRIOR_COV
 
 
@@ -46,6 +48,18 @@ class Dataset:
                 f"{self.name}: truth has shape {np.shape(self.truth)}, "
                 f"expected ({len(self.steps) + 1}, 3)"
             )
+
+    def feed(self, estimator: Estimator) -> Iterator[int]:
+        """`estimators.feeding.feed` of this data set: yields k once step k is fused (0 after
+        the reset and the initial observations)."""
+        return feed(estimator, self.prior_pose, self.prior_cov, self.initial_observations,
+                    ((s.odometry, s.observations) for s in self.steps))
+
+    def drive(self, estimator: Estimator) -> Estimator:
+        """Feed the whole data set to `estimator`; returns it."""
+        for _ in self.feed(estimator):
+            pass
+        return estimator
 
     @property
     def n_observations(self) -> int:

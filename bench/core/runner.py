@@ -126,22 +126,16 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
         estimator = factory()
         stage = "step 0"
         recording = cheap_covariance(estimator)
-        t0 = time.perf_counter()
-        estimator.reset(dataset.prior_pose, dataset.prior_cov)
-        estimator.update(dataset.initial_observations)
-        seconds += time.perf_counter() - t0
-        if recording:
-            record(estimator)
         with Progress(n, name, mode=progress) as bar:
-            for k, step in enumerate(dataset.steps, start=1):
-                stage = f"step {k}"
-                t0 = time.perf_counter()
-                estimator.predict(step.odometry)
-                estimator.update(step.observations)
+            t0 = time.perf_counter()
+            for k in dataset.feed(estimator):
                 seconds += time.perf_counter() - t0
                 if recording:
                     record(estimator)
-                bar.advance()
+                if k:
+                    bar.advance()
+                stage = f"step {k + 1}"
+                t0 = time.perf_counter()
         stage = "trajectory()"
         t0 = time.perf_counter()
         trajectory = np.array(estimator.trajectory(), float)

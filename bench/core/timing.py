@@ -1,21 +1,10 @@
-"""What the benchmark scripts time: a full run over a data set, and the median of repeated calls."""
+"""The median of repeated calls: how the benchmark scripts time a piece of work."""
 
 from __future__ import annotations
 
 import statistics
 import time
 from collections.abc import Callable
-
-from bench.data import Dataset
-
-
-def drive(estimator, dataset: Dataset) -> None:
-    """Reset at the prior, the initial observations, then every step's predict and update."""
-    estimator.reset(dataset.prior_pose, dataset.prior_cov)
-    estimator.update(dataset.initial_observations)
-    for step in dataset.steps:
-        estimator.predict(step.odometry)
-        estimator.update(step.observations)
 
 
 def median_seconds(call: Callable[[], object], repeats: int) -> float:

@@ -24,7 +24,7 @@ import numpy as np
 from bench.data import Dataset, load
 from bench.core.machine import machine_line, usable_cpus
 from bench.reports.files import write_report
-from bench.core.timing import drive, median_seconds
+from bench.core.timing import median_seconds
 from estimators import available, create
 from estimators.factors import (
     GraphBuilder,
@@ -47,7 +47,7 @@ DATASET = "victoria-park"
 def feed(name: str, dataset: Dataset):
     """Reset, every step, then the final queries: the full run as a runner makes it."""
     est = create(name)
-    drive(est, dataset)
+    dataset.drive(est)
     est.trajectory(), est.pose(), est.landmarks()
     return est
 

@@ -23,7 +23,7 @@ from filterpy.kalman import CubatureKalmanFilter
 from filterpy.kalman.CubatureKalmanFilter import spherical_radial_sigmas
 
 from bench.core.machine import machine_line, package
-from bench.core.timing import drive, median_seconds
+from bench.core.timing import median_seconds
 from estimators import Observation, Odometry, create
 from estimators.models import compose, compose_jacobians, observe, rotation, wrap_angle
 
@@ -268,7 +268,7 @@ def victoria_times(repeats: int = 3) -> dict[str, float]:
         for _ in range(repeats):
             est = create(name)
             t0 = time.perf_counter()
-            drive(est, data)
+            data.drive(est)
             times.append(time.perf_counter() - t0)
         out[name] = float(np.median(times))
     return out
