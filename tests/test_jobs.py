@@ -12,7 +12,8 @@ import pytest
 
 from bench.core import run_cache
 from bench.cli.main import main
-from bench.core.jobs import Source, run_all
+from bench.core.jobs import run_all
+from bench.data import SpecSource
 from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_estimators
 from bench.frontend.scenario import Scenario
@@ -34,9 +35,9 @@ def scenario(tmp_path_factory) -> Scenario:
 
 
 @pytest.fixture(scope="module")
-def sources(scenario) -> list[Source]:
+def sources(scenario) -> list:
     stream = scenario.stream(quiet=True)
-    return [Source(scenario, stream, seed) for seed in (0, 1)]
+    return scenario.sources(stream, (0, 1))
 
 
 def _same(a, b) -> None:
@@ -64,14 +65,14 @@ def test_parallel_runs_equal_the_runner_on_each_data_set(sources):
 
 
 def test_a_source_without_truth_gets_the_batch_optimum_as_reference():
-    outcome = run_all([Source(spec=DLR_EXCERPT)], ["ekf"], workers=1)
+    outcome = run_all([SpecSource(DLR_EXCERPT)], ["ekf"], workers=1)
     (bench,) = outcome.benchmarks
     assert [r.name for r in bench.results] == ["ekf"]  # the batch run is the reference, not a row
     assert bench.reference.source == "batch optimum" and outcome.computed == 2
 
 
 def test_a_failing_estimator_or_data_set_fails_only_its_runs(sources, tmp_path):
-    bad = Source(spec=f"dlr:{tmp_path / 'missing.txt'}")
+    bad = SpecSource(f"dlr:{tmp_path / 'missing.txt'}")
     with pytest.raises(Exception, match="missing.txt"):  # every data set is built before any run
         run_all([sources[0], bad], ["ekf"], workers=1)
     outcome = run_all([sources[0]], ["ekf", ("exploding", Exploding)], workers=2)

@@ -13,17 +13,17 @@ import pytest
 import estimators
 from bench.core.errors import ConfigError
 from bench.cli import main as cli
+from bench.cli import navigate as navigate_command
 from bench.experiments.navigation import (
     GOAL_TOLERANCE,
     SNAP_REACH,
     _free_point,
-    cmd_navigate,
     collision_counts,
-    configure_navigate,
     default_goals,
     navigate_all,
     plan_tour,
 )
+from bench.recordings.navigation import DriveRecorder
 from bench.frontend.scenario import Scenario
 from planners import OccupancyGrid, PlanningError
 
@@ -168,7 +168,7 @@ def test_an_estimate_off_free_space_is_planned_from_the_nearest_free_cell():
 
 def _args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="vslam-bench navigate")
-    configure_navigate(parser)
+    navigate_command.configure(parser)
     args = parser.parse_args(argv)
     args.command = "vslam-bench navigate " + " ".join(argv)
     return args
@@ -176,7 +176,7 @@ def _args(argv: list[str]) -> argparse.Namespace:
 
 def test_cmd_navigate_writes_the_table_json_and_figure(tmp_path, capsys):
     argv = ["--estimator", "ekf", "--goals", "36,1.6", "--seed", "1", "--out", str(tmp_path)]
-    assert cmd_navigate(_args(argv)) == 0
+    assert navigate_command.run(_args(argv)) == 0
     md = (tmp_path / "navigation.md").read_text()
     assert "vslam-bench navigate --estimator ekf --goals 36,1.6" in md
     assert "| ekf | 1/1 |" in md
@@ -199,7 +199,7 @@ def test_main_runs_navigate_as_the_cli_wires_it(tmp_path):
 def test_cmd_navigate_returns_1_when_an_estimator_fails(tmp_path, monkeypatch):
     monkeypatch.setattr(estimators, "create", lambda name, **kw: BrokenReset())
     argv = ["--estimator", "ekf", "--goals", "33,1.6", "--out", str(tmp_path)]
-    assert cmd_navigate(_args(argv)) == 1
+    assert navigate_command.run(_args(argv)) == 1
     row = json.loads((tmp_path / "navigation.json").read_text())["results"][0]
     assert row["error"] == "step 0: ValueError: cannot reset"
 
@@ -211,13 +211,13 @@ def test_default_estimators_leave_out_batch(monkeypatch):
         seen.extend(names)
         raise ConfigError("stop here")
 
-    monkeypatch.setattr("bench.experiments.navigation.navigate_all", fake_navigate_all)
+    monkeypatch.setattr(navigate_command, "navigate_all", fake_navigate_all)
     with pytest.raises(ConfigError, match="stop here"):
-        cmd_navigate(_args([]))
+        navigate_command.run(_args([]))
     assert seen and "batch" not in seen
     seen.clear()
     with pytest.raises(ConfigError):
-        cmd_navigate(_args(["--estimator", "batch"]))
+        navigate_command.run(_args(["--estimator", "batch"]))
     assert seen == ["batch"]
 
 
@@ -229,7 +229,7 @@ def test_bad_options_are_rejected_by_the_parser(argv):
 
 def test_unknown_estimator_is_a_config_error():
     with pytest.raises(ConfigError, match="unknown estimator 'nope'"):
-        cmd_navigate(_args(["--estimator", "nope"]))
+        navigate_command.run(_args(["--estimator", "nope"]))
 
 
 def test_a_recorded_drive_is_the_same_drive_and_its_recording_reads_back(scenario, drive, tmp_path):
@@ -237,7 +237,7 @@ def test_a_recorded_drive_is_the_same_drive_and_its_recording_reads_back(scenari
 
     tour, (plain, _) = drive
     _, (recorded, failed) = navigate_all(["ekf", ("failing", FailingEKF)], scenario, SHORT_TOUR, seed=3,
-                                         recordings=tmp_path)
+                                         on_drive=DriveRecorder(tmp_path))
     np.testing.assert_array_equal(recorded.true_path, plain.true_path)  # keeping frames changes nothing
     np.testing.assert_array_equal(recorded.estimated_path, plain.estimated_path)
     assert recorded.frames == () and len(recorded.plans) >= 1  # frames dropped once written

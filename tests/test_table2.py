@@ -86,9 +86,10 @@ def test_every_estimator_sees_the_same_stream(scenario):
 
 
 def test_table2_rows_over_seeds_with_a_failed_estimator(scenario):
-    table, benchmarks, vp = run_table2(["ekf", ("broken", Broken)], seeds=2, scenario=scenario,
-                                       victoria=False, workers=1)
-    assert vp is None and len(benchmarks) == 2
+    result = run_table2(["ekf", ("broken", Broken)], seeds=2, scenario=scenario, victoria=False, workers=1)
+    table = result.table
+    assert result.victoria_park is None and [seed for seed, _ in result.seeds] == [0, 1]
+    assert result.failures == [("broken", "; ".join(table.simulated.rows[1].failures))]
     assert len(set(table.simulated.stream_hashes)) == 2
     rows = {r.name: r for r in table.simulated.rows}
     ekf = rows["ekf"]

@@ -3,7 +3,9 @@ pool of worker processes, so two cores stay busy until the last run (a pool of w
 seeds left one core idle while the odd seed ran alone), and runs already made by the same code on
 the same stream come from the run cache (`bench.core.run_cache`) instead of being repeated.
 
-A data set is named by a `Source` (a simulated scenario and seed, or a loader spec) and built
+A data set is named by a `Source`, any picklable object with a `dataset()` method (a Monte
+Carlo seed of the simulated scenario, `bench.frontend.scenario.SeedSource`; a loader spec,
+`bench.data.SpecSource`), and built
 once in the parent (for the stream hashes the cache keys on; a data set that cannot be built
 is bad input, raised before any run) and once per worker; the observation stream of a simulated
 source travels to each worker once, in the pool's start-up arguments. A run's failure, or a
@@ -18,14 +20,13 @@ from collections.abc import Sequence
 from concurrent.futures import as_completed
 from dataclasses import dataclass
 
-from bench.data import load
+from typing import Protocol
+
 from bench.core.dataset import Dataset
-from bench.frontend.stream import Stream
 from bench.core.pool import parallel_pool
 from bench.core.run_cache import RunCache
 from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of, named_spec,
-                          needs_batch, run_one)
-from bench.frontend.scenario import Scenario
+                               needs_batch, run_one)
 
 EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
 
@@ -34,20 +35,10 @@ def spec_name(spec: EstimatorSpec) -> str:
     return spec if isinstance(spec, str) else spec[0]
 
 
-@dataclass(frozen=True, eq=False)
-class Source:
-    """Where one data set comes from: Monte Carlo seed `seed` of `scenario` on its `stream`, or
-    (scenario None) the loader spec `spec`, e.g. "victoria-park"."""
+class Source(Protocol):
+    """Where one data set comes from (built in the parent and in each worker: picklable)."""
 
-    scenario: Scenario | None = None
-    stream: Stream | None = None
-    seed: int = 0
-    spec: str = ""
-
-    def dataset(self) -> Dataset:
-        if self.scenario is None:
-            return load(self.spec)
-        return self.scenario.dataset(self.seed, self.stream)
+    def dataset(self) -> Dataset: ...
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ Each loader converts its data set's conventions once, here at the edge, into our
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from bench.core.dataset import Dataset, Step
 from bench.core.errors import ConfigError
 
@@ -32,4 +34,14 @@ def load(spec: str) -> Dataset:
     raise ConfigError(f"unknown data set {spec!r}; known: {', '.join(DATASETS)}")
 
 
-__all__ = ["DATASETS", "Dataset", "Step", "load"]
+@dataclass(frozen=True)
+class SpecSource:
+    """A data set named by its loader spec, e.g. "victoria-park" (a `bench.core.jobs.Source`)."""
+
+    spec: str
+
+    def dataset(self) -> Dataset:
+        return load(self.spec)
+
+
+__all__ = ["DATASETS", "Dataset", "SpecSource", "Step", "load"]

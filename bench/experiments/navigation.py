@@ -19,23 +19,19 @@ every estimator meets the same noise.
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 
 import estimators
 from bench.core.errors import ConfigError
-from bench.frontend.frames import frame_record
+from bench.frontend.frames import CameraFrame, frame_record
 from bench.frontend.stream import exposures, process_frame
 from bench.core.pool import parallel_pool
-from bench.recordings.rerun import CameraFrame, EstimatorTrack, PlanLayer, write_recording
 from bench.core.runner import Factory
 from bench.sim.building import CENTRE_X, RING, Building
 from bench.sim.render import render
@@ -289,29 +285,33 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
     )
 
 
+OnDrive = Callable[[NavigationResult, Scenario, Tour], object]  # called in the process that drove
+
+
 def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int, max_steps: int | None,
-           tour: Tour, recordings: Path | None) -> NavigationResult:
-    """One estimator's drive (in a worker, or here), written as a recording if asked and then
-    returned without its frames."""
+           tour: Tour, on_drive: OnDrive | None) -> NavigationResult:
+    """One estimator's drive (in a worker, or here), handed to `on_drive` with its camera
+    frames and then returned without them."""
     name, factory = (spec, None) if isinstance(spec, str) else spec
     result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
-                      frame_every=None if recordings is None else RECORDED_FRAME_EVERY)
-    if recordings is not None:
-        record_drive(result, scenario, tour, recordings / f"navigate-{name}.rrd")
+                      frame_every=None if on_drive is None else RECORDED_FRAME_EVERY)
+    if on_drive is not None:
+        on_drive(result, scenario, tour)
     return replace(result, frames=())
 
 
 def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario, goals=None,
                  seed: int = 0, max_steps: int | None = None, quiet: bool = True,
-                 recordings: Path | None = None, workers: int = 1
+                 on_drive: OnDrive | None = None, workers: int = 1
                  ) -> tuple[Tour, tuple[NavigationResult, ...]]:
     """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour,
-    `workers` drives at a time in parallel processes; with `recordings`, each drive is written
-    to recordings/navigate-<name>.rrd as soon as it ends (its frames are then dropped, so a
-    process holds one drive's frames at a time)."""
+    `workers` drives at a time in parallel processes. With `on_drive` (a picklable callable,
+    e.g. a recording writer), each drive keeps every RECORDED_FRAME_EVERY-th camera frame and
+    is handed to it as soon as it ends, in the process that drove it; the frames are dropped
+    after, so a process holds one drive's frames at a time."""
     tour = plan_tour(scenario.building, goals)
     specs = list(specs)
-    jobs = [(spec, scenario, goals, seed, max_steps, tour, recordings) for spec in specs]
+    jobs = [(spec, scenario, goals, seed, max_steps, tour, on_drive) for spec in specs]
 
     def report(r: NavigationResult) -> NavigationResult:
         if not quiet:
@@ -323,82 +323,3 @@ def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario,
         return tour, tuple(report(_drive(*job)) for job in jobs)
     with parallel_pool(min(workers, len(jobs))) as pool:
         return tour, tuple(report(r) for r in pool.map(_drive, *zip(*jobs)))
-
-
-def record_drive(result: NavigationResult, scenario: Scenario, tour: Tour, path: Path) -> Path:
-    """One drive as a Rerun recording: the building, the drive's true and estimated paths, the
-    A* plans it made (joined, on the inflated grid) and the camera frames it kept."""
-    track = EstimatorTrack(result.name, result.estimated_path, failed=result.error)
-    plans = np.vstack(result.plans) if result.plans else np.zeros((0, 2))
-    grid = tour.grid
-    return write_recording(
-        path,
-        name=f"vslam-bench navigate {result.name}",
-        truth=result.true_path,
-        landmarks_truth=scenario.building.landmark_map,
-        walls=scenario.building.walls,
-        tracks=[track],
-        frames=result.frames,
-        plan=PlanLayer(grid.occupied, grid.resolution, grid.origin, plans),
-        frame_every=1,
-    )
-
-
-def _goal(text: str) -> tuple[float, float]:
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a goal is x,y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise argparse.ArgumentTypeError(f"a goal must be finite, got {text!r}")
-    return x, y
-
-
-HELP = ("closed-loop navigation: A* plans between goals driven on each estimator's pose, camera "
-        "and front-end in the loop; goal-reach error, collisions, driven against optimal length")
-
-
-def configure_navigate(parser: argparse.ArgumentParser) -> None:
-    from bench.cli.main import _positive_int, light_options  # here: bench.cli.main imports this module
-
-    parser.add_argument(
-        "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to drive with (repeatable; default: all available except 'batch' and "
-             "'batch-huber', whose pose() re-optimises the whole problem every step; ask for them explicitly)",
-    )
-    parser.add_argument("--goals", nargs="+", type=_goal, metavar="X,Y",
-                        help="goals in metres, visited in order (default: the east loop, ~140 m)")
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    light_options(parser)
-    parser.add_argument("--max-steps", type=_positive_int,
-                        help="steps per estimator (default: three times the optimal length)")
-    parser.add_argument("--out", type=Path, default=Path("results"),
-                        help="output directory (default results)")
-    parser.add_argument("--no-rerun", action="store_true",
-                        help="do not write the Rerun recordings (OUT/navigate-<estimator>.rrd)")
-    parser.add_argument("--workers", type=_positive_int,
-                        help="drives in parallel processes (default: CPU count)")
-
-
-def cmd_navigate(args: argparse.Namespace) -> int:
-    from bench.cli.main import estimator_names
-    from bench.reports.navigation import markdown, write_navigation
-
-    names = estimator_names(args.estimators)
-    if not args.estimators:
-        names = [n for n in names if n not in EXCLUDED_BY_DEFAULT]
-    if not names:
-        raise ConfigError("no estimator to navigate with ('batch' and 'batch-huber' run only when asked for)")
-    scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
-    recordings = None if args.no_rerun else args.out
-    tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
-                                 recordings=recordings, workers=args.workers or os.cpu_count() or 1)
-    written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
-    if recordings is not None:
-        written += [recordings / f"navigate-{r.name}.rrd" for r in results]
-    print(markdown(results, tour, scenario, args.command, args.seed), end="")
-    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
-    failed = [r for r in results if not r.ok]
-    for r in failed:
-        print(f"vslam-bench: {r.name} failed: {r.error}", file=sys.stderr)
-    return 1 if failed else 0

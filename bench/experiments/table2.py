@@ -2,7 +2,8 @@
 the simulated building, over Monte Carlo seeds (run in parallel processes), then on Victoria
 Park against the batch optimum, with the paper's own numbers beside ours.
 
-Results are objects (`Table2`, `Row`); `bench.reports.table2` turns them into files.
+`run_table2` returns a `Table2Result`: the table (`Table2`, `Section`, `Row`) and the benchmarks
+behind it; `bench.reports.table2` turns it into files, `bench.recordings.table2` into a recording.
 """
 
 from __future__ import annotations
@@ -12,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bench.frontend.stream import Stream
-from bench.core.jobs import EstimatorSpec, Source, run_all, spec_name
+from bench.core.jobs import EstimatorSpec, run_all, spec_name
+from bench.data import SpecSource
 from bench.core.metrics import nees_bounds
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, evaluate
@@ -122,19 +123,32 @@ def simulated_title(scenario: Scenario, seeds: int) -> str:
             f"{'on' if scenario.use_filter else 'off'}, {seeds} Monte Carlo seeds")
 
 
-def simulated_sources(scenario: Scenario, stream: Stream, seeds: Sequence[int]) -> list[Source]:
-    return [Source(scenario, stream, seed) for seed in seeds]
+@dataclass(frozen=True, eq=False)
+class Table2Result:
+    """Table 2 and what it was computed from: the scenario, each seed's benchmark on the
+    building (in seed order; seed 0's feeds the figures and the recording) and Victoria Park's
+    (None when skipped)."""
+
+    table: Table2
+    scenario: Scenario
+    seeds: tuple[tuple[int, Benchmark], ...]
+    victoria_park: Benchmark | None
+
+    @property
+    def failures(self) -> list[tuple[str, str]]:
+        """(estimator, reasons) of every row that failed, both sections."""
+        sections = [self.table.simulated] + ([self.table.victoria_park] if self.table.victoria_park else [])
+        return [(r.name, "; ".join(r.failures)) for sec in sections for r in sec.rows if not r.ok]
 
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
-               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None):
-    """Table 2 and the benchmarks behind it: (table, [(seed, benchmark)], Victoria Park's
-    benchmark or None); seed 0's feeds the figures and the recording. Every run of both
-    sections is one job of one pool (Victoria Park's first: its iSAM2 runs are long)."""
+               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None) -> Table2Result:
+    """Table 2 and the benchmarks behind it. Every run of both sections is one job of one pool
+    (Victoria Park's first: its iSAM2 runs are long)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))
-    sources = ([Source(spec=VICTORIA)] if victoria else []) + simulated_sources(scenario, stream, seed_list)
+    sources = ([SpecSource(VICTORIA)] if victoria else []) + scenario.sources(stream, seed_list)
     labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
     outcome = run_all(sources, names, cache=cache, workers=workers, label="table2", names=labels)
     vp_bench = outcome.benchmarks[0] if victoria else None
@@ -146,4 +160,4 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
         vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
     table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
                    outcome.computed, outcome.cached, outcome.cache_notes)
-    return table, list(zip(seed_list, sim_benches)), vp_bench
+    return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)

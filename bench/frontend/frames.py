@@ -5,14 +5,46 @@ navigation keeps them as it drives)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from bench.core.arrays import checked_array
 from bench.frontend.stream import FrameResult, StreamConfig, floor_roi, process_frame
-from bench.recordings.rerun import CameraFrame
 from bench.sim.render import World
 from filters.light import frame_light_mask, remove_light
+
+
+@dataclass(frozen=True, eq=False)
+class CameraFrame:
+    """One step's image pipeline: raw and filtered uint8 (H, W, 3) RGB, the light mask bool
+    (H, W), and the detected circles: centres detections_px (K, 2) in pixels (u right, v down),
+    radii (K,) in pixels and polarity (K,) True for a bright circle."""
+
+    step: int
+    raw: np.ndarray
+    mask: np.ndarray
+    filtered: np.ndarray
+    detections_px: np.ndarray
+    detection_radii: np.ndarray
+    polarity: np.ndarray
+
+    def __post_init__(self) -> None:
+        where = f"camera frame at step {self.step}"
+        raw = checked_array(self.raw, (None, None, 3), f"{where}: raw", np.uint8)
+        h, w = raw.shape[:2]
+        fields = {
+            "raw": raw,
+            "mask": checked_array(self.mask, (h, w), f"{where}: mask", bool),
+            "filtered": checked_array(self.filtered, (h, w, 3), f"{where}: filtered", np.uint8),
+            "detections_px": checked_array(self.detections_px, (None, 2), f"{where}: detections_px"),
+        }
+        k = len(fields["detections_px"])
+        fields["detection_radii"] = checked_array(self.detection_radii, (k,), f"{where}: detection_radii")
+        fields["polarity"] = checked_array(self.polarity, (k,), f"{where}: polarity", bool)
+        for key, value in fields.items():
+            object.__setattr__(self, key, value)
+
 
 
 def frame_record(image: np.ndarray, pose: np.ndarray, step: int, world: World, visible_ids: np.ndarray,

@@ -9,6 +9,7 @@ every estimator. A seed changes only the odometry noise.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
@@ -84,9 +85,26 @@ class Scenario:
         return build_stream(self.world, truth, true_odometry(truth), self.stream_config,
                             cache_dir=self.cache_dir, quiet=quiet)
 
+    def sources(self, stream: Stream, seeds: Sequence[int]) -> list[SeedSource]:
+        """Monte Carlo seeds `seeds` on `stream`, as sources of `bench.core.jobs.run_all`."""
+        return [SeedSource(self, stream, seed) for seed in seeds]
+
     def dataset(self, seed: int, stream: Stream | None = None) -> Dataset:
         """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry."""
         stream = self.stream(quiet=True) if stream is None else stream
         truth = self.route.truth
         odometry = noisy_odometry(truth, np.random.default_rng(seed))
         return to_dataset(stream, truth, odometry, self.world, name=DATASET_NAME)
+
+
+@dataclass(frozen=True, eq=False)
+class SeedSource:
+    """Monte Carlo seed `seed` of `scenario` on its observation stream `stream` (a
+    `bench.core.jobs.Source`: the stream travels to each worker once)."""
+
+    scenario: Scenario
+    stream: Stream
+    seed: int
+
+    def dataset(self) -> Dataset:
+        return self.scenario.dataset(self.seed, self.stream)

@@ -28,7 +28,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from bench.core.arrays import checked_array
 from bench.core.runner import Benchmark
+from bench.frontend.frames import CameraFrame
 
 APPLICATION_ID = "vslam-bench"
 TIMELINE = "step"
@@ -66,18 +68,6 @@ def colour_for(name: str) -> tuple[int, int, int]:
     return COLOURS.get(name, FALLBACK[zlib.crc32(name.encode()) % len(FALLBACK)])
 
 
-def _array(value, shape: tuple[int | None, ...], what: str, dtype=float) -> np.ndarray:
-    """value as a read-only array of the given shape (None: any length), or a ValueError."""
-    arr = np.array(value, dtype=dtype)
-    if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
-        want = "x".join("N" if s is None else str(s) for s in shape)
-        raise ValueError(f"{what} must have shape ({want}), got {arr.shape}")
-    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-        raise ValueError(f"{what} must be finite")
-    arr.flags.writeable = False
-    return arr
-
-
 @dataclass(frozen=True, eq=False)
 class EstimatorTrack:
     """What one estimator produced: poses (N, 3) for steps 0..N-1 (N < T+1 when it stopped
@@ -93,45 +83,14 @@ class EstimatorTrack:
     def __post_init__(self) -> None:
         if not self.name or self.name in _RESERVED:
             raise ValueError(f"estimator name {self.name!r} is empty or reserved ({sorted(_RESERVED)})")
-        poses = _array(self.poses, (None, 3), f"{self.name}: poses")
+        poses = checked_array(self.poses, (None, 3), f"{self.name}: poses")
         object.__setattr__(self, "poses", poses)
         if self.pose_covs is not None:
-            covs = _array(self.pose_covs, (len(poses), 3, 3), f"{self.name}: pose_covs")
+            covs = checked_array(self.pose_covs, (len(poses), 3, 3), f"{self.name}: pose_covs")
             object.__setattr__(self, "pose_covs", covs)
         for step in self.landmark_snapshots or {}:
             if not 0 <= step < max(len(poses), 1):
                 raise ValueError(f"{self.name}: landmark snapshot at step {step} is outside 0..{len(poses) - 1}")
-
-
-@dataclass(frozen=True, eq=False)
-class CameraFrame:
-    """One step's image pipeline: raw and filtered uint8 (H, W, 3) RGB, the light mask bool
-    (H, W), and the detected circles: centres detections_px (K, 2) in pixels (u right, v down),
-    radii (K,) in pixels and polarity (K,) True for a bright circle."""
-
-    step: int
-    raw: np.ndarray
-    mask: np.ndarray
-    filtered: np.ndarray
-    detections_px: np.ndarray
-    detection_radii: np.ndarray
-    polarity: np.ndarray
-
-    def __post_init__(self) -> None:
-        where = f"camera frame at step {self.step}"
-        raw = _array(self.raw, (None, None, 3), f"{where}: raw", np.uint8)
-        h, w = raw.shape[:2]
-        fields = {
-            "raw": raw,
-            "mask": _array(self.mask, (h, w), f"{where}: mask", bool),
-            "filtered": _array(self.filtered, (h, w, 3), f"{where}: filtered", np.uint8),
-            "detections_px": _array(self.detections_px, (None, 2), f"{where}: detections_px"),
-        }
-        k = len(fields["detections_px"])
-        fields["detection_radii"] = _array(self.detection_radii, (k,), f"{where}: detection_radii")
-        fields["polarity"] = _array(self.polarity, (k,), f"{where}: polarity", bool)
-        for key, value in fields.items():
-            object.__setattr__(self, key, value)
 
 
 @dataclass(frozen=True, eq=False)
@@ -146,9 +105,9 @@ class PlanLayer:
     path: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "occupied", _array(self.occupied, (None, None), "plan: occupied", bool))
-        object.__setattr__(self, "path", _array(self.path, (None, 2), "plan: path"))
-        _array(self.origin, (2,), "plan: origin")
+        object.__setattr__(self, "occupied", checked_array(self.occupied, (None, None), "plan: occupied", bool))
+        object.__setattr__(self, "path", checked_array(self.path, (None, 2), "plan: path"))
+        checked_array(self.origin, (2,), "plan: origin")
         if not (np.isfinite(self.resolution) and self.resolution > 0):
             raise ValueError(f"plan: resolution must be a positive number of metres, got {self.resolution!r}")
 
@@ -323,11 +282,11 @@ def _log_frame(rec: rr.RecordingStream, frame: CameraFrame, jpeg_quality: int) -
 def _log_static(rec: rr.RecordingStream, landmarks_truth: Mapping[int, np.ndarray] | None,
                 walls: np.ndarray | None, plan: PlanLayer | None) -> None:
     if walls is not None:
-        segs = _array(walls, (None, 2, 2), "walls")
+        segs = checked_array(walls, (None, 2, 2), "walls")
         rec.log("world/walls", rr.LineStrips2D(segs, colors=_WALL_COLOUR, radii=_LINE), static=True)
     if landmarks_truth:
         ids = sorted(landmarks_truth)
-        xy = np.array([_array(landmarks_truth[i], (2,), f"landmarks_truth[{i}]") for i in ids])
+        xy = np.array([checked_array(landmarks_truth[i], (2,), f"landmarks_truth[{i}]") for i in ids])
         rec.log("world/landmarks", rr.Points2D(xy, labels=[str(i) for i in ids], colors=_LANDMARK_COLOUR,
                                                radii=_POINT), static=True)
     if plan is not None:
@@ -366,7 +325,7 @@ def write_recording(
     names = [t.name for t in tracks]
     if len(set(names)) != len(names):
         raise ValueError(f"estimator names must be unique, got {names}")
-    truth_arr = None if truth is None else _array(truth, (None, 3), "truth")
+    truth_arr = None if truth is None else checked_array(truth, (None, 3), "truth")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID)

@@ -14,8 +14,9 @@ from pathlib import Path
 from bench.frontend.frames import frame_record
 from bench.frontend.stream import render_frame, stream_exposures
 from bench.core.pool import parallel_pool
-from bench.recordings.rerun import CameraFrame, PlanLayer, tracks_of, write_recording
-from bench.core.runner import Benchmark
+from bench.experiments.table2 import Table2Result
+from bench.frontend.frames import CameraFrame
+from bench.recordings.rerun import PlanLayer, tracks_of, write_recording
 from bench.frontend.scenario import Scenario
 
 
@@ -49,8 +50,9 @@ def camera_frames(scenario: Scenario, every: int, workers: int = 1) -> Iterator[
         yield from pool.map(_frame_in_worker, steps, exposure, chunksize=8)
 
 
-def record_table2(scenario: Scenario, benchmark: Benchmark, path: Path, frame_every: int = 5,
-                  workers: int = 1) -> Path:
+def record_table2(result: Table2Result, path: Path, frame_every: int = 5, workers: int = 1) -> Path:
+    """Seed 0 of `result` at `path`, with every `frame_every`-th camera frame."""
+    scenario, benchmark = result.scenario, result.seeds[0][1]
     grid = scenario.route.grid
     return write_recording(
         path,

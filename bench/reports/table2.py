@@ -1,6 +1,6 @@
-"""Table 2 as files a user keeps: results/table2.{md,csv,json} and the paper's Figures 4-8
-(map with paths; X and Y against truth over steps; squared error per axis over steps).
-Presentation only: the numbers come from `bench.experiments.table2`."""
+"""Table 2 as files a user keeps: results/table2.{md,csv,json}, the paper's Figures 4-8
+(`bench.reports.figures`) and seed 0's runs. Presentation only: the numbers come from
+`bench.experiments.table2`."""
 
 from __future__ import annotations
 
@@ -11,12 +11,10 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
-
 from bench.core.machine import machine_line
-from bench.reports.files import save_figure
-from bench.core.runner import Benchmark
-from bench.experiments.table2 import Row, Section, Table2
+from bench.reports.figures import figures
+from bench.reports.run import write_outputs
+from bench.experiments.table2 import Row, Section, Table2, Table2Result
 
 HEADINGS = ("estimator", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
             "landmark RMSE m", "NEES (95% bounds)", "seconds", "status")
@@ -104,69 +102,8 @@ def json_data(table: Table2, command: str) -> dict:
     return {"command": command, "machine": machine_line(), **asdict(table)}
 
 
-def _plot_paths(ax, names_paths: dict[str, np.ndarray], truth: np.ndarray) -> None:
-    ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1.6, label="truth")
-    for name, path in names_paths.items():
-        ax.plot(path[:, 0], path[:, 1], lw=0.9, label=name)
-
-
-def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | None, walls: np.ndarray | None,
-            out: Path) -> list[Path]:
-    """The paper's Figures 4-8 from one seed's benchmark (PNG files in out)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out.mkdir(parents=True, exist_ok=True)
-    paths = {r.name: r.trajectory for r in benchmark.results if r.ok}
-    written = []
-    steps = np.arange(len(truth))
-
-    def save(fig, name: str) -> None:
-        written.append(save_figure(fig, out / name))
-
-    def step_figure(name: str, title: str, ylabel: str, series: dict[str, np.ndarray], lw: float,
-                    truth_series: np.ndarray | None = None) -> None:
-        """One of Figures 5-8: a value per step for each estimator (and the truth's, if given)."""
-        fig, ax = plt.subplots(figsize=(9, 3.5))
-        if truth_series is not None:
-            ax.plot(steps, truth_series, "k-", lw=1.6, label="truth")
-        for estimator, values in series.items():
-            ax.plot(steps, values, lw=lw, label=estimator)
-        ax.set_xlabel("step")
-        ax.set_ylabel(ylabel)
-        ax.set_title(title)
-        ax.legend(fontsize=8, ncol=3)
-        save(fig, name)
-
-    fig, ax = plt.subplots(figsize=(9, 7.5))
-    if walls is not None:
-        for seg in walls:
-            ax.plot(seg[:, 0], seg[:, 1], color="0.6", lw=0.6)
-    if landmarks is not None:
-        ax.scatter(landmarks[:, 0], landmarks[:, 1], s=4, c="tab:purple", label="landmarks (truth)")
-    _plot_paths(ax, paths, truth)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Figure 4: map, true and estimated paths")
-    ax.legend(loc="upper right", fontsize=8)
-    save(fig, "fig4_map.png")
-
-    for axis, label in enumerate("XY"):
-        number = 5 + axis
-        step_figure(f"fig{number}_{label.lower()}.png", f"Figure {number}: {label} position against truth",
-                    f"{label} (m)", {name: path[:, axis] for name, path in paths.items()}, 0.9, truth[:, axis])
-    for axis, label in enumerate("XY"):
-        number = 7 + axis
-        step_figure(f"fig{number}_sqerr_{label.lower()}.png",
-                    f"Figure {number}: squared error in {label} (eq. {number + 3})", f"squared error in {label} (m²)",
-                    {name: (path[:, axis] - truth[:, axis]) ** 2 for name, path in paths.items()}, 0.8)
-    return written
-
-
-def write_table2(table: Table2, out: Path, command: str) -> list[Path]:
+def write_table(table: Table2, out: Path, command: str) -> list[Path]:
+    """OUT/table2.md, table2.csv and table2.json."""
     out.mkdir(parents=True, exist_ok=True)
     files = {
         "table2.md": markdown(table, command),
@@ -176,3 +113,15 @@ def write_table2(table: Table2, out: Path, command: str) -> list[Path]:
     for name, text in files.items():
         (out / name).write_text(text)
     return [out / n for n in files]
+
+
+def write_table2(result: Table2Result, out: Path, command: str) -> list[Path]:
+    """Everything Table 2 leaves under OUT: the table (md, csv, json), the paper's Figures 4-8 in
+    OUT/figures and seed 0's runs in OUT/runs/table2-seed0 (trajectories, metrics)."""
+    written = write_table(result.table, out, command)
+    if result.seeds:
+        seed0 = result.seeds[0][1]
+        b = result.scenario.building
+        written += figures(seed0, result.scenario.route.truth, b.landmarks, b.walls, out / "figures")
+        written += write_outputs(seed0, out / "runs" / "table2-seed0", command)
+    return written

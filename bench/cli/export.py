@@ -1,0 +1,31 @@
+"""`vslam-bench export-dlr`: the simulated building's run as a DLR Spatial Cognition file."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+
+from bench.cli.options import light_options, scenario_of, stream_options
+from bench.data.dlr import write_dlr
+from bench.frontend.scenario import DATASET_NAME
+
+NAME = "export-dlr"
+HELP = "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results") / "runs" / "dlr-sim.txt",
+                        help="the DLR file to write (its truth goes to OUT.truth; default results/runs/dlr-sim.txt)")
+    parser.add_argument("--seed", type=int, default=0, help="Monte Carlo seed of the odometry noise (default 0)")
+    light_options(parser)
+    stream_options(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    dataset = scenario_of(args).dataset(args.seed)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    write_dlr(replace(dataset, name=DATASET_NAME), args.out)
+    print(f"wrote {args.out} ({len(dataset.steps)} steps, {dataset.n_observations} observations, stream "
+          f"{dataset.stream_hash()}) and its truth; run it with: vslam-bench run --dataset dlr:{args.out}")
+    return 0

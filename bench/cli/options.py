@@ -1,0 +1,96 @@
+"""The options several commands share, and what they describe (estimators, the simulated
+scenario, the run cache)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import estimators
+from bench.core.errors import ConfigError
+from bench.core.run_cache import RunCache
+from bench.frontend.scenario import DEFAULT_LIGHT, Scenario
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def light(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"light must be a number >= 0, got {text!r}") from None
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"light must be >= 0, got {text}")
+    return value
+
+
+def estimator_option(parser: argparse.ArgumentParser, default: str) -> None:
+    """--estimator NAME, repeatable, into args.estimators; `default` says what runs without it."""
+    parser.add_argument(
+        "--estimator", action="append", dest="estimators", metavar="NAME",
+        help=f"an estimator to run (repeatable; default: {default})",
+    )
+
+
+def estimator_names(requested: list[str] | None) -> list[str]:
+    """The requested estimators (default: every available one), checked against the registry."""
+    known = estimators.available()
+    names = list(dict.fromkeys(requested or known))
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ConfigError(f"unknown estimator {unknown[0]!r}; known: {', '.join(known) or '(none)'}")
+    if not names:
+        raise ConfigError("no estimator is available")
+    return names
+
+
+def light_options(parser: argparse.ArgumentParser) -> None:
+    """--light and --no-filter: the camera's lighting and whether the light filter runs."""
+    parser.add_argument("--light", type=light, default=DEFAULT_LIGHT,
+                        help="specular strength: 0 none, 1 strong office lighting (default), 2 glare")
+    parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
+
+
+def stream_options(parser: argparse.ArgumentParser) -> None:
+    """--cache and --steps: where observation streams are cached, how much of the route to drive."""
+    parser.add_argument("--cache", type=Path, default=Path(".cache"),
+                        help="cache directory: observation streams in CACHE/streams, estimator runs in "
+                             "CACHE/runs (default .cache)")
+    parser.add_argument("--steps", type=positive_int,
+                        help="drive only the first STEPS steps of the route (a quick look; default all)")
+
+
+def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, default_estimators: str) -> None:
+    """The options table2 and sweep share: seeds (default `seeds`), estimators, output
+    directory, workers, stream cache and steps."""
+    parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
+    estimator_option(parser, default_estimators)
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
+    workers_option(parser, "parallel processes (default: CPU count)")
+    parser.add_argument("--recompute", action="store_true",
+                        help="run every estimator again instead of reading runs made earlier by the same "
+                             "code on the same stream from CACHE/runs (the new runs replace them)")
+    stream_options(parser)
+
+
+def workers_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--workers", type=positive_int, help=help_text)
+
+
+def scenario_of(args: argparse.Namespace) -> Scenario:
+    """The simulated scenario the options describe (light options where the command has them)."""
+    return Scenario(light=getattr(args, "light", DEFAULT_LIGHT), use_filter=not getattr(args, "no_filter", False),
+                    cache_dir=args.cache / "streams", max_steps=args.steps)
+
+
+def run_cache_of(args: argparse.Namespace) -> RunCache:
+    """The run cache the options describe (with --recompute it is written, never read)."""
+    return RunCache(args.cache / "runs", read=not args.recompute)

@@ -1,0 +1,40 @@
+"""`vslam-bench run`: every estimator on one data set; trajectories, metrics, a table and a
+Rerun recording."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bench.cli.exits import failures
+from bench.cli.options import estimator_names, estimator_option
+from bench.core.progress import MODES
+from bench.core.runner import run_estimators
+from bench.data import load
+from bench.recordings.run import record_run
+from bench.reports.run import markdown, write_outputs
+
+NAME = "run"
+HELP = "run estimators on one data set and write trajectories, metrics and a table"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
+    estimator_option(parser, "all available")
+    parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
+    parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
+    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
+
+
+def run(args: argparse.Namespace) -> int:
+    names = estimator_names(args.estimators)
+    dataset = load(args.dataset)
+    out = args.out if args.out is not None else Path("results") / "runs" / dataset.name
+    benchmark = run_estimators(dataset, names, progress=args.progress)
+    written = write_outputs(benchmark, out, args.command)
+    if not args.no_rerun:
+        written.append(record_run(benchmark, dataset, out / "run.rrd"))
+    print(markdown(benchmark, args.command), end="")
+    print(f"wrote {len(written)} files to {out}", file=sys.stderr)
+    return failures((r.name, r.error) for r in benchmark.failed)

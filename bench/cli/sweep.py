@@ -1,0 +1,29 @@
+"""`vslam-bench sweep`: the light ablation (RMSE against light, filter on and off)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bench.cli.exits import failures
+from bench.cli.options import estimator_names, light, run_cache_of, scenario_of, simulation_options
+from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
+from bench.reports.sweep import markdown, write_sweep
+
+NAME = "sweep"
+HELP = "the light ablation: RMSE against light intensity with the filter on and off"
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--lights", type=light, nargs="+", default=list(DEFAULT_LIGHTS),
+                        help=f"light intensities (default {' '.join(f'{v:g}' for v in DEFAULT_LIGHTS)})")
+    simulation_options(parser, 2, "Monte Carlo seeds per cell (default 2)", "all available")
+
+
+def run(args: argparse.Namespace) -> int:
+    names = estimator_names(args.estimators)
+    sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args))
+    written = write_sweep(sweep, names, args.out, args.command)
+    print(markdown(sweep, names, args.command), end="")
+    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    return failures(dict.fromkeys((r.name, "; ".join(r.failures)) for c in sweep.cells for r in c.rows if not r.ok))

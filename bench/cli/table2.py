@@ -1,0 +1,38 @@
+"""`vslam-bench table2`: the paper's Table 2 under identical conditions (the main job)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from bench.cli.exits import FAILED, failures
+from bench.cli.options import estimator_names, light_options, run_cache_of, scenario_of, simulation_options
+from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
+from bench.recordings.table2 import record_table2
+from bench.reports.table2 import markdown, write_table2
+
+NAME = "table2"
+HELP = ("the paper's Table 2 on the simulated building (Monte Carlo) and Victoria Park, with figures and a "
+        "Rerun recording")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    simulation_options(parser, DEFAULT_SEEDS, f"Monte Carlo seeds (default {DEFAULT_SEEDS})",
+                       "all available, plug-ins included")
+    light_options(parser)
+    parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
+    parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
+
+
+def run(args: argparse.Namespace) -> int:
+    names = estimator_names(args.estimators)
+    result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
+                        workers=args.workers, cache=run_cache_of(args))
+    written = write_table2(result, args.out, args.command)
+    if result.seeds and not args.no_rerun:
+        written.append(record_table2(result, args.out / "table2.rrd", workers=args.workers or os.cpu_count() or 1))
+    print(markdown(result.table, args.command), end="")
+    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    code = failures(result.failures)
+    return code if result.seeds else FAILED

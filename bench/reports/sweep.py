@@ -1,0 +1,86 @@
+"""The light ablation as files a user keeps: results/light_ablation.{md,json,png}.
+Presentation only: the numbers come from `bench.experiments.sweep`."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+from bench.core.jobs import EstimatorSpec, spec_name
+from bench.core.machine import machine_line
+from bench.experiments.sweep import Cell, Sweep
+from bench.reports.files import save_figure
+from bench.reports.table2 import runs_text
+
+
+def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
+    names = [spec_name(s) for s in specs]
+    cells, seeds = sweep.cells, sweep.seeds
+    lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
+             f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
+             f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
+             "against ground truth (m). Each cell names its observation stream.", "",
+             runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), ""]
+    lines.append("| light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (5 + len(names)))
+    for c in cells:
+        by = {r.name: r for r in c.rows}
+        vals = []
+        for n in names:
+            r = by.get(n)
+            if r is None or r.rmse_mean is None:
+                vals.append("failed" if r is not None and r.failures else "n/a")
+            else:
+                vals.append(f"{r.rmse_mean:.3f} ± {r.rmse_std:.3f}")
+        lines.append(f"| {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
+                     f"{c.totals.get('matched', 0)} | {c.totals.get('clutter', 0)} | " + " | ".join(vals) + " |")
+    lines.append("")
+    lines.append("Effect of the filter (RMSE off minus on, m; positive means the filter helped):")
+    lines.append("")
+    lines.append("| light | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (1 + len(names)))
+    for light in sorted({c.light for c in cells}):
+        on = {r.name: r for c in cells if c.light == light and c.use_filter for r in c.rows}
+        off = {r.name: r for c in cells if c.light == light and not c.use_filter for r in c.rows}
+        diffs = []
+        for n in names:
+            a, b = on.get(n), off.get(n)
+            ok = a is not None and b is not None and a.rmse_mean is not None and b.rmse_mean is not None
+            diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
+        lines.append(f"| {light:g} | " + " | ".join(diffs) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
+    names = [spec_name(s) for s in specs]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, n in enumerate(names):
+        colour = f"C{i}"
+        for use_filter, style in ((True, "-"), (False, "--")):
+            pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter
+                         for r in c.rows if r.name == n and r.rmse_mean is not None)
+            if pts:
+                ax.plot(*zip(*pts), style, marker="o", color=colour,
+                        label=f"{n} ({'filter' if use_filter else 'no filter'})")
+    ax.set_xlabel("light intensity (0 none, 1 strong office lighting, 2 glare)")
+    ax.set_ylabel("RMSE (m)")
+    ax.set_title("RMSE against light intensity")
+    ax.legend(fontsize=7, ncol=2)
+    return save_figure(fig, path)
+
+
+def write_sweep(sweep: Sweep, names: list[str], out: Path, command: str) -> list[Path]:
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "light_ablation.md"
+    md.write_text(markdown(sweep, names, command))
+    js = out / "light_ablation.json"
+    js.write_text(json.dumps({"command": command, "machine": machine_line(), **asdict(sweep)},
+                             indent=2, default=float) + "\n")
+    return [md, js, plot(sweep.cells, names, out / "light_ablation.png")]
