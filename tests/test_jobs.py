@@ -135,6 +135,22 @@ def test_the_fingerprint_follows_the_estimators_source(tmp_path, monkeypatch):
     assert RunCache(None).key("ekf", "aaaa") is None
 
 
+def test_the_fingerprint_finds_the_feeding_modules_by_module(tmp_path, monkeypatch):
+    (tmp_path / "fp_feeding.py").write_text("LOOP = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(run_cache, "FEEDING_MODULES", ("fp_feeding",))
+    code_fingerprint.cache_clear()
+    before = code_fingerprint("ekf")
+    (tmp_path / "fp_feeding.py").write_text("LOOP = 2\n")
+    code_fingerprint.cache_clear()
+    after = code_fingerprint("ekf")
+    code_fingerprint.cache_clear()
+    assert before != after
+    monkeypatch.setattr(run_cache, "FEEDING_MODULES", ("no_such_module_here",))
+    assert RunCache(tmp_path / "runs").key("ekf", "aaaa") is None  # no source: not cached
+    code_fingerprint.cache_clear()
+
+
 def test_table2_twice_reads_every_run_from_the_cache_with_identical_numbers(scenario, tmp_path, capsys):
     cache = tmp_path / "cache"
     args = ["table2", "--steps", str(STEPS), "--seeds", "2", "--estimator", "ekf", "--no-victoria",

@@ -4,7 +4,7 @@ already made instead of repeating minutes of identical arithmetic; `--recompute`
 
 Key: SHA-256 of the stream hash, the estimator's registry name and its code fingerprint: every
 source file of the package that defines it (a plug-in's own package), of `estimators/` and of
-the runner, and the versions of Python, numpy and gtsam and the machine type. Any edit to that
+the runner and the feeding loop (`FEEDING_MODULES`, found by module), and the versions of Python, numpy and gtsam and the machine type. Any edit to that
 code, another stream, another version: another key. Only registry names are cached (a factory
 handed in from Python has no fingerprint) and only successful runs (a failure is run again, so
 a transient error cannot stick). Entries are .npz files read without pickle; an unreadable one
@@ -29,6 +29,9 @@ from estimators.registry import target
 DEFAULT_RUN_CACHE = Path(".cache") / "runs"
 FORMAT = "runs-1"  # bump when the entry layout changes
 SOURCE_SUFFIXES = (".py", ".so", ".pyd")
+# The harness's modules that feed a data set to an estimator and record what it returns: the
+# runner and the data set's feeding loop (found by module, wherever the files lie).
+FEEDING_MODULES = ("bench.core.runner", "bench.core.dataset")
 
 
 def _package_files(module: str) -> list[Path]:
@@ -40,6 +43,14 @@ def _package_files(module: str) -> list[Path]:
         return sorted(p for root in spec.submodule_search_locations for p in Path(root).rglob("*")
                       if p.suffix in SOURCE_SUFFIXES and "__pycache__" not in p.parts)
     return [Path(spec.origin)] if spec.origin else []
+
+
+def _module_file(module: str) -> list[Path]:
+    """The source file of `module` itself."""
+    spec = importlib.util.find_spec(module)
+    if spec is None or spec.origin is None:
+        raise ImportError(f"no source for module {module!r}")
+    return [Path(spec.origin)]
 
 
 def _version(distribution: str) -> str:
@@ -54,7 +65,8 @@ def code_fingerprint(name: str) -> str:
     """The fingerprint of the code that runs registry estimator `name` (see the module docstring)."""
     h = hashlib.sha256(FORMAT.encode())
     module = target(name).partition(":")[0]
-    files = dict.fromkeys(_package_files(module) + _package_files("estimators") + [Path(__file__).with_name("runner.py")])
+    files = dict.fromkeys(_package_files(module) + _package_files("estimators")
+                          + [p for m in FEEDING_MODULES for p in _module_file(m)])
     for path in files:
         h.update(path.name.encode())
         h.update(path.read_bytes())
