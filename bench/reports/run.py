@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from bench.core.errors import ConfigError
 from bench.core.machine import machine_line
 from bench.core.metrics import Metrics
 from bench.core.runner import Benchmark, RunResult, evaluate
@@ -112,7 +113,7 @@ def write_outputs(benchmark: Benchmark, out_dir: str | Path, command: str) -> li
     DIR/table.md and DIR/table.csv; returns the paths written."""
     clash = [r.name for r in benchmark.results if r.name == Path(REFERENCE_FILE).stem or Path(r.name).name != r.name]
     if clash:
-        raise ValueError(f"estimator name {clash[0]!r} cannot name a file in {out_dir}")
+        raise ConfigError(f"estimator name {clash[0]!r} cannot name a file in {out_dir}; give the plug-in another name")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []

@@ -1,2 +1,3 @@
-"""The simulated world: a building with floor circles, lamps and sunlit doors (building.py),
-and the renderer that shows it to the robot's camera (render.py)."""
+"""The simulated world: a building with floor circles, lamps and sunlit doors (building), the
+robot's camera (camera), the renderer that shows the building to it (render) and the route driven
+through it (route)."""
