@@ -12,7 +12,8 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra as csgraph_dijkstra
 
-from bench.experiments.planning import expansion_section, office_grid, random_grid
+from bench.experiments.planning import measure_expansions, office_grid, random_grid
+from bench.reports.planning import expansion_section
 from planners import (
     OccupancyGrid,
     PlanningError,
@@ -328,7 +329,7 @@ def test_follow_keeps_to_the_order_of_a_path_that_returns_to_its_start():
 
 def test_expansion_section_reports_every_search_on_any_grid():
     grid = random_grid(np.random.default_rng(0), (30, 30), 0.2, 0.1)
-    text = expansion_section("tiny", grid, pairs=6, seed=0)
+    text = expansion_section("tiny", measure_expansions(grid, pairs=6, seed=0))
     for name in ("astar", "dijkstra", "bfs", "dfs"):
         assert f"| {name} |" in text
     assert "tiny" in text and "30 x 30" in text

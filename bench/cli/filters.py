@@ -3,16 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from bench.reports.filters import main
+from bench.experiments.frontend_eval import evaluate_rendered
+from bench.experiments.light_filter import evaluate_highlights
+from bench.reports.filters import write_filters
 
 NAME = "filters"
 HELP = "the light filter and detector evaluation (results/filters.md)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help="options of bench.reports.filters")
+    parser.add_argument("--out", type=Path, default=Path("results") / "filters.md",
+                        help="the report (default results/filters.md); its figures go to the folder "
+                             "figures/ beside it")
 
 
 def run(args: argparse.Namespace) -> int:
-    return main(args.rest)
+    highlights = evaluate_highlights()
+    rendered = evaluate_rendered()
+    written = write_filters(highlights, rendered, args.out, args.command)
+    print(f"wrote {len(written)} files: {args.out} and its figures in {args.out.parent / 'figures'}",
+          file=sys.stderr)
+    return 0

@@ -3,16 +3,15 @@ ground truth (animals, cups, fruit, masks in ../shared/data/highlights), the PSN
 step beyond plain Yang 2010, the speed of `remove_light` on a 320 x 240 frame and the contrast
 of black and white landmarks before and after it.
 
-`highlight_section()` returns the markdown section (results/filters.md takes it through
-`bench.reports.filters`) and writes results/figures/highlights_*.png; `python -m
-bench.experiments.light_filter` prints it. Parameters are the same for all four images; times are medians
-on one core (cv2.setNumThreads(1)); every random draw is seeded.
+`evaluate_highlights()` returns a `HighlightResult`; `bench.reports.filters` writes it into
+results/filters.md and results/figures/highlights_*.png (`vslam-bench filters`). Parameters are
+the same for all four images; times are medians on one core (cv2.setNumThreads(1)); every random
+draw is seeded.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,16 +21,13 @@ import numpy as np
 
 from bench.sim.camera import DEFAULT_CAMERA
 from bench.frontend.stream import floor_roi
-from bench.core.machine import machine_line
 from bench.sim.render import demo_world, render
 from bench.core.timing import median_seconds
-from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT, frame_light_mask, light_weight, remove_light
+from filters.light import REMOVE_LIGHT, frame_light_mask, light_weight, remove_light
 from filters.quality import psnr, ssim
 from filters.specular import YANG, Settings, specular_to_diffuse
 
-HIGHLIGHTS = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "highlights"
-FIGURES = Path("results") / "figures"
-COMMAND = "python -m bench.experiments.light_filter"
+HIGHLIGHTS = Path(__file__).resolve().parents[3] / "shared" / "data" / "highlights"  # beside the repository
 NAMES = ("animals", "cups", "fruit", "masks")
 # PSNR (dB) published for these images: Yang 2010 as SIHR (vitorsr/SIHR) reproduces it, and the
 # best value published per image; the reference numbers of the issue.
@@ -89,17 +85,72 @@ def _one_core(measure: Callable[[], float]) -> float:
         cv2.setNumThreads(threads)
 
 
-def _save(name: str, tiles: list[np.ndarray], height: int = 240) -> Path:
-    """results/figures/highlights_<name>.png: the tiles side by side, `height` px high."""
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    path = FIGURES / f"highlights_{name}.png"
-    width = round(tiles[0].shape[1] * height / tiles[0].shape[0])
-    row = np.hstack([cv2.resize(t, (width, height), interpolation=cv2.INTER_AREA) for t in tiles])
-    cv2.imwrite(str(path), cv2.cvtColor(row, cv2.COLOR_RGB2BGR))
-    return path
+@dataclass(frozen=True)
+class ImageScore:
+    """One standard image: PSNR (dB) and SSIM against its ground truth, raw and after our filter."""
+
+    name: str
+    size: tuple[int, int]  # width, height
+    raw: tuple[float, float]  # PSNR, SSIM of the input
+    ours: tuple[float, float]  # PSNR, SSIM of OURS
+    fast_psnr: float  # of FAST
+    seconds: float  # OURS, median on one core
+    fast_seconds: float  # FAST, median on one core
+    tiles: tuple[np.ndarray, np.ndarray, np.ndarray]  # input, ours, ground truth (RGB)
+
+    @property
+    def margin(self) -> float:
+        """dB above both Yang 2010 (SIHR) and the raw image (the target: > 0)."""
+        return min(self.ours[0] - SIHR_YANG[self.name], self.ours[0] - self.raw[0])
 
 
-def _standard_images() -> list[str]:
+@dataclass(frozen=True)
+class StepRow:
+    """One method of STEPS: PSNR (dB) per image of NAMES."""
+
+    label: str
+    psnr: tuple[float, ...]
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.psnr))
+
+
+@dataclass(frozen=True)
+class FrameScores:
+    """remove_light on rendered frames: PSNR against the true diffuse image, the contrast of the
+    black and white discs, the speed on one core."""
+
+    psnr: tuple[tuple[float, float, float], ...]  # per frame: raw, remove_light, the full scheme
+    black: int  # black disc centres in view, over the frames
+    white: int
+    contrast: tuple[float, float, float]  # Michelson: before, after remove_light, after the full scheme
+    seconds: float  # remove_light, median of FRAME_RUNS
+    seconds_full: float  # the full scheme, median of 20
+    mask_seconds: float  # frame_light_mask, median of FRAME_RUNS
+    tiles: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # frame, light mask (bool), remove_light, diffuse
+
+
+@dataclass(frozen=True)
+class HighlightResult:
+    images: tuple[ImageScore, ...]  # in the order of NAMES
+    steps: tuple[StepRow, ...]  # in the order of STEPS
+    frames: FrameScores
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean([i.ours[0] for i in self.images]))
+
+    @property
+    def mean_raw(self) -> float:
+        return float(np.mean([i.raw[0] for i in self.images]))
+
+    @property
+    def mean_fast(self) -> float:
+        return float(np.mean([i.fast_psnr for i in self.images]))
+
+
+def _standard_images() -> tuple[ImageScore, ...]:
     images = {name: (_load(name), _load(f"{name}_gt")) for name in NAMES}
     raw = {n: (psnr(i, t), ssim(i, t)) for n, (i, t) in images.items()}
     outputs = {n: OURS.run(i) for n, (i, _) in images.items()}
@@ -111,50 +162,17 @@ def _standard_images() -> list[str]:
     fast_seconds = {
         n: _one_core(lambda i=i: median_seconds(lambda: FAST.run(i), 5)) for n, (i, _) in images.items()
     }
-    for name, (image, truth) in images.items():
-        _save(name, [image, outputs[name], truth])
-
-    lines = [
-        "| image | size | raw PSNR / SSIM | ours PSNR / SSIM | Yang 2010 (SIHR) | best published "
-        "| target: > Yang and >= raw | time ours (s) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for name, (image, _) in images.items():
-        margin = min(ours[name][0] - SIHR_YANG[name], ours[name][0] - raw[name][0])
-        verdict = f"met (+{margin:.2f} dB)" if margin > 0 else f"missed by {-margin:.2f} dB"
-        lines.append(
-            f"| {name} | {image.shape[1]}x{image.shape[0]} | {raw[name][0]:.2f} / {raw[name][1]:.4f} "
-            f"| **{ours[name][0]:.2f}** / {ours[name][1]:.4f} | {SIHR_YANG[name]:.1f} "
-            f"| {BEST_PUBLISHED[name]:.1f} | {verdict} | {seconds[name]:.3f} |"
-        )
-    mean = float(np.mean([v[0] for v in ours.values()]))
-    mean_raw = float(np.mean([v[0] for v in raw.values()]))
-    mean_fast = float(np.mean(list(fast.values())))
-    lines += [
-        f"| mean | | {mean_raw:.2f} | **{mean:.2f}** | {np.mean(list(SIHR_YANG.values())):.2f} "
-        f"| {np.mean(list(BEST_PUBLISHED.values())):.2f} "
-        f"| moonshot (mean >= {MOONSHOT}): {'met' if mean >= MOONSHOT else f'missed by {MOONSHOT - mean:.2f} dB'} | |",
-        "",
-        f"Fast path ({FAST.label}): PSNR "
-        + ", ".join(f"{n} {fast[n]:.2f}" for n in NAMES)
-        + f"; mean {mean_fast:.2f} dB, {mean - mean_fast:.2f} dB below the full scheme, at "
-        + ", ".join(f"{fast_seconds[n] * 1e3:.0f}" for n in NAMES)
-        + " ms per image (full: "
-        + ", ".join(f"{seconds[n] * 1e3:.0f}" for n in NAMES)
-        + " ms). SIHR's MATLAB Yang 2010 needs 0.16 s for a ~640x480 image.",
-        "",
-        "Figures: results/figures/highlights_<image>.png (input | ours | ground truth).",
-    ]
-    return lines
+    return tuple(
+        ImageScore(name, (image.shape[1], image.shape[0]), raw[name], ours[name], fast[name], seconds[name],
+                   fast_seconds[name], (image, outputs[name], truth))
+        for name, (image, truth) in images.items()
+    )
 
 
-def _steps() -> list[str]:
+def _steps() -> tuple[StepRow, ...]:
     images = [(_load(name), _load(f"{name}_gt")) for name in NAMES]
-    lines = ["| step | " + " | ".join(NAMES) + " | mean PSNR (dB) |", "|---|" + "---|" * (len(NAMES) + 1)]
-    for method in STEPS:
-        scores = [psnr(method.run(image), truth) for image, truth in images]
-        lines.append(f"| {method.label} | " + " | ".join(f"{s:.2f}" for s in scores) + f" | {np.mean(scores):.2f} |")
-    return lines
+    return tuple(StepRow(method.label, tuple(psnr(method.run(image), truth) for image, truth in images))
+                 for method in STEPS)
 
 
 def _michelson(image: np.ndarray, black: list[tuple[int, int]], white: list[tuple[int, int]]) -> float:
@@ -165,7 +183,7 @@ def _michelson(image: np.ndarray, black: list[tuple[int, int]], white: list[tupl
     return float((high - low) / (high + low))
 
 
-def _frames() -> list[str]:
+def _frames() -> FrameScores:
     world = demo_world(seed=0)
     polarity = dict(zip(world.ids.tolist(), world.polarity.tolist()))
     rng = np.random.default_rng(7)
@@ -195,69 +213,10 @@ def _frames() -> list[str]:
     seconds = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi), FRAME_RUNS))
     seconds_full = _one_core(lambda: median_seconds(lambda: remove_light(frame.image, roi, settings=full), 20))
     mask_seconds = _one_core(lambda: median_seconds(mask, FRAME_RUNS))
-    _save("frame", [frame.image, np.repeat(mask()[..., None] * 255, 3, 2).astype(np.uint8),
-                    after[-1], frame.diffuse])
-    return [
-        f"Rendered 320x240 frames (bench.sim.render, demo_world(0), light 1, poses {FRAME_POSES}, "
-        f"rng seed 7), filtered on the front-end's ROI (bench.frontend.stream.floor_roi): "
-        f"`remove_light(image, roi)`. PSNR against the renderer's true diffuse image, raw -> "
-        f"remove_light (fast path, the default) / full iterative scheme: "
-        + "; ".join(f"{a:.2f} -> {b:.2f} / {c:.2f}" for a, b, c in rows)
-        + ".",
-        "",
-        f"Michelson contrast between the black and the white discs ({len(black)} black, {len(white)} "
-        f"white disc centres in view over the {len(frames)} frames): {contrast(before):.4f} before, "
-        f"{contrast(after):.4f} after remove_light, {contrast(after_full):.4f} after the full scheme. "
-        "Black and white discs are achromatic: the guard leaves them as they are.",
-        "",
-        f"Speed per 320x240 frame on one core (median of {FRAME_RUNS} runs, the sun-lit frame): "
-        f"remove_light **{seconds * 1e3:.2f} ms** (target 2 ms; light_mask alone {mask_seconds * 1e3:.2f} ms); "
-        f"the full iterative scheme (scale 1, sigma_s 0.25, guide averaged over 5x5 px, up to 10 "
-        f"iterations) {seconds_full * 1e3:.1f} ms "
-        "(median of 20).",
-        "",
-        "Figure: results/figures/highlights_frame.png (frame | light_mask | remove_light | true diffuse).",
-    ]
+    return FrameScores(tuple(rows), len(black), len(white), (contrast(before), contrast(after), contrast(after_full)),
+                       seconds, seconds_full, mask_seconds, (frame.image, mask(), after[-1], frame.diffuse))
 
 
-def highlight_section() -> str:
-    """The markdown section on the light filter (see the module docstring)."""
-    lines = [
-        "## Light filter on the highlight images",
-        "",
-        f"Produced by `highlight_section()` in bench/filters_eval.py (`{COMMAND}`). Machine: "
-        f"{machine_line()}. Images read with "
-        "cv2.imread, BGR -> RGB, 8 bit; PSNR with peak 255; SSIM is Wang et al. 2004 (11x11 Gaussian "
-        "window, sigma 1.5, K1 0.01, K2 0.03) averaged over the three RGB channels, equal to "
-        "scikit-image's. The same parameters (`filters.specular.Settings()`, `light_weight` ramp 1) "
-        "serve all four images: no per-image tuning.",
-        "",
-        *_standard_images(),
-        "",
-        "### Each step beyond plain Yang 2010 (PSNR, dB)",
-        "",
-        *_steps(),
-        "",
-        "The hue guide stops lambda_max from pairing a red with a green; the noise margin stops "
-        "diffuse pixels darker than their neighbours' mean from being stripped of their noise; the "
-        "achromatic guard and the spike suppression stop near-grey and mixed edge pixels from "
-        "being read as highlights; the soft light mask spares the pixels the light does not reach. "
-        "The front-end's remove_light runs settings made for the simulated camera (noise 0.01, "
-        f"hard mask with a {FRAME_PATCH} px patch, chroma >= {FRAME_MIN_CHROMA * 255:.0f} levels, reopened, "
-        "fast path), not for these images.",
-        "",
-        "### remove_light on rendered frames",
-        "",
-        *_frames(),
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def main() -> int:
-    print(highlight_section())
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def evaluate_highlights() -> HighlightResult:
+    """The light filter on the four standard images, step by step, and on rendered frames."""
+    return HighlightResult(_standard_images(), _steps(), _frames())

@@ -1,23 +1,23 @@
 """Measure the paper's planning claim: A* expands fewer nodes than breadth- and depth-first
-search. Every search runs on the same start/goal pairs of an office-like floor plan and of
-random grids; `python -m bench.experiments.planning` writes results/planning.md.
+search. Every search runs on the same start/goal pairs of the simulated building, of an
+office-like floor plan and of random grids, and A* plans the building's route.
 
-The office is synthetic (rooms along corridors, doors in the corridor walls, a corridor ring
-for loops), seeded, 60 m x 45 m, until the simulated building of bench/sim/ exists;
-`expansion_section` accepts any grid.
+`run_planning` returns a `PlanningResult` (`Expansions` per kind of grid, `Route`);
+`bench.reports.planning` writes it as results/planning.md (`vslam-bench planning`).
+`measure_expansions` accepts any grid. The office is synthetic (rooms along corridors, doors in
+the corridor walls, a corridor ring for loops), seeded, 60 m x 45 m.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from collections.abc import Sequence
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 
-from bench.core.machine import machine_line
+from bench.sim.building import build, route_waypoints
+from bench.sim.route import occupancy
 from planners import SEARCHES, OccupancyGrid, PlanningError, astar, follow, path_length, plan_through, smooth
 
 DOOR = 1.2  # m
@@ -77,12 +77,74 @@ def random_grid(rng: np.random.Generator, shape: tuple[int, int], density: float
     return OccupancyGrid(rng.random(shape) < density, resolution)
 
 
-def _describe(grids: Sequence[OccupancyGrid]) -> str:
-    shapes = sorted({f"{g.shape[0]} x {g.shape[1]}" for g in grids})
-    res = sorted({f"{g.resolution:g}" for g in grids})
-    occupied = np.mean([g.occupied.mean() for g in grids])
-    count = f"{len(grids)} grids of " if len(grids) > 1 else ""
-    return f"{count}{', '.join(shapes)} cells at {', '.join(res)} m ({100 * occupied:.1f} % occupied)"
+@dataclass(frozen=True)
+class SearchRow:
+    """One search over the pairs: medians, and the per-pair ratios' medians."""
+
+    name: str
+    expansions: float  # median
+    expansions_vs_astar: float  # median of expansions / A*'s, per pair
+    astar_fewer: int | None  # pairs where A* expands fewer (None for A* itself)
+    pairs: int
+    cost: float  # median, m
+    cost_vs_optimum: float  # median of cost / Dijkstra's, per pair
+    cpu_seconds: float  # median
+
+
+@dataclass(frozen=True)
+class Expansions:
+    """Every search on the same start/goal pairs of one or more grids."""
+
+    shapes: tuple[tuple[int, int], ...]  # one per grid
+    resolutions: tuple[float, ...]  # one per grid, m
+    occupied: float  # mean occupied share of the grids
+    pairs: int  # measured, over all grids
+    seed: int
+    redrawn: int  # unreachable draws redrawn
+    rows: tuple[SearchRow, ...]  # in the order of planners.SEARCHES
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Median CPU and wall-clock seconds of `repeats` calls."""
+
+    cpu: float
+    wall: float
+    repeats: int
+
+
+@dataclass(frozen=True)
+class Route:
+    """A* corner to corner, the A* route through the waypoints, smoothed and driven by pure pursuit."""
+
+    far_start: tuple[float, float]
+    far_goal: tuple[float, float]
+    far_cost: float
+    far_expansions: int
+    far_time: Timing
+    waypoints: int
+    route_cost: float
+    route_expansions: int
+    route_time: Timing
+    smoothed_length: float
+    smooth_time: Timing
+    reached: bool
+    goal_error: float
+    driven: float
+    cross_track_max: float
+    cross_track_median: float
+    collisions: int  # driven poses in inflated cells
+
+
+@dataclass(frozen=True)
+class PlanningResult:
+    pairs: int  # per grid
+    random_grids: int
+    seed: int
+    building: Expansions
+    office: Expansions
+    random: Expansions
+    route: Route
 
 
 def _measure(search, grid: OccupancyGrid, start, goal) -> tuple[int, float, float]:
@@ -92,12 +154,10 @@ def _measure(search, grid: OccupancyGrid, start, goal) -> tuple[int, float, floa
     return result.expansions, result.cost, time.process_time() - t0
 
 
-def expansion_section(
-    title: str, grids: OccupancyGrid | Sequence[OccupancyGrid], pairs: int = 20, seed: int = 0
-) -> str:
-    """A markdown section: every search on `pairs` start/goal pairs per grid, drawn uniformly
-    from the free cells (seeded; unreachable draws are redrawn and counted), with the median
-    expansions, cost and CPU time of each search and its ratios to A* and to the optimum."""
+def measure_expansions(grids: OccupancyGrid | Sequence[OccupancyGrid], pairs: int = 20, seed: int = 0) -> Expansions:
+    """Every search on `pairs` start/goal pairs per grid, drawn uniformly from the free cells
+    (seeded; unreachable draws are redrawn and counted): the median expansions, cost and CPU time
+    of each search and its ratios to A* and to the optimum."""
     grids = [grids] if isinstance(grids, OccupancyGrid) else list(grids)
     rng = np.random.default_rng(seed)
     runs: dict[str, list[tuple[int, float, float]]] = {name: [] for name in SEARCHES}
@@ -117,118 +177,78 @@ def expansion_section(
             done += 1
     data = {name: np.array(rows).reshape(-1, 3) for name, rows in runs.items()}
     astar_exp, best = data["astar"][:, 0], data["dijkstra"][:, 1]
-    lines = [
-        f"## {title}",
-        "",
-        f"{_describe(grids)}; {len(best)} start/goal pairs drawn from the free cells (seed {seed}), "
-        f"{redrawn} unreachable draws redrawn. Medians over the pairs; ratios are per pair, then the median.",
-        "",
-        "| search | expansions | expansions / A* | pairs where A* expands fewer | cost (m) | cost / optimum "
-        "| CPU time (ms) |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
-    ]
-    for name, d in data.items():
-        fewer = "-" if name == "astar" else f"{int(np.sum(astar_exp < d[:, 0]))} / {len(d)}"
-        lines.append(
-            f"| {name} | {np.median(d[:, 0]):.0f} | {np.median(d[:, 0] / astar_exp):.2f} | {fewer} "
-            f"| {np.median(d[:, 1]):.2f} | {np.median(d[:, 1] / best):.3f} | {1e3 * np.median(d[:, 2]):.1f} |"
+    rows = tuple(
+        SearchRow(
+            name=name,
+            expansions=float(np.median(d[:, 0])),
+            expansions_vs_astar=float(np.median(d[:, 0] / astar_exp)),
+            astar_fewer=None if name == "astar" else int(np.sum(astar_exp < d[:, 0])),
+            pairs=len(d),
+            cost=float(np.median(d[:, 1])),
+            cost_vs_optimum=float(np.median(d[:, 1] / best)),
+            cpu_seconds=float(np.median(d[:, 2])),
         )
-    return "\n".join(lines) + "\n"
+        for name, d in data.items()
+    )
+    return Expansions(
+        shapes=tuple((int(g.shape[0]), int(g.shape[1])) for g in grids),
+        resolutions=tuple(float(g.resolution) for g in grids),
+        occupied=float(np.mean([g.occupied.mean() for g in grids])),
+        pairs=len(best), seed=seed, redrawn=redrawn, rows=rows,
+    )
 
 
-def _timed(run, repeats: int) -> str:
-    """Median CPU and wall-clock milliseconds of `repeats` calls, as text."""
+def _timed(run, repeats: int) -> Timing:
+    """Median CPU and wall-clock seconds of `repeats` calls."""
     times = []
     for _ in range(repeats):
         cpu, wall = time.process_time(), time.perf_counter()
         run()
         times.append((time.process_time() - cpu, time.perf_counter() - wall))
-    cpu, wall = 1e3 * np.median(times, axis=0)
-    return f"median {cpu:.0f} ms CPU / {wall:.0f} ms wall over {repeats} runs"
+    cpu, wall = np.median(times, axis=0)
+    return Timing(float(cpu), float(wall), repeats)
 
 
-def route_section(grid: OccupancyGrid, waypoints: np.ndarray, repeats: int = 5) -> str:
+def measure_route(grid: OccupancyGrid, waypoints: np.ndarray, repeats: int = 5) -> Route:
     """The A* route through waypoints, smoothed and driven by pure pursuit: lengths and the
-    median planning times."""
+    median planning times; and A* from one corner of the free cells to the other."""
     route = plan_through(grid, waypoints)
     smoothed = smooth(grid, route.points, spacing=0.25)
     run = follow(smoothed, (*smoothed[0], 0.0), dt=0.1, lookahead=0.6, speed=0.93)
-    collisions = int(np.sum(~grid.is_free(run.poses[:, :2])))
     free = np.argwhere(~grid.occupied)
     corners = free[[np.argmin(free.sum(axis=1)), np.argmax(free.sum(axis=1))]]
     far = astar(grid, *grid.to_world(corners))
-    t_far = _timed(lambda: astar(grid, far.points[0], far.points[-1]), repeats)
-    t_route = _timed(lambda: plan_through(grid, waypoints), repeats)
-    t_smooth = _timed(lambda: smooth(grid, route.points, spacing=0.25), repeats)
-    return "\n".join(
-        [
-            "## Route and timing (the simulated building)",
-            "",
-            f"- A* corner to corner ({far.points[0][0]:.2f}, {far.points[0][1]:.2f}) -> "
-            f"({far.points[-1][0]:.2f}, {far.points[-1][1]:.2f}): {far.cost:.2f} m, {far.expansions} expansions, "
-            f"{t_far}.",
-            f"- The building's route through {len(waypoints)} waypoints (three loops and the outside path): "
-            f"A* {route.cost:.1f} m ({route.expansions} expansions, {t_route}); "
-            f"shortcut smoothing and resampling to 0.25 m: {path_length(smoothed):.1f} m ({t_smooth}).",
-            f"- Pure pursuit (lookahead 0.6 m, 0.93 m/s, dt 0.1 s) on the smoothed route: reached {run.reached}, "
-            f"goal error {run.goal_error:.3f} m, driven {run.length:.1f} m, cross-track max "
-            f"{run.cross_track.max():.3f} m / median {np.median(run.cross_track):.3f} m, "
-            f"{collisions} poses in inflated cells (the inflation margin is {ROBOT_RADIUS} m).",
-            "",
-        ]
+    return Route(
+        far_start=(float(far.points[0][0]), float(far.points[0][1])),
+        far_goal=(float(far.points[-1][0]), float(far.points[-1][1])),
+        far_cost=float(far.cost),
+        far_expansions=int(far.expansions),
+        far_time=_timed(lambda: astar(grid, far.points[0], far.points[-1]), repeats),
+        waypoints=len(waypoints),
+        route_cost=float(route.cost),
+        route_expansions=int(route.expansions),
+        route_time=_timed(lambda: plan_through(grid, waypoints), repeats),
+        smoothed_length=float(path_length(smoothed)),
+        smooth_time=_timed(lambda: smooth(grid, route.points, spacing=0.25), repeats),
+        reached=bool(run.reached),
+        goal_error=float(run.goal_error),
+        driven=float(run.length),
+        cross_track_max=float(run.cross_track.max()),
+        cross_track_median=float(np.median(run.cross_track)),
+        collisions=int(np.sum(~grid.is_free(run.poses[:, :2]))),
     )
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bench.experiments.planning", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--pairs", type=int, default=20, help="start/goal pairs per grid")
-    parser.add_argument("--random-grids", type=int, default=10)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", type=Path, default=Path("results/planning.md"))
-    args = parser.parse_args(argv)
-    from bench.sim.building import build, route_waypoints
-    from bench.sim.route import occupancy
-
+def run_planning(pairs: int = 20, random_grids: int = 10, seed: int = 0) -> PlanningResult:
+    """Every search on the simulated building, the seeded office and `random_grids` random
+    100 x 100 grids (30 % occupied), `pairs` pairs per grid; then the building's route."""
     building = occupancy(build())
-    office = office_grid(args.seed)
-    rng = np.random.default_rng(args.seed)
-    randoms = [random_grid(rng, (100, 100), 0.3, 0.1) for _ in range(args.random_grids)]
-    command = "python -m bench.experiments.planning" + "".join(f" {a}" for a in (argv if argv is not None else sys.argv[1:]))
-    text = "\n".join(
-        [
-            "# Planning: node expansions and path cost of A*, Dijkstra, BFS and DFS",
-            "",
-            f"Command: `{command}`  ",
-            f"Machine: {machine_line()}. "
-            "Single-threaded pure Python; the machine is shared with other jobs, so CPU time (process time) "
-            "is the figure to compare and wall-clock time is given beside it.",
-            "",
-            "The graph: free cells, 8-connected, straight step 1 cell, diagonal sqrt(2) cells, no corner "
-            "cutting (a diagonal step needs both cells beside it free). Every search tests for the goal when "
-            "it closes a cell; an expansion is a closed cell. A* uses the octile heuristic, ties to the "
-            "smaller h. DFS pushes the neighbours E, N, W, S, NE, NW, SW, SE and so tries SE first.",
-            "",
-            expansion_section(
-                "The simulated building (bench.sim.building, 60 m x 45 m plus the outside path, inflated "
-                "by the robot radius)", building, args.pairs, args.seed,
-            ),
-            expansion_section(
-                f"Random office floor plans (seed {args.seed}, 60 m x 45 m, inflated by {ROBOT_RADIUS} m)",
-                office,
-                args.pairs,
-                args.seed,
-            ),
-            expansion_section(
-                f"Random grids (30 % of cells occupied, seed {args.seed})", randoms, args.pairs, args.seed
-            ),
-            route_section(building, route_waypoints()),
-        ]
+    rng = np.random.default_rng(seed)
+    randoms = [random_grid(rng, (100, 100), 0.3, 0.1) for _ in range(random_grids)]
+    return PlanningResult(
+        pairs=pairs, random_grids=random_grids, seed=seed,
+        building=measure_expansions(building, pairs, seed),
+        office=measure_expansions(office_grid(seed), pairs, seed),
+        random=measure_expansions(randoms, pairs, seed),
+        route=measure_route(building, route_waypoints()),
     )
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(text)
-    print(text)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
