@@ -13,13 +13,12 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 import rerun.chunk as rc  # noqa: E402
 
+from bench.core.style import LANDMARKS, WALLS, colour_for  # noqa: E402
 from bench.recordings.rerun import (  # noqa: E402
-    COLOURS,
     CameraFrame,
     EstimatorTrack,
     PlanLayer,
     cell_centres,
-    colour_for,
     ellipse_polygons,
     thinned,
     write_recording,
@@ -81,6 +80,16 @@ def _rows(path: Path) -> tuple[dict[str, int], dict[str, list[dict]], set[str]]:
     return rows, chunks, static
 
 
+def _floor(xy: np.ndarray) -> np.ndarray:
+    """(n, 2) plan points as the recording's 3-D points on the floor (z = 0)."""
+    return np.column_stack([xy, np.zeros(len(xy))])
+
+
+def _rgb(packed: int) -> tuple[int, int, int]:
+    """A colour component as Rerun stores it (0xRRGGBBAA) as RGB 0-255."""
+    return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
 def _column(chunks: list[dict], name: str) -> list:
     """One component column over an entity's chunks, sorted by step when it has one."""
     pairs = [(s, v) for c in chunks if name in c for s, v in zip(c.get("step", [0] * len(c[name])), c[name])]
@@ -120,15 +129,15 @@ def test_per_step_entities_have_one_row_per_step(run):
 def test_logged_values_are_the_given_ones(run):
     _, chunks, _ = _rows(run["path"])
     ekf = run["ekf"]
-    positions = np.array(_column(chunks["world/ekf/pose"], "Points2D:positions"))[:, 0]
-    np.testing.assert_allclose(positions, ekf.poses[:, :2], atol=1e-5)
-    last_path = np.array(_column(chunks["world/ekf/path"], "LineStrips2D:strips")[-1][0])
-    np.testing.assert_allclose(last_path, ekf.poses[:, :2], atol=1e-5)
-    for k, labels, points in zip(SNAPSHOT_STEPS, _column(chunks["world/ekf/landmarks"], "Points2D:labels"),
-                                 _column(chunks["world/ekf/landmarks"], "Points2D:positions")):
+    positions = np.array(_column(chunks["world/ekf/pose"], "Points3D:positions"))[:, 0]
+    np.testing.assert_allclose(positions, _floor(ekf.poses[:, :2]), atol=1e-5)
+    last_path = np.array(_column(chunks["world/ekf/path"], "LineStrips3D:strips")[-1][0])
+    np.testing.assert_allclose(last_path, _floor(ekf.poses[:, :2]), atol=1e-5)
+    for k, labels, points in zip(SNAPSHOT_STEPS, _column(chunks["world/ekf/landmarks"], "Points3D:labels"),
+                                 _column(chunks["world/ekf/landmarks"], "Points3D:positions")):
         snapshot = ekf.landmark_snapshots[k]
         assert labels == [str(i) for i in sorted(snapshot)]
-        np.testing.assert_allclose(points, [snapshot[i][0] for i in sorted(snapshot)], atol=1e-5)
+        np.testing.assert_allclose(points, _floor(np.array([snapshot[i][0] for i in sorted(snapshot)])), atol=1e-5)
     errors = np.array(_column(chunks["errors/ekf"], "Scalars:scalars"))[:, 0]
     np.testing.assert_allclose(errors, np.hypot(*(ekf.poses[:, :2] - run["truth"][:, :2]).T), atol=1e-9)
     jpeg = bytes(_column(chunks["camera/raw"], "EncodedImage:blob")[0][0])
@@ -151,9 +160,55 @@ def test_blueprint_is_stored_with_map_camera_and_plot_views(run):
         data = chunk.to_record_batch().to_pydict()
         for key in ("ViewBlueprint:class_identifier", "ViewBlueprint:space_origin", "ViewContents:query"):
             views[key] += [v for row in data.get(key, []) for v in row]
-    assert set(views["ViewBlueprint:class_identifier"]) >= {"2D", "TimeSeries", "TextLog"}
-    assert views["ViewBlueprint:space_origin"].count("camera") == 3
+    assert sorted(views["ViewBlueprint:class_identifier"]) == ["2D", "2D", "2D", "3D", "TextLog", "TimeSeries"]
+    assert views["ViewBlueprint:space_origin"].count("camera") == 3  # the images stay 2-D
     assert {"/world/**", "/plan/**", "$origin/detections"} <= set(views["ViewContents:query"])
+
+
+def _map_view(path: Path) -> tuple[dict, dict]:
+    """The blueprint's 3-D view (its ViewBlueprint and ViewContents rows) and its eye."""
+    reader = rc.RrdReader(path)
+    (store,) = reader.blueprints()
+    entities = {c.entity_path: c.to_record_batch().to_pydict() for c in reader.stream(store=store)}
+    (view,) = [e for e, d in entities.items() if d.get("ViewBlueprint:class_identifier") == [["3D"]]]
+    return entities[view] | entities[f"{view}/ViewContents"], entities[f"{view}/EyeControls3D"]
+
+
+def test_the_map_is_3d_on_the_floor_in_a_z_up_frame_seen_from_above(run):
+    _, chunks, static = _rows(run["path"])
+    assert "" in static and _column(chunks[""], "ViewCoordinates:xyz") == [[[3, 5, 1]]]  # x right, y forward, z up
+    truth_path = np.array(_column(chunks["world/truth/path"], "LineStrips3D:strips")[-1][0])
+    np.testing.assert_allclose(truth_path, _floor(run["truth"][:, :2]), atol=1e-5)  # x, y as logged: not mirrored
+    (walls,) = _column(chunks["world/walls"], "LineStrips3D:strips")
+    np.testing.assert_allclose(walls, [[[0, 0, 0], [5, 0, 0]], [[5, 0, 0], [5, 4, 0]]])
+    (landmarks,) = _column(chunks["world/landmarks"], "Points3D:positions")
+    assert np.allclose(np.array(landmarks)[:, 2], 0.0)
+    for entity, component in (("world/ekf/pose/ellipse", "LineStrips3D:strips"), ("world/ekf/ellipses",
+                              "LineStrips3D:strips"), ("plan/path", "LineStrips3D:strips")):
+        strips = [np.array(s) for row in _column(chunks[entity], component) for s in row]
+        assert all(s.shape[1] == 3 and np.allclose(s[:, 2], 0.0) for s in strips), entity
+    (cells,) = _column(chunks["plan/grid"], "Boxes3D:centers")
+    assert np.all(np.array(cells)[:, 2] < 0)  # just under the floor, so paths over them stay visible
+    archetypes = {c.split(":")[0] for e, cs in chunks.items() if e.startswith(("world", "plan")) for d in cs
+                  for c in d if ":" in c}
+    assert archetypes == {"Points3D", "Arrows3D", "LineStrips3D", "Boxes3D", "TextLog"}  # nothing 2-D
+    view, eye = _map_view(run["path"])
+    assert view["ViewBlueprint:space_origin"] == [["/"]] and view["ViewContents:query"] == [["/world/**", "/plan/**"]]
+    ((position,),), ((target,),), ((up,),) = (eye[f"EyeControls3D:{k}"] for k in ("position", "look_target", "eye_up"))
+    assert position[:2] == pytest.approx(target[:2]) and target[2] == 0 and position[2] > 0  # straight down
+    assert up == [0.0, 1.0, 0.0]  # +y up the screen, so +x to the right: a right-handed plan, not mirrored
+
+
+def test_recordings_use_the_shared_colours(run):
+    _, chunks, _ = _rows(run["path"])
+    for name in ("truth", "ekf", "ckf"):
+        entity = f"world/{name}/path"
+        assert {_rgb(c) for row in _column(chunks[entity], "LineStrips3D:colors") for c in row} == {
+            colour_for(name)}, entity
+    (series,) = _column(chunks["errors/ekf"], "SeriesLines:colors")
+    assert _rgb(series[0]) == colour_for("ekf")
+    for entity, archetype, colour in (("world/walls", "LineStrips3D", WALLS), ("world/landmarks", "Points3D", LANDMARKS)):
+        assert [[_rgb(c) for c in row] for row in _column(chunks[entity], f"{archetype}:colors")] == [[colour]]
 
 
 def test_ellipse_budget_thins_snapshot_steps_but_keeps_the_last(tmp_path):
@@ -194,12 +249,6 @@ def test_cell_centres_follow_the_occupancy_grid_convention():
     occupied = np.zeros((3, 4), bool)
     occupied[1, 2] = True  # row 1 is along y, column 2 along x
     np.testing.assert_allclose(cell_centres(occupied, 0.5, (10.0, 20.0)), [[11.25, 20.75]])
-
-
-def test_colours_are_fixed_and_distinct():
-    assert colour_for("ekf") == COLOURS["ekf"]
-    assert len({colour_for(n) for n in ("truth", "ekf", "ckf", "srckf", "isam2", "batch")}) == 6
-    assert colour_for("my-plugin") == colour_for("my-plugin")
 
 
 def test_bad_inputs_name_what_is_wrong(tmp_path):

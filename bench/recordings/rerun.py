@@ -12,13 +12,18 @@ made (simulated building, DLR file, Victoria Park). The entity tree follows the 
 all on the sequence timeline "step" (step k is the pose after k odometry steps). Per-step
 series are sent in one `send_columns` call per entity; images are JPEG (the mask PNG) and
 taken every `frame_every` steps, which keeps a 3300-step run with five estimators far below
-100 MB. Rerun's 2-D views draw y downwards (rerun-io/rerun#1387), so the map appears mirrored
-top to bottom; the logged coordinates are the framework's own (x forward, y left, SI units).
+100 MB. Colours are the shared ones of bench.core.style (the figures use the same).
+
+The map (world/ and plan/) is logged as 3-D entities on the floor plane z = 0 (the occupied
+plan cells as flat boxes just below it) in a right-handed, z-up frame (ViewCoordinates at the
+root) and shown in a 3-D view whose eye looks straight down with +y up the screen, so the map
+reads as a plan with x to the right and y up, not mirrored (Rerun's 2-D views draw y downwards,
+rerun-io/rerun#1387). The logged coordinates are the framework's own (x forward, y left, SI
+units); the camera images stay in 2-D image views.
 """
 
 from __future__ import annotations
 
-import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +35,7 @@ import rerun.blueprint as rrb
 
 from bench.core.arrays import checked_array
 from bench.core.runner import Benchmark
+from bench.core.style import LANDMARKS, WALLS, colour_for
 from bench.frontend.frames import CameraFrame
 
 APPLICATION_ID = "vslam-bench"
@@ -38,34 +44,16 @@ SIGMA = 2.0  # covariance ellipses are drawn at this many standard deviations
 ELLIPSE_VERTICES = 24
 ELLIPSE_BUDGET = 150_000  # landmark ellipses per recording by default: ~30 MB
 
-# One fixed colour per built-in estimator, so every recording (and figure) agrees; any other
-# name gets a colour from FALLBACK picked by a stable hash of the name.
-COLOURS: dict[str, tuple[int, int, int]] = {
-    "truth": (40, 40, 40),
-    "ekf": (228, 26, 28),
-    "ckf": (55, 126, 184),
-    "srckf": (77, 175, 74),
-    "isam2": (255, 127, 0),
-    "batch": (152, 78, 163),
-}
-FALLBACK: tuple[tuple[int, int, int], ...] = (
-    (166, 86, 40), (247, 129, 191), (0, 139, 139), (153, 153, 0), (102, 102, 255), (204, 0, 102),
-)
+EYE_DISTANCE = 1.1  # the top-down eye's height above the map, in map extents (fits a 55 degree view)
 _RESERVED = frozenset({"truth", "landmarks", "walls"})
-_LANDMARK_COLOUR = (120, 120, 120)
-_WALL_COLOUR = (90, 90, 90)
 _GRID_COLOUR = (200, 200, 200)
 _PLAN_COLOUR = (0, 170, 170)
 _POLARITY_COLOURS = np.array([(0, 255, 255), (255, 0, 255)], dtype=np.uint8)  # dark, bright
+_GRID_DEPTH = 0.02  # the occupied plan cells lie this far (m) below the floor, under the paths
 _POINT = rr.Radius.ui_points(4.0)
 _LINE = rr.Radius.ui_points(1.5)
 
 Snapshot = Mapping[int, tuple[np.ndarray, np.ndarray]]
-
-
-def colour_for(name: str) -> tuple[int, int, int]:
-    """The fixed display colour of an estimator (or "truth")."""
-    return COLOURS.get(name, FALLBACK[zlib.crc32(name.encode()) % len(FALLBACK)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,15 +121,32 @@ def path_steps(n: int, every: int) -> np.ndarray:
     return np.unique(np.append(np.arange(0, n, every), n - 1)) if n else np.zeros(0, dtype=int)
 
 
+def on_floor(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
+    """(..., 3) points of the map's 3-D frame from (..., 2) plan points: x, y kept, z = z."""
+    return np.concatenate([xy, np.full((*xy.shape[:-1], 1), z, dtype=xy.dtype)], axis=-1)
+
+
+def top_down_eye(xy: np.ndarray) -> rrb.EyeControls3D | None:
+    """An eye straight above the centre of the (N, 2) points, looking down with +y up the
+    screen (so x runs to the right), high enough to see them all; None when there are none."""
+    if not len(xy):
+        return None
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    cx, cy = (lo + hi) / 2
+    height = EYE_DISTANCE * max(float(np.max(hi - lo)), 1.0)
+    return rrb.EyeControls3D(position=(cx, cy, height), look_target=(cx, cy, 0.0), eye_up=(0.0, 1.0, 0.0))
+
+
 def arrow_length(positions: Sequence[np.ndarray]) -> float:
     """A heading-arrow length that reads well at the scale of the map: 2 % of its extent."""
     xy = np.concatenate([p for p in positions if len(p)] or [np.zeros((1, 2))])
     return max(0.02 * float(np.ptp(xy, axis=0).max()), 0.05)
 
 
-def blueprint() -> rrb.Blueprint:
-    """The default layout: the map (world and plan) with the error plot below it, and the image
-    pipeline (raw, light mask, filtered with detections) beside it, plus the event log."""
+def blueprint(eye: rrb.EyeControls3D | None = None) -> rrb.Blueprint:
+    """The default layout: the map (world and plan, a 3-D view seen from eye, e.g.
+    top_down_eye) with the error plot below it, and the image pipeline (raw, light mask,
+    filtered with detections) beside it, plus the event log."""
     camera = [
         rrb.Spatial2DView(name="raw image", origin="camera", contents="$origin/raw"),
         rrb.Spatial2DView(name="light mask", origin="camera", contents="$origin/mask"),
@@ -150,7 +155,7 @@ def blueprint() -> rrb.Blueprint:
         rrb.TextLogView(name="events", origin="/"),
     ]
     world = [
-        rrb.Spatial2DView(name="map", origin="/", contents=["/world/**", "/plan/**"]),
+        rrb.Spatial3DView(name="map", origin="/", contents=["/world/**", "/plan/**"], eye_controls=eye),
         rrb.TimeSeriesView(name="position error [m]", origin="errors"),
     ]
     return rrb.Blueprint(
@@ -182,15 +187,16 @@ def _send_track(rec: rr.RecordingStream, pose_entity: str, path_entity: str, pos
     n = len(poses)
     if n == 0:
         return
-    heading = density.arrow * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=1)
+    xyz = on_floor(poses[:, :2])
+    heading = on_floor(density.arrow * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=1))
     colours = _colours(colour, n)
     rec.send_columns(pose_entity, _steps(range(n)), [
-        *rr.Points2D.columns(positions=poses[:, :2], colors=colours, radii=np.full(n, _POINT)),
-        *rr.Arrows2D.columns(origins=poses[:, :2], vectors=heading, colors=colours),
+        *rr.Points3D.columns(positions=xyz, colors=colours, radii=np.full(n, _POINT)),
+        *rr.Arrows3D.columns(origins=xyz, vectors=heading, colors=colours, radii=np.full(n, _LINE)),
     ])
     at = path_steps(n, density.path_every)
-    rec.send_columns(path_entity, _steps(at), rr.LineStrips2D.columns(
-        strips=[poses[: k + 1, :2] for k in at], colors=_colours(colour, len(at)), radii=np.full(len(at), _LINE)))
+    rec.send_columns(path_entity, _steps(at), rr.LineStrips3D.columns(
+        strips=[xyz[: k + 1] for k in at], colors=_colours(colour, len(at)), radii=np.full(len(at), _LINE)))
 
 
 def _snapshot_arrays(name: str, step: int, snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -226,13 +232,14 @@ def _send_landmarks(rec: rr.RecordingStream, base: str, track: EstimatorTrack, c
     means, covs, labels = zip(*(_snapshot_arrays(track.name, k, snapshots[k]) for k in steps))
     counts = [len(m) for m in means]
     n = sum(counts)
-    rec.send_columns(f"{base}/landmarks", _steps(steps), rr.Points2D.columns(
-        positions=np.concatenate(means), colors=_colours(colour, n), labels=[x for ls in labels for x in ls],
+    rec.send_columns(f"{base}/landmarks", _steps(steps), rr.Points3D.columns(
+        positions=on_floor(np.concatenate(means)), colors=_colours(colour, n), labels=[x for ls in labels for x in ls],
         radii=np.full(n, _POINT)).partition(counts))
     keep = set(thinned(steps, counts, ellipse_budget))
     kept = [i for i, k in enumerate(steps) if k in keep]
-    polygons = ellipse_polygons(np.concatenate([means[i] for i in kept]), np.concatenate([covs[i] for i in kept]))
-    rec.send_columns(f"{base}/ellipses", _steps(steps[i] for i in kept), rr.LineStrips2D.columns(
+    polygons = on_floor(ellipse_polygons(np.concatenate([means[i] for i in kept]),
+                                         np.concatenate([covs[i] for i in kept])))
+    rec.send_columns(f"{base}/ellipses", _steps(steps[i] for i in kept), rr.LineStrips3D.columns(
         strips=polygons, colors=_colours(colour, len(polygons)), radii=np.full(len(polygons), _LINE),
     ).partition([counts[i] for i in kept]))
 
@@ -248,8 +255,8 @@ def _send_estimator(rec: rr.RecordingStream, track: EstimatorTrack, truth: np.nd
     _send_track(rec, f"{base}/pose", f"{base}/path", track.poses, colour, density)
     n = len(track.poses)
     if track.pose_covs is not None and n:
-        rec.send_columns(f"{base}/pose/ellipse", _steps(range(n)), rr.LineStrips2D.columns(
-            strips=ellipse_polygons(track.poses[:, :2], track.pose_covs[:, :2, :2]),
+        rec.send_columns(f"{base}/pose/ellipse", _steps(range(n)), rr.LineStrips3D.columns(
+            strips=on_floor(ellipse_polygons(track.poses[:, :2], track.pose_covs[:, :2, :2])),
             colors=_colours(colour, n), radii=np.full(n, _LINE)))
     _send_landmarks(rec, base, track, colour, density.ellipses_per_track)
     m = 0 if truth is None else min(n, len(truth))
@@ -279,22 +286,47 @@ def _log_frame(rec: rr.RecordingStream, frame: CameraFrame, jpeg_quality: int) -
         colors=_POLARITY_COLOURS[frame.polarity.astype(int)], line_radii=_LINE))
 
 
-def _log_static(rec: rr.RecordingStream, landmarks_truth: Mapping[int, np.ndarray] | None,
-                walls: np.ndarray | None, plan: PlanLayer | None) -> None:
-    if walls is not None:
-        segs = checked_array(walls, (None, 2, 2), "walls")
-        rec.log("world/walls", rr.LineStrips2D(segs, colors=_WALL_COLOUR, radii=_LINE), static=True)
-    if landmarks_truth:
-        ids = sorted(landmarks_truth)
-        xy = np.array([checked_array(landmarks_truth[i], (2,), f"landmarks_truth[{i}]") for i in ids])
-        rec.log("world/landmarks", rr.Points2D(xy, labels=[str(i) for i in ids], colors=_LANDMARK_COLOUR,
-                                               radii=_POINT), static=True)
+@dataclass(frozen=True)
+class _Static:
+    """The checked static layers: wall segments (M, 2, 2), truth landmark ids and (K, 2)
+    positions, the plan's occupied cell centres (C, 2) and the plan itself."""
+
+    walls: np.ndarray | None
+    landmark_ids: list[int]
+    landmarks: np.ndarray
+    plan: PlanLayer | None
+    cells: np.ndarray
+
+    @classmethod
+    def checked(cls, landmarks_truth: Mapping[int, np.ndarray] | None, walls: np.ndarray | None,
+                plan: PlanLayer | None) -> _Static:
+        segs = None if walls is None else checked_array(walls, (None, 2, 2), "walls")
+        ids = sorted(landmarks_truth or {})
+        xy = np.array([checked_array(landmarks_truth[i], (2,), f"landmarks_truth[{i}]") for i in ids]).reshape(-1, 2)
+        cells = np.zeros((0, 2)) if plan is None else cell_centres(plan.occupied, plan.resolution, plan.origin)
+        return cls(segs, ids, xy, plan, cells)
+
+    def xy(self) -> list[np.ndarray]:
+        """Every point of the static layers, as (n, 2) arrays."""
+        return [np.zeros((0, 2)) if self.walls is None else self.walls.reshape(-1, 2), self.landmarks, self.cells,
+                np.zeros((0, 2)) if self.plan is None else self.plan.path]
+
+
+def _log_static(rec: rr.RecordingStream, layers: _Static) -> None:
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    if layers.walls is not None:
+        rec.log("world/walls", rr.LineStrips3D(on_floor(layers.walls), colors=WALLS, radii=_LINE),
+                static=True)
+    if layers.landmark_ids:
+        rec.log("world/landmarks", rr.Points3D(on_floor(layers.landmarks), labels=[str(i) for i in layers.landmark_ids],
+                                               colors=LANDMARKS, radii=_POINT), static=True)
+    plan = layers.plan
     if plan is not None:
-        centres = cell_centres(plan.occupied, plan.resolution, plan.origin)
-        rec.log("plan/grid", rr.Points2D(centres, radii=plan.resolution / 2, colors=_GRID_COLOUR, draw_order=-10),
-                static=True)
-        rec.log("plan/path", rr.LineStrips2D([plan.path], colors=_PLAN_COLOUR, radii=rr.Radius.ui_points(2.5)),
-                static=True)
+        half = np.tile([plan.resolution / 2, plan.resolution / 2, 0.0], (len(layers.cells), 1))
+        rec.log("plan/grid", rr.Boxes3D(centers=on_floor(layers.cells, -_GRID_DEPTH), half_sizes=half,
+                                        colors=_GRID_COLOUR, fill_mode="solid"), static=True)
+        rec.log("plan/path", rr.LineStrips3D([on_floor(plan.path)], colors=_PLAN_COLOUR,
+                                             radii=rr.Radius.ui_points(2.5)), static=True)
 
 
 def write_recording(
@@ -326,14 +358,15 @@ def write_recording(
     if len(set(names)) != len(names):
         raise ValueError(f"estimator names must be unique, got {names}")
     truth_arr = None if truth is None else checked_array(truth, (None, 3), "truth")
+    layers = _Static.checked(landmarks_truth, walls, plan)
+    tracks_xy = [t.poses[:, :2] for t in tracks] + ([] if truth_arr is None else [truth_arr[:, :2]])
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID)
-    rec.save(out, default_blueprint=blueprint())
+    rec.save(out, default_blueprint=blueprint(top_down_eye(np.concatenate([*tracks_xy, *layers.xy()]))))
     try:
         rec.send_recording_name(name)
-        _log_static(rec, landmarks_truth, walls, plan)
-        tracks_xy = [t.poses[:, :2] for t in tracks] + ([] if truth_arr is None else [truth_arr[:, :2]])
+        _log_static(rec, layers)
         density = _Density(arrow_length(tracks_xy), path_every, ellipse_budget // max(len(tracks), 1))
         if truth_arr is not None:
             _send_track(rec, "world/truth", "world/truth/path", truth_arr, colour_for("truth"), density)

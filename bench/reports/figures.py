@@ -8,13 +8,19 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.runner import Benchmark
+from bench.core.style import LANDMARKS, WALLS, floats, line_style, mpl_colour
 from bench.reports.files import save_figure
 
 
+def _plot(ax, name: str, x: np.ndarray, y: np.ndarray, lw: float) -> None:
+    """One estimator's (or the truth's) line in its shared colour and style (bench.core.style)."""
+    ax.plot(x, y, color=mpl_colour(name), ls=line_style(name), lw=lw, label=name)
+
+
 def _plot_paths(ax, names_paths: dict[str, np.ndarray], truth: np.ndarray) -> None:
-    ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1.6, label="truth")
+    _plot(ax, "truth", truth[:, 0], truth[:, 1], 1.6)
     for name, path in names_paths.items():
-        ax.plot(path[:, 0], path[:, 1], lw=0.9, label=name)
+        _plot(ax, name, path[:, 0], path[:, 1], 0.9)
 
 
 def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | None, walls: np.ndarray | None,
@@ -38,9 +44,9 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
         """One of Figures 5-8: a value per step for each estimator (and the truth's, if given)."""
         fig, ax = plt.subplots(figsize=(9, 3.5))
         if truth_series is not None:
-            ax.plot(steps, truth_series, "k-", lw=1.6, label="truth")
+            _plot(ax, "truth", steps, truth_series, 1.6)
         for estimator, values in series.items():
-            ax.plot(steps, values, lw=lw, label=estimator)
+            _plot(ax, estimator, steps, values, lw)
         ax.set_xlabel("step")
         ax.set_ylabel(ylabel)
         ax.set_title(title)
@@ -50,9 +56,9 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
     fig, ax = plt.subplots(figsize=(9, 7.5))
     if walls is not None:
         for seg in walls:
-            ax.plot(seg[:, 0], seg[:, 1], color="0.6", lw=0.6)
+            ax.plot(seg[:, 0], seg[:, 1], color=floats(WALLS), lw=0.6)
     if landmarks is not None:
-        ax.scatter(landmarks[:, 0], landmarks[:, 1], s=4, c="tab:purple", label="landmarks (truth)")
+        ax.scatter(landmarks[:, 0], landmarks[:, 1], s=4, color=floats(LANDMARKS), label="landmarks (truth)")
     _plot_paths(ax, paths, truth)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.machine import machine_line
+from bench.core.style import WALLS, floats, mpl_colour
 from bench.experiments.navigation import GOAL_TOLERANCE, REPLAN_EVERY, REPLAN_OFFSET, NavigationResult, Tour
 from bench.reports.files import save_figure
 from bench.frontend.scenario import Scenario
@@ -95,9 +96,9 @@ def figure(results: tuple[NavigationResult, ...], tour: Tour, walls: np.ndarray,
 
     fig, ax = plt.subplots(figsize=(9, 7.5))
     for seg in walls:
-        ax.plot(seg[:, 0], seg[:, 1], color="0.6", lw=0.6)
-    for i, r in enumerate(results):
-        colour = f"C{i}"
+        ax.plot(seg[:, 0], seg[:, 1], color=floats(WALLS), lw=0.6)
+    for r in results:
+        colour = mpl_colour(r.name)
         ax.plot(r.true_path[:, 0], r.true_path[:, 1], color=colour, lw=1.0, label=f"{r.name} (true)")
         ax.plot(r.estimated_path[:, 0], r.estimated_path[:, 1], color=colour, lw=0.8, ls=":")
     ax.plot(*tour.start[:2], "k^", ms=8, label="start")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
+from bench.core.style import mpl_colour
 from bench.experiments.sweep import Cell, Sweep
 from bench.reports.files import save_figure
 from bench.reports.table2 import runs_text
@@ -61,8 +62,8 @@ def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for i, n in enumerate(names):
-        colour = f"C{i}"
+    for n in names:
+        colour = mpl_colour(n)
         for use_filter, style in ((True, "-"), (False, "--")):
             pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter
                          for r in c.rows if r.name == n and r.rmse_mean is not None)

@@ -1,0 +1,84 @@
+"""The display colour of each estimator, shared by every matplotlib figure and every Rerun
+recording, so that one estimator looks the same everywhere.
+
+Every built-in estimator (and "truth") has a fixed colour in COLOURS; a robust variant
+("<base>-huber") is a darker shade of its base's colour and is drawn dashed in figures, so a
+variant whose path coincides with its base's can still be told apart. Any other name (a
+plug-in) gets a colour from FALLBACK picked by a stable hash of the name (a plug-in's own
+"-huber" variant a darker shade of that). `colour_for` gives RGB 0-255 (what Rerun takes),
+`mpl_colour` the same colour as 0-1 floats (what matplotlib takes), `line_style` the
+matplotlib line style. The map's other layers have one colour each too (WALLS, LANDMARKS; as
+floats through `floats`).
+
+The lowest floor of the package: imports nothing from bench.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+RGB = tuple[int, int, int]
+
+VARIANT_SUFFIXES = ("-huber",)  # a name ending in one of these is a robust variant of the rest
+VARIANT_SHADE = 0.6  # a variant's colour is its base's scaled by this (darker)
+
+_BASES: dict[str, RGB] = {
+    "truth": (40, 40, 40),
+    "ekf": (228, 26, 28),
+    "ckf": (55, 126, 184),
+    "srckf": (77, 175, 74),
+    "isam2": (255, 127, 0),
+    "batch": (152, 78, 163),
+}
+WALLS: RGB = (90, 90, 90)
+LANDMARKS: RGB = (120, 120, 120)  # the true landmarks (grey: no estimator's colour)
+FALLBACK: tuple[RGB, ...] = (
+    (247, 129, 191), (0, 139, 139), (153, 153, 0), (102, 102, 255), (204, 0, 102), (0, 0, 128),
+)
+
+
+def base_of(name: str) -> str:
+    """The estimator a robust variant is a variant of ("isam2-huber" -> "isam2"), else name."""
+    for suffix in VARIANT_SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)]
+    return name
+
+
+def shade(colour: RGB, factor: float = VARIANT_SHADE) -> RGB:
+    """colour scaled towards black by factor (< 1 darker)."""
+    r, g, b = (int(round(c * factor)) for c in colour)
+    return r, g, b
+
+
+COLOURS: dict[str, RGB] = {
+    **_BASES,
+    "isam2-huber": shade(_BASES["isam2"]),
+    "batch-huber": shade(_BASES["batch"]),
+}
+
+
+def colour_for(name: str) -> RGB:
+    """The fixed display colour of an estimator (or "truth") as RGB 0-255."""
+    if name in COLOURS:
+        return COLOURS[name]
+    base = base_of(name)
+    if base != name:
+        return shade(colour_for(base))
+    return FALLBACK[zlib.crc32(name.encode()) % len(FALLBACK)]
+
+
+def floats(colour: RGB) -> tuple[float, float, float]:
+    """An RGB 0-255 colour as matplotlib's 0-1 floats."""
+    r, g, b = colour
+    return r / 255.0, g / 255.0, b / 255.0
+
+
+def mpl_colour(name: str) -> tuple[float, float, float]:
+    """colour_for(name) as matplotlib's 0-1 floats."""
+    return floats(colour_for(name))
+
+
+def line_style(name: str) -> str:
+    """The matplotlib line style of an estimator: dashed for a robust variant, else solid."""
+    return "--" if base_of(name) != name else "-"
