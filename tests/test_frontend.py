@@ -7,10 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.frontend import stream as frontend
+from bench.frontend import pipeline
 from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.core.errors import DataError
-from bench.frontend.stream import StreamConfig, associate, build_stream, process_frame, to_dataset
+from bench.frontend.pipeline import StreamConfig, associate, process_frame
+from bench.frontend.stream import build_stream, config_hash, to_dataset
 from bench.experiments.frontend_eval import drive, match_pixels, odometry_of
 from bench.sim.render import World, demo_world, render
 from estimators.models import observe_many
@@ -110,7 +111,7 @@ def test_the_light_filter_runs_in_the_stream_when_asked():
 def test_a_corrupt_cache_file_is_reported_with_its_path(tmp_path):
     poses, odo = _route(2)
     cfg = StreamConfig(use_filter=False)
-    digest = frontend.config_hash(WORLD, poses, odo, cfg)
+    digest = config_hash(WORLD, poses, odo, cfg)
     bad = tmp_path / f"{digest[:32]}.npz"
     bad.write_bytes(b"not a zip file")
     with pytest.raises(DataError, match=str(bad)):
@@ -140,11 +141,11 @@ def test_a_route_whose_odometry_does_not_fit_is_refused():
 
 def test_observation_covariance_is_positive_definite():
     xy = np.array([[1.0, 0.2], [3.0, -1.0], [5.0, 0.5]])
-    cov = frontend.observation_covariance(xy, CAM)
+    cov = pipeline.observation_covariance(xy, CAM)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
 
 
 def test_an_ellipse_above_the_horizon_has_no_floor_position():
     above = Detection(centre=np.array([160.0, 2.0]), axes=np.array([3.0, 2.0]), angle=0.0,
                       white=False, quality=1.0, area=18.0, contrast=100.0)
-    assert np.isnan(frontend.floor_positions([above], CAM)).all()
+    assert np.isnan(pipeline.floor_positions([above], CAM)).all()

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from bench.frontend import stream as frontend
+from bench.frontend import pipeline
+from bench.frontend.stream import build_stream, exposures
 from bench.sim import building
 from bench.sim.camera import DEFAULT_CAMERA, Camera
 from bench.sim.render import Frame, World, demo_world, render
@@ -94,7 +95,7 @@ class Tally:
 
     def add(self, frame: Frame, pose: np.ndarray, detections: list[Detection],
             world, camera: Camera) -> None:
-        floor = frontend.floor_positions(detections, camera)
+        floor = pipeline.floor_positions(detections, camera)
         on_floor = np.all(np.isfinite(floor), axis=1)
         corrected = np.full_like(floor, np.inf)
         if on_floor.any():
@@ -122,7 +123,7 @@ class Tally:
         err = floor[good] - true_xy[j]
         self.metres.extend(np.linalg.norm(err, axis=1).tolist())
         self.metres_range.extend(reach[j].tolist())
-        cov = frontend.observation_covariance(floor[good], camera)
+        cov = pipeline.observation_covariance(floor[good], camera)
         self.nees.extend(np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err).tolist())
 
     @property
@@ -227,7 +228,7 @@ def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAM
                    ) -> LevelResult:
     """Scores at one light level; the filter runs as the front-end runs it, on its ROI."""
     world = demo_world(SEED)
-    roi = frontend.floor_roi(camera)
+    roi = pipeline.floor_roi(camera)
     raw = Tally()
     filtered = Tally()
     shares = []
@@ -237,7 +238,7 @@ def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAM
     squares = np.zeros(3)  # sum of squared errors raw, filtered; count
     light_sums = np.zeros(2)  # over the floor's true highlights: removed, true specular
     rng = np.random.default_rng(SEED + int(100 * light))
-    for pose, e in zip(poses, frontend.exposures(len(poses), 0.08, rng)):
+    for pose, e in zip(poses, exposures(len(poses), 0.08, rng)):
         frame = render(world, pose, light, rng, exposure=float(e), camera=camera)
         shares.append(frame.highlight_mask.mean())
         raw.add(frame, pose, detect_circles(frame.image, roi=roi), world, camera)
@@ -288,7 +289,7 @@ def speeds(camera: Camera = DEFAULT_CAMERA) -> tuple[dict[str, float], str]:
     poses = drive(40)
     rng = np.random.default_rng(SEED)
     frames = [render(world, p, 1.0, rng, camera=camera) for p in poses]
-    roi = frontend.floor_roi(camera)
+    roi = pipeline.floor_roi(camera)
     cycle = itertools.count()
 
     def next_frame() -> np.ndarray:
@@ -327,7 +328,7 @@ def method_comparison(camera: Camera = DEFAULT_CAMERA) -> dict[str, tuple[Tally,
     """Precision and recall of both detection methods at light 0 and 1 (no light filter)."""
     world = demo_world(SEED)
     poses = drive(40, seed=SEED + 1)
-    roi = frontend.floor_roi(camera)
+    roi = pipeline.floor_roi(camera)
     out = {}
     for method in ("moments", "cv-blob"):
         tallies = []
@@ -384,7 +385,7 @@ class FigureRow:
 def figure_rows(camera: Camera = DEFAULT_CAMERA) -> tuple[FigureRow, ...]:
     world = demo_world(SEED)
     pose = np.array(FIGURE_POSE)
-    roi = frontend.floor_roi(camera)
+    roi = pipeline.floor_roi(camera)
     rows = []
     for light in FIGURE_LIGHTS:
         frame = render(world, pose, light, np.random.default_rng(SEED), camera=camera)
@@ -413,8 +414,8 @@ def stream_rows(camera: Camera = DEFAULT_CAMERA) -> tuple[StreamRow, ...]:
     odo = odometry_of(poses)
     rows = []
     for use_filter in (False, True):
-        cfg = frontend.StreamConfig(light=1.0, use_filter=use_filter, seed=SEED, camera=camera)
-        stream = frontend.build_stream(world, poses, odo, cfg, cache_dir=None)
+        cfg = pipeline.StreamConfig(light=1.0, use_filter=use_filter, seed=SEED, camera=camera)
+        stream = build_stream(world, poses, odo, cfg, cache_dir=None)
         rows.append(StreamRow(use_filter, stream.config_hash, stream.totals()))
     return tuple(rows)
 

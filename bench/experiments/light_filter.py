@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from bench.sim.camera import DEFAULT_CAMERA
-from bench.frontend.stream import floor_roi
+from bench.frontend.pipeline import floor_roi
 from bench.sim.render import demo_world, render
 from bench.core.timing import median_seconds
 from filters.light import REMOVE_LIGHT, frame_light_mask, light_weight, remove_light

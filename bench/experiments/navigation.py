@@ -30,7 +30,8 @@ import numpy as np
 import estimators
 from bench.core.errors import ConfigError
 from bench.frontend.frames import CameraFrame, frame_record
-from bench.frontend.stream import exposures, process_frame
+from bench.frontend.pipeline import process_frame
+from bench.frontend.stream import exposures
 from bench.core.pool import parallel_pool
 from bench.core.runner import Factory
 from bench.sim.building import CENTRE_X, RING, Building

@@ -10,7 +10,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from bench.core.arrays import checked_array
-from bench.frontend.stream import FrameResult, StreamConfig, floor_roi, process_frame
+from bench.frontend.pipeline import FrameResult, StreamConfig, floor_roi, process_frame
 from bench.sim.render import World
 from filters.light import frame_light_mask, remove_light
 

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.dataset import Dataset
-from bench.frontend.stream import DEFAULT_CACHE, Stream, StreamConfig, build_stream, to_dataset
+from bench.frontend.pipeline import StreamConfig
+from bench.frontend.stream import DEFAULT_CACHE, Stream, build_stream, to_dataset
 from bench.sim.building import CEILING, CIRCLE_RADIUS, Building, build
 from bench.sim.render import World
 from bench.sim.route import Route, noisy_odometry, plan_and_drive

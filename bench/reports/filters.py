@@ -82,7 +82,7 @@ def _frames(result: HighlightResult) -> list[str]:
     f = result.frames
     return [
         f"Rendered 320x240 frames (bench.sim.render, demo_world(0), light 1, poses {FRAME_POSES}, "
-        f"rng seed 7), filtered on the front-end's ROI (bench.frontend.stream.floor_roi): "
+        f"rng seed 7), filtered on the front-end's ROI (bench.frontend.pipeline.floor_roi): "
         f"`remove_light(image, roi)`. PSNR against the renderer's true diffuse image, raw -> "
         f"remove_light (fast path, the default) / full iterative scheme: "
         + "; ".join(f"{a:.2f} -> {b:.2f} / {c:.2f}" for a, b, c in f.psnr)

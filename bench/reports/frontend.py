@@ -12,7 +12,7 @@ from bench.core.machine import machine_line
 from bench.experiments.frontend_eval import (
     FRAMES, PIXEL_GATE, RANGE_BINS, RECALL_RANGE, SEED, FigureRow, LevelResult, RenderedResult, Tally,
 )
-from bench.frontend.stream import PIXEL_SIGMA
+from bench.frontend.pipeline import PIXEL_SIGMA
 from bench.reports.files import save_figure
 
 
@@ -168,7 +168,7 @@ def rendered_section(result: RenderedResult) -> str:
         "in the robot frame). IoU compares a light mask with the renderer's highlight mask "
         "(specular term above 5 % of full scale), pooled over the frames, over the whole frame "
         "and over the pixels that see the floor. The filtered columns run `remove_light(image, "
-        "roi)` with the front-end's ROI (`bench.frontend.stream.floor_roi(camera)`: the floor ahead "
+        "roi)` with the front-end's ROI (`bench.frontend.pipeline.floor_roi(camera)`: the floor ahead "
         "of the robot within sensor range, a fixed region of the image that also holds the "
         "lower walls); PSNR compares the image with the renderer's diffuse image over the "
         "floor pixels (8-bit, peak 255).",
