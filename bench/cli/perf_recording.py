@@ -3,16 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from bench.recordings.size_benchmark import main
+from bench.cli.exits import OK
+from bench.cli.options import positive_int
+from bench.recordings.size_benchmark import DEFAULT_REPEATS, DEFAULT_STEPS, markdown, measure_recording
+from bench.reports.files import write_report
 
 NAME = "perf-recording"
 HELP = "size and write time of a full-length Rerun recording (results/recording_size.md)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help="options of bench.recordings.size_benchmark")
+    parser.add_argument("--steps", type=positive_int, default=DEFAULT_STEPS,
+                        help=f"poses along the building's route (default {DEFAULT_STEPS})")
+    parser.add_argument("--repeats", type=positive_int, default=DEFAULT_REPEATS,
+                        help=f"recordings written, the median time reported (default {DEFAULT_REPEATS})")
+    parser.add_argument("--out", type=Path, default=Path("results") / "recording_size.md",
+                        help="the markdown file (default results/recording_size.md)")
 
 
 def run(args: argparse.Namespace) -> int:
-    return main(args.rest)
+    text = markdown(measure_recording(args.steps, args.repeats), args.command)
+    write_report(args.out, text)
+    sys.stdout.write(text)
+    return OK

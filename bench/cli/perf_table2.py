@@ -3,16 +3,34 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from bench.experiments.perf_table2 import main
+from bench.cli.exits import FAILED, OK
+from bench.experiments.perf_table2 import Table2Run, run_perf_table2
+from bench.reports.files import write_report
+from bench.reports.perf_table2 import markdown
 
 NAME = "perf-table2"
 HELP = "wall time and peak memory of the main job, cold, warm and with --recompute (results/perf_table2.md)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("rest", nargs=argparse.REMAINDER, help="options of bench.experiments.perf_table2")
+    parser.add_argument("--out", type=Path, default=Path("results") / "perf_table2.md",
+                        help="the markdown file (default results/perf_table2.md)")
+    parser.add_argument("table2_args", nargs="*", metavar="TABLE2_OPTION",
+                        help="options passed on to each `vslam-bench table2` run, after -- "
+                             "(e.g. `-- --seeds 2 --no-victoria`)")
+
+
+def _said(run: Table2Run) -> None:
+    print(f"perf-table2: {run.label} {run.seconds:.1f} s, peak {run.peak_mib:.0f} MiB", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
-    return main(args.rest)
+    result = run_perf_table2(args.table2_args, on_run=_said)
+    write_report(args.out, markdown(result, args.command))
+    failed = [r for r in result.runs if r.exit_code != 0]
+    for r in failed:
+        print(f"perf-table2: the {r.label} run exited {r.exit_code} (some estimator failed)", file=sys.stderr)
+    return FAILED if failed else OK

@@ -1,30 +1,31 @@
-"""`python -m bench.experiments.perf`: seconds and peak memory of each built-in estimator's full Victoria
-Park run, each in a fresh subprocess (its own ru_maxrss is the honest peak), plus the measured
-alternatives for the exact xy factor, written to results/perf.md with the machine and command.
+"""Seconds and peak memory of each built-in estimator's full Victoria Park run, each in a fresh
+subprocess (its own ru_maxrss is the honest peak), the measured alternatives for the exact xy
+factor, and the per-update scaling of `bench.experiments.perf_scaling`: `run_perf` returns a
+`PerfResult`, which `bench.reports.perf` writes to results/perf.md (`vslam-bench perf`).
 
 A run is timed from reset through every step to the final trajectory(), pose() and
 landmarks() (a batch solver optimises there); loading the data set is not timed. An estimator
-that fails gets a row saying why; the others still run.
+that fails gets a row saying why; the others still run. The fresh process is
+`python -m bench.experiments.perf NAME [DATASET]` (it prints one JSON line).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import resource
-import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
 
-from bench.data import Dataset, load
-from bench.core.machine import machine_line, usable_cpus
-from bench.reports.files import write_report
+from bench.core.errors import ConfigError
 from bench.core.timing import median_seconds
+from bench.data import Dataset, load
 from estimators import available, create
 from estimators.factors import (
     GraphBuilder,
@@ -37,10 +38,19 @@ from estimators.factors import (
     xy_factor,
 )
 
+if TYPE_CHECKING:
+    from bench.experiments.perf_scaling import ScalingResult
+
 BUILTIN = ("ekf", "ckf", "srckf", "isam2", "batch")
-TARGETS = {"ekf": "<= 2 s", "isam2": "<= 10 s", "batch": "<= 10 s"}
-MEMORY_TARGET_MIB = 1024
 DATASET = "victoria-park"
+
+
+def estimators_to_time(requested: Sequence[str] | None) -> list[str]:
+    """The available built-ins among `requested` (all of them if none), in the order of `available()`."""
+    unknown = [n for n in requested or () if n not in BUILTIN]
+    if unknown:
+        raise ConfigError(f"{unknown[0]!r} is not a built-in estimator; perf times {', '.join(BUILTIN)}")
+    return [n for n in available() if n in BUILTIN and (not requested or n in requested)]
 
 
 # -- one estimator run (inside the child process) --------------------------------------------
@@ -59,24 +69,46 @@ def timed_run(name: str, dataset: Dataset) -> tuple[float, object]:
     return time.perf_counter() - start, est
 
 
-def child(name: str) -> None:
-    dataset = load(DATASET)
+def child(name: str, spec: str = DATASET) -> None:
+    """The fresh process's work: one timed run, printed as a JSON line."""
+    dataset = load(spec)
     seconds, _ = timed_run(name, dataset)
     peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     print(json.dumps({"seconds": seconds, "peak_mib": peak_kib / 1024, "hash": dataset.stream_hash()}))
 
 
-def run_child(name: str, timeout: float) -> dict:
-    """One fresh-process run: {"seconds", "peak_mib", "hash"} or {"error"}."""
-    cmd = [sys.executable, "-m", "bench.experiments.perf", "--child", name]
+@dataclass(frozen=True)
+class ChildRun:
+    """One fresh-process run: its seconds, peak memory and the stream hash it saw, or why it failed."""
+
+    seconds: float | None = None
+    peak_mib: float | None = None
+    stream_hash: str | None = None
+    error: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+@dataclass(frozen=True)
+class EstimatorRuns:
+    name: str
+    runs: tuple[ChildRun, ...]
+
+
+def run_child(name: str, timeout: float, spec: str = DATASET) -> ChildRun:
+    """One fresh-process run of estimator `name` over the data set `spec`."""
+    cmd = [sys.executable, "-m", "bench.experiments.perf", name, spec]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"error": f"timed out after {timeout:.0f} s"}
+        return ChildRun(error=f"timed out after {timeout:.0f} s")
     if proc.returncode != 0:
         lines = (proc.stderr or proc.stdout).strip().splitlines() or [f"exit status {proc.returncode}"]
-        return {"error": lines[-1][:300]}
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+        return ChildRun(error=lines[-1][:300])
+    done = json.loads(proc.stdout.strip().splitlines()[-1])
+    return ChildRun(done["seconds"], done["peak_mib"], done["hash"])
 
 
 # -- the exact xy factor: measured alternatives ---------------------------------------------
@@ -135,129 +167,101 @@ def _observations(dataset: Dataset):
         yield from ((k, o) for o in step.observations)
 
 
-def factor_section(dataset: Dataset, optimum: gtsam.Values) -> str:
-    """How the exact factor is made fast: DeltaFactor vs CustomFactor vs bearing-range."""
+@dataclass(frozen=True)
+class FactorTiming:
+    """Median seconds of graph.linearize and of one Gauss-Newton iteration with one xy factor."""
+
+    label: str
+    linearize: float
+    iteration: float
+
+
+@dataclass(frozen=True)
+class FactorResult:
+    """How the exact factor is made fast: DeltaFactor vs CustomFactor timed on the whole graph
+    (`factors` factors, `observations` observations) at dead reckoning, and how far the
+    bearing-range shortcut's optimum lies from the exact one (RMSE of the poses, m)."""
+
+    factors: int
+    observations: int
+    timings: tuple[FactorTiming, ...]
+    polar_rmse: float
+
+
+def measure_factors(dataset: Dataset, optimum: gtsam.Values) -> FactorResult:
+    """DeltaFactor vs CustomFactor vs bearing-range on the whole graph of `dataset`."""
     exact, custom, polar = (_graph(dataset, f) for f in (xy_factor, _custom_xy_factor, _bearing_range_factor))
     start = _dead_reckoning(dataset)
-    n_obs = dataset.n_observations
 
     def gn_iteration(graph: gtsam.NonlinearFactorGraph) -> None:
         gtsam.GaussNewtonOptimizer(graph, start).iterate()
 
-    rows = []
+    timings = []
     for label, graph, repeats in (("DeltaFactor (C++)", exact, 5), ("CustomFactor (Python)", custom, 1)):
         lin = median_seconds(lambda: graph.linearize(start), repeats)
         it = median_seconds(lambda: gn_iteration(graph), repeats)
-        rows.append(f"| {label} | {lin:.3f} | {it:.3f} | {1e6 * it / n_obs:.0f} |")
+        timings.append(FactorTiming(label, lin, it))
     keys = [pose_key(k) for k in range(len(dataset.steps) + 1)]
     params = gtsam.LevenbergMarquardtParams()
     params.setRelativeErrorTol(1e-10)
     polar_opt = gtsam.LevenbergMarquardtOptimizer(polar, optimum, params).optimize()
     shift = time_series(keys, polar_opt)[:, :2] - time_series(keys, optimum)[:, :2]
     rmse = float(np.sqrt(np.mean(np.sum(shift**2, axis=1))))
-    return "\n".join(
-        [
-            "## How the exact factor is made fast",
-            "",
-            "The xy factor error R(theta)^T (l - t) - z with the 2x2 covariance is gtsam_unstable's",
-            "`DeltaFactor` (`Pose2.transformTo(point) - measured`, analytic Jacobians in C++, shipped",
-            "in the gtsam wheel); `tests/test_gtsam_estimators.py` checks its error against",
-            "`estimators.models.observe` numerically. Measured on the whole Victoria Park graph",
-            f"({exact.size()} factors, {n_obs} observations) at dead reckoning:",
-            "",
-            "| xy factor | graph.linearize (s) | one Gauss-Newton iteration (s) | us per observation per iteration |",
-            "| --- | --- | --- | --- |",
-            *rows,
-            "",
-            "This gtsam wheel is built without TBB (libgtsam links no libtbb), so restricting TBB's",
-            "pool cannot help here. The cost is in the Python callback. Called from Python,",
-            "`graph.linearize(values)` is cheap. Inside an optimizer every callback costs",
-            "milliseconds (last column). In a separate probe, not part of this command, one",
-            "CustomFactor per pose, that cost grew with the number of variables: about 2.4 ms per",
-            "callback at 8000 variables. This fits the wrapper copying the optimizer's internal",
-            "Values into a new Python object for each callback. A C++ factor makes no callback.",
-            "",
-            "The shortcut `BearingRangeFactor2D` with the covariance transformed to polar coordinates",
-            f"is a different model: its optimum lies {rmse:.3f} m RMSE (poses) from the exact one.",
-            "A numpy linearisation into a GaussianFactorGraph was not needed: DeltaFactor is exact",
-            "and already fast.",
-        ]
-    )
+    return FactorResult(exact.size(), dataset.n_observations, tuple(timings), rmse)
 
 
-# -- the report ---------------------------------------------------------------------------------
-def report(results: dict[str, list[dict]], dataset: Dataset, command: str, repeats: int, extra: list[str]) -> str:
-    lines = [
-        "# Performance: each estimator's full Victoria Park run",
-        "",
-        f"Command: `{command}` (from the repository root).",
-        "",
-        "The main job's own time and memory (`vslam-bench table2` cold, warm and with `--recompute`) "
-        "are in `perf_table2.md` (`python -m bench.experiments.perf_table2`).",
-        "",
-        f"- machine: {machine_line([usable_cpus()])}",
-        f"- data: {dataset.name}, {len(dataset.steps)} steps, {dataset.n_observations} observations, "
-        f"{len(dataset.landmark_ids())} landmarks, stream hash {dataset.stream_hash()}",
-        "",
-        f"Seconds: median of {repeats} runs, each in a fresh process, from reset through every step to the",
-        "final trajectory(), pose() and landmarks() (loading the data is not timed). Peak memory: the",
-        "largest ru_maxrss of those processes (Python, numpy, gtsam and the data set included).",
-        "",
-        "| estimator | seconds (median) | all runs (s) | target | peak memory (MiB) | status |",
-        "| --- | --- | --- | --- | --- | --- |",
-    ]
-    for name, runs in results.items():
-        ok = [r for r in runs if "error" not in r]
-        target = TARGETS.get(name, "")
-        if not ok:
-            lines.append(f"| {name} | - | - | {target} | - | failed: {runs[0]['error']} |")
-            continue
-        bad_hash = {r["hash"] for r in ok} - {dataset.stream_hash()}
-        status = "ok" if len(ok) == len(runs) else f"{len(runs) - len(ok)} runs failed: {runs[0].get('error', '')}"
-        if bad_hash:
-            status = f"different stream hash {sorted(bad_hash)}"
-        secs = [r["seconds"] for r in ok]
-        peak = max(r["peak_mib"] for r in ok)
-        lines.append(
-            f"| {name} | {statistics.median(secs):.2f} | {', '.join(f'{s:.2f}' for s in secs)} | {target} "
-            f"| {peak:.0f} (target <= {MEMORY_TARGET_MIB}) | {status} |"
-        )
-    return "\n".join(lines + [""] + extra) + "\n"
+# -- the whole benchmark --------------------------------------------------------------------
+@dataclass(frozen=True)
+class DataSummary:
+    """The data set the runs saw."""
+
+    name: str
+    steps: int
+    observations: int
+    landmarks: int
+    stream_hash: str
 
 
-def scaling() -> list[str]:
-    """bench.experiments.perf_scaling's section (or why it failed)."""
-    try:
-        from bench.experiments.perf_scaling import scaling_section
+@dataclass(frozen=True)
+class PerfResult:
+    """Every estimator's fresh-process runs, the xy-factor measurements and the scaling section
+    (None, with `scaling_error` saying why, if it failed: its failure does not lose the rest)."""
 
-        return ["", scaling_section()]
-    except Exception as exc:  # its failure must not lose the table above
-        return ["", f"(bench.experiments.perf_scaling.scaling_section failed: {type(exc).__name__}: {exc})"]
+    data: DataSummary
+    repeats: int
+    estimators: tuple[EstimatorRuns, ...]
+    factors: FactorResult
+    scaling: ScalingResult | None
+    scaling_error: str | None = None
+
+    @property
+    def failures(self) -> list[tuple[str, str]]:
+        """(estimator, reason) of each estimator none of whose runs succeeded."""
+        return [(e.name, e.runs[0].error) for e in self.estimators if not any(r.ok for r in e.runs)]
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m bench.experiments.perf", description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3, help="runs per estimator (median reported)")
-    parser.add_argument("--out", default="results/perf.md")
-    parser.add_argument("--timeout", type=float, default=900.0, help="seconds allowed per run")
-    parser.add_argument("--estimators", nargs="*", help="a subset of the built-ins")
-    parser.add_argument("--child", help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.child:
-        child(args.child)
-        return 0
-    dataset = load(DATASET)
-    names = [n for n in available() if n in BUILTIN and (not args.estimators or n in args.estimators)]
-    results = {}
+def run_perf(names: Sequence[str], repeats: int, timeout: float, scaling: Callable[[], ScalingResult],
+             dataset: str = DATASET, on_runs: Callable[[EstimatorRuns], None] | None = None) -> PerfResult:
+    """`repeats` fresh-process runs of each of `names` over the data set `dataset` (a
+    `bench.data.load` spec; each run at most `timeout` seconds; `on_runs` is told each
+    estimator's), the xy-factor measurements on it, and `scaling()` (e.g.
+    `perf_scaling.run_scaling`; handed in, so that the fresh processes never load it)."""
+    data = load(dataset)
+    estimators = []
     for name in names:
-        results[name] = [run_child(name, args.timeout) for _ in range(args.repeats)]
-        print(name, results[name], file=sys.stderr, flush=True)
-    optimum = feed("batch", dataset).optimum().values
-    extra = [factor_section(dataset, optimum), *scaling()]
-    command = " ".join(["python -m bench.experiments.perf", *(argv if argv is not None else sys.argv[1:])])
-    write_report(Path(args.out), report(results, dataset, command, args.repeats, extra))
-    return 0
+        estimators.append(EstimatorRuns(name, tuple(run_child(name, timeout, dataset) for _ in range(repeats))))
+        if on_runs is not None:
+            on_runs(estimators[-1])
+    optimum = feed("batch", data).optimum().values
+    factors = measure_factors(data, optimum)
+    try:
+        scaled, error = scaling(), None
+    except Exception as exc:  # its failure must not lose the table
+        scaled, error = None, f"{type(exc).__name__}: {exc}"
+    summary = DataSummary(data.name, len(data.steps), data.n_observations, len(data.landmark_ids()),
+                          data.stream_hash())
+    return PerfResult(summary, repeats, tuple(estimators), factors, scaled, error)
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # the fresh process of run_child
+    child(*sys.argv[1:3])

@@ -1,10 +1,11 @@
 """How the Kalman-type filters scale with the map, and how close the cubature rule gets.
 
-Three measurements, one markdown section (`scaling_section()`, appended to results/perf.md by
-`python -m bench.experiments.perf`; `python -m bench.experiments.perf_scaling` writes results/perf_scaling.md alone):
+`run_scaling()` makes three measurements and returns them as a `ScalingResult` (its section
+and plot are drawn by `bench.reports.perf`; `vslam-bench perf` appends it to results/perf.md,
+`vslam-bench perf --scaling-only` writes results/perf_scaling.md alone):
 1. seconds per predict + update of one landmark against the state size, for ekf, ckf, srckf and
    filterpy's `CubatureKalmanFilter` on the full state (the naive peer), with the fitted log-log
-   slopes and a plot (results/figures/perf_scaling.png);
+   slopes (`slope`);
 2. the full Victoria Park run of ekf, ckf and srckf in this one process;
 3. predicted moments of the active-subspace CKF and of the full-state CKF against exact Gaussian
    moments (`exact_moments`), on small problems.
@@ -13,22 +14,20 @@ Every random draw is seeded; times are medians of repeats.
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 from filterpy.kalman import CubatureKalmanFilter
 from filterpy.kalman.CubatureKalmanFilter import spherical_radial_sigmas
 
-from bench.core.machine import machine_line, package
 from bench.core.timing import median_seconds
+from bench.data import Dataset, load
 from estimators import Observation, Odometry, create
 from estimators.models import compose, compose_jacobians, observe, rotation, wrap_angle
 
-RESULTS = Path("results")
-COMMAND = "python -m bench.experiments.perf_scaling"
+VICTORIA = "victoria-park"
 OURS = ("ekf", "ckf", "srckf")
 # The P-form filters with their local area switched off: every update a downdate of the whole
 # P, the cost a local area saves (and what a flush of one costs).
@@ -257,11 +256,8 @@ def slope(times: dict[int, float], sizes: Sequence[int] | None = None) -> float:
     return float(np.polyfit(np.log([3 + 2 * k for k in ks]), np.log([times[k] for k in ks]), 1)[0])
 
 
-def victoria_times(repeats: int = 3) -> dict[str, float]:
-    """Median seconds of the full Victoria Park run of each of OURS, in this process."""
-    from bench.data import load
-
-    data = load("victoria-park")
+def full_run_times(data: Dataset, repeats: int = 3) -> dict[str, float]:
+    """Median seconds of the full run of each of OURS over `data`, in this process."""
     out = {}
     for name in OURS:
         times = []
@@ -274,105 +270,26 @@ def victoria_times(repeats: int = 3) -> dict[str, float]:
     return out
 
 
-def plot(times: dict[str, dict[int, float]], path: Path) -> None:
-    import matplotlib
+@dataclass(frozen=True)
+class ScalingResult:
+    """The three measurements of `run_scaling`."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for name, series in times.items():
-        ks = sorted(series)
-        label = "filterpy full-state CKF" if name == "naive" else name
-        ax.loglog([3 + 2 * k for k in ks], [series[k] * 1e3 for k in ks], "o-", label=f"{label} (slope {slope(series):.2f})")
-    ax.set_xlabel("state size n")
-    ax.set_ylabel("ms per predict + update")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    sizes: tuple[int, ...]  # map sizes N (landmarks) timed for TIMED
+    naive_sizes: tuple[int, ...]  # those also timed for the naive peer
+    times: dict[str, dict[int, float]]  # TIMED and "naive" -> N -> median seconds per predict + update
+    full_run_dataset: str  # the data set of the full runs (its name), its steps and observations
+    full_run_steps: int
+    full_run_observations: int
+    full_runs: dict[str, float]  # each of OURS -> median seconds of its full run, in this process
+    accuracy: tuple[dict[str, float], ...]  # `accuracy_rows`
 
 
-# -- the report -----------------------------------------------------------------------------
-def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
-
-
-def scaling_section() -> str:
-    """The markdown section (and results/figures/perf_scaling.png)."""
-    times = scaling_times()
-    figure = RESULTS / "figures" / "perf_scaling.png"
-    plot(times, figure)
-    vp = victoria_times()
-    acc = accuracy_rows()
-    big = max(NAIVE_SIZES)
-    lines = [
-        "## Cubature filters: cost against the map size, Victoria Park, accuracy",
-        "",
-        f"Machine: {machine_line([package('filterpy')])}; "
-        f"command: `{COMMAND}` (also appended by `python -m bench.experiments.perf`). Medians of repeats; seeds fixed.",
-        "",
-        "### Seconds per predict + update of one landmark",
-        "",
-        f"Synthetic map of N random landmarks (`synthetic_map`), n = 3 + 2N; the naive peer is "
-        f"filterpy's `CubatureKalmanFilter` on the full state, up to N = {big}. ![scaling]({figure.relative_to(RESULTS)})",
-        "",
-        "ekf and ckf update a local area around the robot (`estimators.local_area`, Guivant & "
-        "Nebot's compressed filter, exact), so re-observing a landmark near the robot costs the "
-        "same whatever the map's size; what grows with n there is only the O(n) mean update, and "
-        "a write-back of the area into the whole P (O(n^2) per landmark of the area) when the robot "
-        "leaves it, which this one-landmark loop never triggers. The dense rows are the same "
-        "filters with `local_landmarks=None`: every update a downdate of the whole P, O(n^2); "
-        "srckf keeps a square-root factor S and has no local form, so it is always O(n^2).",
-        "",
-    ]
-    rows = []
-    for k in SIZES:
-        rows.append([str(k), str(3 + 2 * k)] + [
-            f"{times[name][k] * 1e3:.2f}" if k in times[name] else "-" for name in (*TIMED, "naive")
-        ])
-    lines += _table(["N", "n"] + [f"{name} ms" for name in (*TIMED, "naive")], rows)
-    top = SIZES[-3:]
-    lines += ["", "Fitted log-log slope of time against n:", ""]
-    lines += _table(
-        ["estimator", "all sizes", f"N >= {top[0]}"],
-        [[name, f"{slope(times[name]):.2f}", f"{slope(times[name], top):.2f}" if name != "naive" else "-"]
-         for name in (*TIMED, "naive")],
-    )
-    lines += ["", f"Speed ratio at N = {big} (n = {3 + 2 * big}): naive / ckf = "
-              f"{times['naive'][big] / times['ckf'][big]:.0f}x, naive / srckf = "
-              f"{times['naive'][big] / times['srckf'][big]:.0f}x.", ""]
-    lines += ["### Full Victoria Park run (6968 steps, 3640 observations), one process", ""]
-    lines += _table(["estimator", "seconds", "x ekf"], [[n, f"{vp[n]:.2f}", f"{vp[n] / vp['ekf']:.2f}"] for n in OURS])
-    lines += [
-        "",
-        "### Predicted moments against exact Gaussian moments",
-        "",
-        "Pose + N landmarks just seen from a pose with heading sd 0.3 rad (`small_problem`); exact "
-        "moments by Gauss-Hermite quadrature over the heading (`exact_moments`, checked against a "
-        "Monte Carlo in tests/test_ckf.py). Prediction: error of the predicted pose mean (norm) and "
-        "of the whole predicted covariance (Frobenius, relative). Measurement of landmark 0 from the "
-        "same predicted belief: mean error, relative errors of S and Cov(x, z).",
-        "",
-    ]
-    keys = ["pose mean", "P", "z mean", "S", "Pxz"]
-    lines += _table(
-        ["N", "n"] + [f"{who} {key}" for key in keys for who in ("ckf", "naive")],
-        [[str(r["landmarks"]), str(r["n"])] + [f"{r[f'{who} {key}']:.2e}" for key in keys for who in ("ckf", "naive")]
-         for r in acc],
-    )
-    return "\n".join(lines) + "\n"
-
-
-def main() -> int:
-    section = scaling_section()
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "perf_scaling.md").write_text("# Cubature filter scaling\n\n" + section)
-    sys.stdout.write(section)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def run_scaling(sizes: Sequence[int] = SIZES, naive_sizes: Sequence[int] = NAIVE_SIZES, dataset: str = VICTORIA,
+                repeats: int = 3) -> ScalingResult:
+    """Per-update times at `sizes` (the naive peer at `naive_sizes`), `repeats` full runs over the
+    data set `dataset` (a `bench.data.load` spec) and the accuracy rows."""
+    times = scaling_times(sizes, naive_sizes)
+    data = load(dataset)
+    full_runs = full_run_times(data, repeats)
+    return ScalingResult(tuple(sizes), tuple(naive_sizes), times, data.name, len(data.steps), data.n_observations,
+                         full_runs, tuple(accuracy_rows()))

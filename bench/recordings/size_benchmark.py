@@ -1,21 +1,22 @@
 """How big and how slow a full-length Rerun recording is (target: < 100 MB, well under 30 s).
 
-`python -m bench.recordings.size_benchmark [--steps 3300] [--repeats 3]` writes recordings of a synthetic
-run in the simulated building (its walls, circles and free-floor grid; the route sampled at
-`steps` poses; five estimators whose estimates are the truth plus seeded noise; landmark
-snapshots every 25 steps; a synthetic 320 x 240 camera frame every 5 steps) and writes
-results/recording_size.md with the file size, the median write time, the machine and the
-command. Only `write_recording` is timed, frames being drawn lazily inside it as in a real run.
+`measure_recording(steps, repeats)` writes recordings of a synthetic run in the simulated
+building (its walls, circles and free-floor grid; the route sampled at `steps` poses; five
+estimators whose estimates are the truth plus seeded noise; landmark snapshots every 25 steps;
+a synthetic 320 x 240 camera frame every 5 steps) and returns a `RecordingSize`: the file size
+and the write times. `markdown` turns it into results/recording_size.md with the machine and the
+command (`vslam-bench perf-recording [--steps 3300] [--repeats 3]`). Only `write_recording` is
+timed, frames being drawn lazily inside it as in a real run. (The measuring needs the recorder,
+so it lives here, beside it; reports may not import recordings.)
 """
 
 from __future__ import annotations
 
-import argparse
 import statistics
-import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -25,7 +26,8 @@ from bench.core.machine import machine_line, package
 from bench.recordings.rerun import ELLIPSE_BUDGET, CameraFrame, EstimatorTrack, PlanLayer, thinned, write_recording
 from bench.sim.building import Building, build, route_waypoints
 
-OUT = Path("results/recording_size.md")
+DEFAULT_STEPS = 3300
+DEFAULT_REPEATS = 3
 ESTIMATORS = ("ekf", "ckf", "srckf", "isam2", "batch")
 SNAPSHOT_EVERY = 25
 FRAME_EVERY = 5
@@ -88,52 +90,67 @@ def synthetic_frames(steps: int, rng: np.random.Generator, bank: int = 16) -> It
         yield CameraFrame(k, *drawn[i % bank])
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=3300)
-    parser.add_argument("--repeats", type=int, default=3)
-    args = parser.parse_args(argv)
+@dataclass(frozen=True)
+class RecordingSize:
+    """What was recorded (per estimator: landmark snapshots, the landmark estimates in them, the
+    snapshots drawn with ellipses under `ellipse_budget`) and the size (bytes, of the last
+    recording; all are alike) and write seconds of each of the recordings."""
+
+    steps: int
+    estimators: int
+    snapshots: int
+    landmark_estimates: int
+    ellipse_steps: int
+    ellipse_budget: int
+    truth_landmarks: int
+    frame_every: int
+    seconds: tuple[float, ...]
+    size_bytes: int
+
+
+def measure_recording(steps: int = DEFAULT_STEPS, repeats: int = DEFAULT_REPEATS) -> RecordingSize:
+    """`repeats` recordings of the synthetic run over `steps` steps, written into a temporary folder."""
     building = build()
-    truth = route_poses(args.steps)
+    truth = route_poses(steps)
     rng = np.random.default_rng(0)
     tracks = [synthetic_track(name, truth, building, rng) for name in ESTIMATORS]
     plan = PlanLayer(~building.free, building.resolution, building.origin, route_waypoints())
     seconds, sizes = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(args.repeats):
+        for r in range(repeats):
             start = time.perf_counter()
             path = write_recording(
                 Path(tmp) / f"run{r}.rrd", name="synthetic", truth=truth, landmarks_truth=building.landmark_map,
-                walls=building.walls, tracks=tracks, frames=synthetic_frames(args.steps, np.random.default_rng(1)),
+                walls=building.walls, tracks=tracks, frames=synthetic_frames(steps, np.random.default_rng(1)),
                 plan=plan, frame_every=FRAME_EVERY)
             seconds.append(time.perf_counter() - start)
             sizes.append(path.stat().st_size)
-    median = statistics.median(seconds)
-    megabytes = sizes[-1] / 1e6
-    n_snap = len(tracks[0].landmark_snapshots)
-    counts = [len(tracks[0].landmark_snapshots[k]) for k in sorted(tracks[0].landmark_snapshots)]
-    n_ellipse_steps = len(thinned(sorted(tracks[0].landmark_snapshots), counts, ELLIPSE_BUDGET // len(tracks)))
+    snapshots = tracks[0].landmark_snapshots
+    counts = [len(snapshots[k]) for k in sorted(snapshots)]
+    ellipse_steps = len(thinned(sorted(snapshots), counts, ELLIPSE_BUDGET // len(tracks)))
+    return RecordingSize(steps, len(tracks), len(snapshots), sum(counts), ellipse_steps, ELLIPSE_BUDGET,
+                         len(building.landmarks), FRAME_EVERY, tuple(seconds), sizes[-1])
+
+
+def markdown(result: RecordingSize, command: str) -> str:
+    """results/recording_size.md: the size and write times against the targets."""
+    median = statistics.median(result.seconds)
+    megabytes = result.size_bytes / 1e6
     lines = [
         "# Rerun recording of a full-length run: size and write time",
         "",
-        f"Command: `python -m bench.recordings.size_benchmark --steps {args.steps} --repeats {args.repeats}`",
+        f"Command: `{command}`",
         f"Machine: {machine_line([package('rerun-sdk')])}",
-        f"Data: synthetic, {args.steps} steps, {len(tracks)} estimators, {n_snap} landmark snapshots "
-        f"({sum(counts)} landmark estimates each; ellipses at {n_ellipse_steps} of them, ellipse_budget "
-        f"{ELLIPSE_BUDGET}), {len(building.landmarks)} truth landmarks, "
-        f"a 320x240 frame every {FRAME_EVERY} steps (JPEG quality 75, mask PNG)",
+        f"Data: synthetic, {result.steps} steps, {result.estimators} estimators, {result.snapshots} landmark snapshots "
+        f"({result.landmark_estimates} landmark estimates each; ellipses at {result.ellipse_steps} of them, "
+        f"ellipse_budget {result.ellipse_budget}), {result.truth_landmarks} truth landmarks, "
+        f"a 320x240 frame every {result.frame_every} steps (JPEG quality 75, mask PNG)",
         "",
         "| runs | size MB | median s | min s | max s | targets |",
         "|---:|---:|---:|---:|---:|---|",
-        f"| {len(seconds)} | {megabytes:.1f} | {median:.2f} | {min(seconds):.2f} | {max(seconds):.2f} | "
+        f"| {len(result.seconds)} | {megabytes:.1f} | {median:.2f} | {min(result.seconds):.2f} | "
+        f"{max(result.seconds):.2f} | "
         f"< 100 MB: {'met' if megabytes < 100 else 'MISSED'}, < 30 s: {'met' if median < 30 else 'MISSED'} |",
         "",
     ]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text("\n".join(lines))
-    sys.stdout.write("\n".join(lines))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    return "\n".join(lines)
