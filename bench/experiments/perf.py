@@ -69,12 +69,25 @@ def timed_run(name: str, dataset: Dataset) -> tuple[float, object]:
     return time.perf_counter() - start, est
 
 
+def peak_kib() -> float:
+    """This process's peak resident set (KiB) since it was exec'd: /proc's VmHWM belongs to the
+    address space the exec made, while ru_maxrss also counts the parent it was forked from (a
+    large parent, like the whole command line, would set every child's peak)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)  # KiB on Linux
+
+
 def child(name: str, spec: str = DATASET) -> None:
     """The fresh process's work: one timed run, printed as a JSON line."""
     dataset = load(spec)
     seconds, _ = timed_run(name, dataset)
-    peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    print(json.dumps({"seconds": seconds, "peak_mib": peak_kib / 1024, "hash": dataset.stream_hash()}))
+    print(json.dumps({"seconds": seconds, "peak_mib": peak_kib() / 1024, "hash": dataset.stream_hash()}))
 
 
 @dataclass(frozen=True)
