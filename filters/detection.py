@@ -37,7 +37,9 @@ class Detection:
     """One circle's image: centre (u, v) px (sub-pixel, the centre of the imaged ellipse, not
     the image of the circle's centre); axes (major, minor) semi-axes px; angle rad of the
     major axis from the u axis; white (True) or black; quality 0..1; area px (weighted);
-    contrast grey levels against the local background."""
+    contrast grey levels against the local background; skew, the size of the blob's third
+    moments along its axes in units of its spread (0 for a clean ellipse; a blob cut by an
+    edge or merged with a fleck is lopsided, and its centre is off)."""
 
     centre: np.ndarray
     axes: np.ndarray
@@ -46,6 +48,7 @@ class Detection:
     quality: float
     area: float
     contrast: float
+    skew: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -157,6 +160,10 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
     major = 2.0 * np.sqrt(half_sum + half_diff)
     minor = 2.0 * np.sqrt(np.maximum(half_sum - half_diff, 1e-12))
     angle = 0.5 * np.arctan2(2.0 * b, a - c)
+    along = du * np.cos(angle)[lab] + dv * np.sin(angle)[lab]
+    across = -du * np.sin(angle)[lab] + dv * np.cos(angle)[lab]
+    skew = np.hypot(total(wgt * along**3) / m00 / (0.5 * major) ** 3,
+                    total(wgt * across**3) / m00 / (0.5 * minor) ** 3)
     fill = m00 / (np.pi * major * minor)
     quality = _quality(fill, peak, m00, limits)
     keep = (
@@ -174,7 +181,7 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
     return [
         Detection(centre=np.array([cu[k], cv_[k]]), axes=np.array([major[k], minor[k]]),
                   angle=float(angle[k]), white=white, quality=float(quality[k]),
-                  area=float(m00[k]), contrast=float(peak[k]))
+                  area=float(m00[k]), contrast=float(peak[k]), skew=float(skew[k]))
         for k in np.flatnonzero(keep)
     ]
 

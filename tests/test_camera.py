@@ -111,11 +111,15 @@ def _imaged_ellipse(centre: np.ndarray, radius: float):
 
 
 @pytest.mark.parametrize("centre", [[1.0, 0.0], [2.5, -0.8], [4.0, 1.5]])
-def test_the_floor_conic_recovers_a_circles_centre_and_the_ellipse_centre_is_biased(centre):
+def test_the_circles_image_and_its_inverse_recover_a_circles_centre_and_the_ellipse_centre_is_biased(centre):
     centre = np.array(centre)
     m, axes, angle = _imaged_ellipse(centre, 0.1)
-    recovered = CAM.ellipse_centre_on_floor(m, axes, angle)
-    assert np.allclose(recovered, centre, atol=1e-9)
+    got_m, got_axes, got_angle = CAM.circle_images(centre[None], 0.1)
+    np.testing.assert_allclose(got_m[0], m, atol=1e-9)
+    np.testing.assert_allclose(got_axes[0], axes, atol=1e-9)
+    assert np.isclose(np.cos(2 * (got_angle[0] - angle)), 1.0)  # the same axis, either direction
+    recovered = CAM.circle_centre_on_floor(m[None], 0.1)
+    assert np.allclose(recovered[0], centre, atol=1e-9)
     true_px, _ = CAM.project(centre)
     assert np.linalg.norm(m - true_px[0]) > 1e-3  # the naive centre really is off
     naive, _ = CAM.backproject(m[None])

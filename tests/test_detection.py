@@ -168,3 +168,13 @@ def test_limits_change_what_counts_as_a_circle():
     img = _supersampled_ellipse(_canvas(), (60.0, 60.0), (7.0, 1.0), 0.0, 5)  # 7:1 streak
     assert detect_circles(img) == []
     assert len(detect_circles(img, Limits(max_elongation=8.0))) == 1
+
+
+def test_a_cut_ellipse_is_lopsided_and_a_whole_one_is_not():
+    whole = _supersampled_ellipse(_canvas(), (60.3, 50.2), (5.0, 3.0), 10.0, 5)
+    cut = whole.copy()
+    cut[:, 62:] = _canvas()[:, 62:]  # the right part of the same ellipse hidden
+    (w,) = [d for d in detect_circles(whole) if abs(d.centre[0] - 60.3) < 3]
+    (c,) = [d for d in detect_circles(cut) if abs(d.centre[0] - 60.3) < 4]
+    assert w.skew < 0.15 < c.skew, (w.skew, c.skew)
+    assert c.centre[0] < w.centre[0] - 0.5  # and its centre is off: what the noise model learns from skew

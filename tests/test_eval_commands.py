@@ -11,7 +11,7 @@ import pytest
 
 from bench.cli.main import main
 from bench.experiments.frontend_eval import (
-    LIGHTS, RenderedResult, StreamRow, drive, evaluate_level, figure_rows, fit_pixel_model,
+    LIGHTS, RenderedResult, StreamRow, drive, evaluate_level, figure_rows,
 )
 from bench.experiments.light_filter import NAMES, STEPS, FrameScores, HighlightResult, ImageScore, StepRow
 from bench.reports.filters import markdown, write_filters
@@ -112,7 +112,7 @@ def _rendered() -> RenderedResult:
                StreamRow(True, "b" * 64, {"detections": 8, "matched": 7, "clutter": 1, "missed": 1}))
     return RenderedResult(DEFAULT_CAMERA, 50.0, levels, speeds, "1 wall", {
         "moments": (base, levels[1].raw), "cv-blob": (base, levels[1].raw)}, 4.0, (12.0, 6.0),
-        fit_pixel_model(base.noise_by_range()), streams, figure_rows(DEFAULT_CAMERA))
+        streams, figure_rows(DEFAULT_CAMERA))
 
 
 def test_filters_report_from_results(tmp_path: Path) -> None:

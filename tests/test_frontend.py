@@ -1,16 +1,19 @@
-"""The camera front-end: association with its gate, observations from rendered frames against
-the true landmark positions, the covariance, the stream's cache and hash, and the Dataset it
-becomes."""
+"""The camera front-end: ground-truth association in the image (against a brute-force
+projection), the floor centre from the circles' known radius, observations from rendered frames
+against the true landmark positions, the covariance, the stream's cache and hash, and the
+Dataset it becomes."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from bench.frontend import pipeline
 from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.core.errors import DataError
-from bench.frontend.pipeline import StreamConfig, associate, process_frame
+from bench.frontend.pipeline import StreamConfig, process_frame
+from bench.sim.building import CIRCLE_RADIUS
 from bench.frontend.stream import build_stream, config_hash, to_dataset
 from bench.experiments.frontend_eval import drive, match_pixels, odometry_of
 from bench.sim.render import World, demo_world, render
@@ -26,16 +29,77 @@ def _world(points) -> World:
                  lamps=np.zeros((0, 2)), ids=np.arange(100, 100 + len(pts)))
 
 
-def test_association_takes_the_nearest_landmark_within_the_gate():
-    world = _world([[0.0, 0.0], [1.0, 0.0]])
-    ids = associate(np.array([[0.1, 0.0], [0.9, 0.1], [0.5, 0.5], [np.nan, np.nan]]), world)
-    assert ids.tolist() == [100, 101, -1, -1]
+def _detection(uv, axes=(2.0, 1.0), angle=0.0) -> Detection:
+    return Detection(centre=np.asarray(uv, float), axes=np.asarray(axes, float), angle=angle, white=False,
+                     quality=0.5, area=6.0, contrast=100.0)
 
 
-def test_two_detections_of_one_landmark_leave_the_farther_as_clutter():
-    world = _world([[0.0, 0.0]])
-    ids = associate(np.array([[0.2, 0.0], [0.05, 0.0]]), world)
+def _brute_force_ids(detections, pose, world, visible, radius=CIRCLE_RADIUS):
+    """The truth by brute force: project each visible circle's rim (720 points) into the image
+    and test whether the detection's centre lies inside that polygon; the nearest in the image
+    (floor centre's pixel to the circle centre's pixel) keeps a circle claimed twice."""
+    local = observe_many(np.broadcast_to(pose, (len(world.landmarks), 3)), world.landmarks)
+    index = {int(i): k for k, i in enumerate(world.ids)}
+    ring = np.linspace(0.0, 2.0 * np.pi, 720, endpoint=False)
+    claims = []
+    for i, d in enumerate(detections):
+        floor = pipeline.floor_positions([d], CAM, radius)[0]
+        px = CAM.project(floor)[0][0] if np.all(np.isfinite(floor)) else d.centre
+        for lid in visible:
+            centre = local[index[int(lid)]]
+            rim = CAM.project(centre + radius * np.column_stack([np.cos(ring), np.sin(ring)]))[0]
+            if cv2.pointPolygonTest(rim.astype(np.float32), (float(d.centre[0]), float(d.centre[1])), False) >= 0:
+                claims.append((float(np.linalg.norm(px - CAM.project(centre)[0][0])), i, int(lid)))
+    ids, taken = [-1] * len(detections), set()
+    for _, i, lid in sorted(claims):
+        if ids[i] < 0 and lid not in taken:
+            ids[i], taken = lid, taken | {lid}
+    return ids
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_association_is_the_image_of_the_circle_as_brute_force_projection_finds_it(seed):
+    rng = np.random.default_rng(seed)
+    world = demo_world(seed)
+    pose = np.array([rng.uniform(2.0, 20.0), rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3)])
+    frame = render(world, pose, 0.0, np.random.default_rng(seed))
+    visible, px = frame.landmark_ids, frame.landmark_px
+    assert len(visible) >= 4
+    local = observe_many(np.broadcast_to(pose, (len(world.landmarks), 3)), world.landmarks)
+    index = {int(i): k for k, i in enumerate(world.ids)}
+    centres, axes, angles = CAM.circle_images(local[[index[int(i)] for i in visible]], CIRCLE_RADIUS)
+    detections = []
+    for c, ax, ang in zip(centres, axes, angles):  # near each circle's image: inside, at its rim, beyond
+        for scale in (0.0, 0.6, 1.1, 2.5):
+            offset = scale * ax[0] * np.array([np.cos(ang), np.sin(ang)]) * rng.choice([-1, 1])
+            detections.append(_detection(c + offset + rng.normal(0, 0.05, 2), ax, ang))
+    detections.append(_detection((5.0, 200.0)))  # nowhere near a circle
+    detections = [detections[k] for k in rng.permutation(len(detections))]
+    floor = pipeline.floor_positions(detections, CAM)
+    ids = pipeline.associate(detections, floor, pose, world, visible, px, CAM)
+    assert ids.tolist() == _brute_force_ids(detections, pose, world, visible)
+    assert (ids >= 0).sum() >= len(visible) // 2 and (ids < 0).sum() >= len(visible)  # both kinds occur
+    assert len(set(ids[ids >= 0].tolist())) == (ids >= 0).sum()  # one detection per circle
+
+
+def test_two_detections_in_one_circle_leave_the_farther_in_the_image_as_clutter():
+    world = _world([[3.0, 0.0]])
+    pose = np.zeros(3)
+    centre, axes, angle = CAM.circle_images(np.array([[3.0, 0.0]]), CIRCLE_RADIUS)
+    px = CAM.project(np.array([[3.0, 0.0]]))[0]
+    near, far = _detection(centre[0] + [0.1, 0.0], axes[0]), _detection(centre[0] + [0.6 * axes[0][0], 0.0], axes[0])
+    dets = [far, near]
+    ids = pipeline.associate(dets, pipeline.floor_positions(dets, CAM), pose, world, np.array([100]), px, CAM)
     assert ids.tolist() == [-1, 100]
+
+
+def test_a_detection_of_a_circle_out_of_view_is_clutter():
+    world = _world([[3.0, 0.0]])
+    centre, axes, _ = CAM.circle_images(np.array([[3.0, 0.0]]), CIRCLE_RADIUS)
+    det = [_detection(centre[0], axes[0])]
+    ids = pipeline.associate(det, pipeline.floor_positions(det, CAM), np.zeros(3), world, np.zeros(0, int),
+                             np.zeros((0, 2)), CAM)
+    assert ids.tolist() == [-1]
 
 
 def test_pixel_matching_is_one_to_one_within_the_gate():
@@ -47,7 +111,8 @@ def test_pixel_matching_is_one_to_one_within_the_gate():
 def test_observations_of_a_rendered_frame_lie_at_the_true_landmarks():
     pose = np.array([4.0, 0.2, 0.1])
     frame = render(WORLD, pose, 0.0, np.random.default_rng(1))
-    result = process_frame(frame.image, pose, WORLD, frame.landmark_ids, StreamConfig(use_filter=False))
+    result = process_frame(frame.image, pose, WORLD, frame.landmark_ids, frame.landmark_px,
+                           StreamConfig(use_filter=False))
     assert len(result.observations) >= 5
     truth = {int(i): p for i, p in zip(WORLD.ids,
                                        observe_many(np.broadcast_to(pose, (len(WORLD.ids), 3)),
@@ -139,10 +204,22 @@ def test_a_route_whose_odometry_does_not_fit_is_refused():
         build_stream(WORLD, poses[:, :2], odo, cache_dir=None)
 
 
-def test_observation_covariance_is_positive_definite():
-    xy = np.array([[1.0, 0.2], [3.0, -1.0], [5.0, 0.5]])
-    cov = pipeline.observation_covariance(xy, CAM)
+def test_observation_covariance_is_positive_definite_and_grows_with_range():
+    xy = np.array([[1.5, 0.2], [3.0, -1.0], [6.0, 0.5]])
+    centre, axes, angle = CAM.circle_images(xy, CIRCLE_RADIUS)
+    dets = [_detection(c, a, g) for c, a, g in zip(centre, axes, angle)]
+    cov = pipeline.observation_covariance(dets, pipeline.floor_positions(dets, CAM), CAM)
     assert np.all(np.linalg.eigvalsh(cov) > 0)
+    assert np.trace(cov[0]) < np.trace(cov[1]) < np.trace(cov[2])
+
+
+def test_the_floor_centre_from_the_known_radius_is_exact_for_a_true_ellipse():
+    rng = np.random.default_rng(4)
+    xy = np.column_stack([rng.uniform(1.0, 9.0, 200), rng.uniform(-3.0, 3.0, 200)])
+    centre, axes, angle = CAM.circle_images(xy, CIRCLE_RADIUS)
+    ok = np.all(np.isfinite(centre), axis=1) & CAM.project(xy)[1]
+    dets = [_detection(c, 3.0 * a, g) for c, a, g in zip(centre[ok], axes[ok], angle[ok])]  # axes do not matter
+    np.testing.assert_allclose(pipeline.floor_positions(dets, CAM), xy[ok], atol=1e-9)
 
 
 def test_an_ellipse_above_the_horizon_has_no_floor_position():

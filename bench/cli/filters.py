@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
+from bench.cli.options import workers_option
 from bench.experiments.frontend_eval import evaluate_rendered
 from bench.experiments.light_filter import evaluate_highlights
 from bench.reports.filters import write_filters
@@ -18,11 +20,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results") / "filters.md",
                         help="the report (default results/filters.md); its figures go to the folder "
                              "figures/ beside it")
+    workers_option(parser, "processes for the building's frames (default: CPU count)")
 
 
 def run(args: argparse.Namespace) -> int:
     highlights = evaluate_highlights()
-    rendered = evaluate_rendered()
+    rendered = evaluate_rendered(workers=args.workers or os.cpu_count() or 1)
     written = write_filters(highlights, rendered, args.out, args.command)
     print(f"wrote {len(written)} files: {args.out} and its figures in {args.out.parent / 'figures'}",
           file=sys.stderr)

@@ -17,14 +17,16 @@ import sys
 import traceback
 from collections.abc import Sequence
 
-from bench.cli import export, filters, listing, navigate, perf, perf_recording, perf_table2, planning, run, sweep, table2
+from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_recording, perf_table2, planning, run,
+                       sweep, table2)
 from bench.cli.exits import BAD_INPUT, BUG, PROG
 from bench.core.errors import BenchError
 from estimators.registry import UnknownEstimatorError
 
 DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static environment\" measured: "
                "EKF, CKF, SRCKF, iSAM2 and a batch optimum on one observation stream")
-COMMANDS = (listing, run, table2, sweep, export, navigate, filters, planning, perf, perf_table2, perf_recording)
+COMMANDS = (listing, run, table2, sweep, export, navigate, calibrate, filters, planning, perf, perf_table2,
+            perf_recording)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,8 +6,8 @@ frame the light mask is scored against the true highlight mask (IoU), and detect
 without `remove_light`, against the circles truly in view: precision, recall, centre error in
 pixels and on the floor. Detected centres are compared after the perspective correction (the
 floor conic of the ellipse, projected back), and the uncorrected ellipse centre is shown too.
-The measured pixel error sets the front-end's PIXEL_SIGMA; the measured recall against range
-gives the camera's real detection range. Speeds are medians of repeats on one core.
+The measured recall against range gives the camera's real detection range (the front-end's
+noise model is fitted on the building's frames instead: `bench.experiments.calibration`). Speeds are medians of repeats on one core.
 
 `evaluate_rendered()` returns a `RenderedResult`; `bench.reports.frontend` turns it into that half
 of results/filters.md and results/figures/frontend_*.png (`vslam-bench filters`).
@@ -23,7 +23,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from bench.experiments.calibration import LIGHTS as CALIBRATION_LIGHTS, Rates, rates, sample
 from bench.frontend import pipeline
+from bench.frontend.scenario import Scenario
 from bench.frontend.stream import build_stream, exposures
 from bench.sim import building
 from bench.sim.camera import DEFAULT_CAMERA, Camera
@@ -123,7 +125,7 @@ class Tally:
         err = floor[good] - true_xy[j]
         self.metres.extend(np.linalg.norm(err, axis=1).tolist())
         self.metres_range.extend(reach[j].tolist())
-        cov = pipeline.observation_covariance(floor[good], camera)
+        cov = pipeline.observation_covariance([detections[i] for i in good], floor[good], camera)
         self.nees.extend(np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err).tolist())
 
     @property
@@ -353,18 +355,6 @@ def imaged_size(camera: Camera, reach: float, radius: float = 0.10) -> np.ndarra
     return np.ptp(uv, axis=0)
 
 
-def fit_pixel_model(noise: list[tuple[int, float, float, float, float, float]]
-                    ) -> tuple[float, float]:
-    """(a, b) of sd = a + b * range fitted to the per-bin RMS (both axes), weighted by count."""
-    rows = [(n, np.sqrt(0.5 * (u * u + v * v)), mid) for n, u, v, mid, _, _ in noise if n]
-    if len(rows) < 2:
-        return float("nan"), float("nan")
-    w, sd, mid = (np.array(c, float) for c in zip(*rows))
-    design = np.column_stack([np.ones_like(mid), mid]) * np.sqrt(w)[:, None]
-    a, b = np.linalg.lstsq(design, sd * np.sqrt(w), rcond=None)[0]
-    return float(a), float(b)
-
-
 @dataclass(frozen=True)
 class Panel:
     """One image of the frames figure, with the circles detected on it where they are shown."""
@@ -430,9 +420,9 @@ class RenderedResult:
     methods: dict[str, tuple[Tally, Tally]]  # per detection method: light 0, light 1
     reach: float  # m: the farthest range bin with recall >= 50 % (light 0, raw)
     imaged_size: tuple[float, float]  # (width, height) px of a circle at that reach
-    pixel_fit: tuple[float, float]  # (a, b) of sd = a + b * range, fitted at light 0, raw
     streams: tuple[StreamRow, ...]  # without, with the filter
     figure: tuple[FigureRow, ...]
+    building_rates: tuple[Rates, ...] = ()  # the detector on the building's route, per light
 
     @property
     def base(self) -> Tally:
@@ -440,7 +430,14 @@ class RenderedResult:
         return self.levels[0].raw
 
 
-def evaluate_rendered(camera: Camera = DEFAULT_CAMERA) -> RenderedResult:
+def building_rates(workers: int = 1) -> tuple[Rates, ...]:
+    """The detector's recall and precision per range on every frame of the building's route
+    (the main job's stream, image seed 0), at each light of `bench.experiments.calibration`."""
+    data = sample(Scenario(cache_dir=None), CALIBRATION_LIGHTS, (0,), every=1, workers=workers)
+    return tuple(rates(data[(light, 0)]) for light in CALIBRATION_LIGHTS)
+
+
+def evaluate_rendered(camera: Camera = DEFAULT_CAMERA, workers: int = 1) -> RenderedResult:
     """The light filter and circle detection on rendered frames (see the module docstring)."""
     cv2.setNumThreads(1)
     poses = drive()
@@ -452,5 +449,5 @@ def evaluate_rendered(camera: Camera = DEFAULT_CAMERA) -> RenderedResult:
     width, height = imaged_size(camera, reach)
     horizon = camera.centre[1] - camera.focal * np.tan(np.radians(camera.tilt_deg))
     return RenderedResult(camera, float(horizon), levels, speed, holds, methods, reach,
-                          (float(width), float(height)), fit_pixel_model(base.noise_by_range()),
-                          stream_rows(camera), figure_rows(camera))
+                          (float(width), float(height)), stream_rows(camera), figure_rows(camera),
+                          building_rates(workers))

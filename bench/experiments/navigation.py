@@ -216,8 +216,8 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
         frame = render(world, pose, config.light, image_rng, exposure=float(exposure[k]),
                        camera=config.camera)
         if frame_every is None or k % frame_every:
-            return process_frame(frame.image, pose, world, frame.landmark_ids, config).observations
-        record, result = frame_record(frame.image, pose, k, world, frame.landmark_ids, config)
+            return process_frame(frame.image, pose, world, frame.landmark_ids, frame.landmark_px, config).observations
+        record, result = frame_record(frame, pose, k, world, config)
         kept.append(record)
         return result.observations
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from bench.core.arrays import checked_array
 from bench.frontend.pipeline import FrameResult, StreamConfig, floor_roi, process_frame
-from bench.sim.render import World
+from bench.sim.render import Frame, World
 from filters.light import frame_light_mask, remove_light
 
 
@@ -46,14 +46,15 @@ class CameraFrame:
             object.__setattr__(self, key, value)
 
 
-
-def frame_record(image: np.ndarray, pose: np.ndarray, step: int, world: World, visible_ids: np.ndarray,
-                 config: StreamConfig) -> tuple[CameraFrame, FrameResult]:
-    """Step `step`'s frame for the recording, and `process_frame(image, pose, world,
-    visible_ids, config)` (the same result: the filter is applied once, here)."""
+def frame_record(frame: Frame, pose: np.ndarray, step: int, world: World, config: StreamConfig
+                 ) -> tuple[CameraFrame, FrameResult]:
+    """Step `step`'s rendered frame for the recording, and `process_frame` of it (the same
+    result: the filter is applied once, here)."""
+    image = frame.image
     roi = floor_roi(config.camera)
     filtered = remove_light(image, roi) if config.use_filter else image
-    result = process_frame(filtered, pose, world, visible_ids, replace(config, use_filter=False))
+    result = process_frame(filtered, pose, world, frame.landmark_ids, frame.landmark_px,
+                           replace(config, use_filter=False))
     found = result.detections
     frame = CameraFrame(
         step=step,

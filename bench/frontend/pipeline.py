@@ -1,41 +1,36 @@
 """One camera frame through the front-end: light filter -> circles -> floor positions -> ids.
 
 frame -> `filters.light.remove_light` (or nothing, for ablations) -> `detect_circles` ->
-the circle's centre on the floor in the robot frame (the floor conic of the detected ellipse,
-exact for a circle on a plane; the ellipse's own centre would be biased towards the camera)
--> the nearest true landmark within a gate, like the DLR set's ground-truth ids (detections
-left over are clutter, counted and reported) -> `Observation`s whose covariance is the pixel
-noise, measured on rendered frames, pushed through the back-projection's Jacobian.
+the circle's centre on the floor in the robot frame (from the ellipse's centre and the circles'
+known radius, exact for a circle on the floor; the ellipse's own centre would be biased towards
+the camera) -> the ground-truth id, like the DLR set's: the circle whose image the detection is
+(scored in the image, from the renderer's truth; every other detection is clutter, counted and
+reported) -> `Observation`s whose covariance is the fitted pixel noise of the ellipse centre
+(`NoiseModel`, from what the detector knows about the detection) through the back-projection's
+Jacobian.
 `StreamConfig` holds every setting of it; `bench.frontend.stream` runs it over a whole route.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+import cv2
 import numpy as np
 
 from bench.core.errors import ConfigError
+from bench.sim.building import CIRCLE_RADIUS
 from bench.sim.camera import DEFAULT_CAMERA, Camera
 from bench.sim.render import World
 from estimators import Observation
-from estimators.models import inverse_observe_many
+from estimators.models import observe_many
 from filters.detection import Detection, Limits, detect_circles
 from filters.light import remove_light
 
-# Centre error of detected circles on rendered frames, 1-sigma per image axis: a + b * range
-# (px, px per m of range from the camera). bench.experiments.frontend_eval's fit of the typical error per
-# range bin (results/filters.md, "Range and pixel noise") gives about (0.04, 0.04) on the demo
-# corridor; on the building's frames the error has a heavy tail (RMS 0.3-0.9 px from 1 to 3 m
-# against medians under 0.1 px), and with (0.04, 0.04) the EKF's pose NEES was 86 on seed 0 of
-# the main job, with the floor raised to 0.25 px it is 19 and its RMSE 0.50 m instead of 0.78 m.
-PIXEL_SIGMA = (0.25, 0.04)
-# Detections below this quality are dropped before association (0 keeps all). Measured on the
-# building's frames (light 1, filter on), all detections give a mean squared Mahalanobis error
-# of 67 against the truth, from a heavy tail (~1.7 % beyond 50: circles cut by glare or by the
-# image edge, centres off by centimetres); keeping quality >= 0.5 brings it to 2.0 but drops 84 %
-# of the observations, all beyond ~3 m. The filters' innovation gate handles the tail instead.
+# Detections below this quality are dropped before association (0 keeps all): a low quality is
+# one of the noise model's features instead, so no observation is lost to buy calibration.
 MIN_QUALITY = 0.0
 # Detections nearer than this to the robot centre (m) are dropped: there the circles run into the
 # robot's own body at the image's lower edge, and measured on the building's frames their centre
@@ -44,7 +39,14 @@ MIN_RANGE = 1.0
 # Ellipses longer than this (px, semi-major axis) are dropped: at most 0.7 % of detections, two
 # merged or cut circles, with a median centre error of 3 px.
 MAX_AXIS = 8.0
-GATE = 0.3  # m: a detection farther than this from every true landmark is clutter
+# The pixel noise of a detected ellipse centre, fitted by `vslam-bench calibrate` on the
+# building's rendered frames (results/calibration.md: training frames, held-out frames, the fit
+# and how well the covariance it gives covers the true errors). Per detection, along the
+# ellipse's major and minor axes, log sigma (px) = weights . FEATURES.
+FEATURES = ("1", "log range", "log(a / a expected)", "log(b / b expected)", "quality",
+            "near the image border", "near the floor region's edge", "contrast / 100", "skew")
+NOISE_MAJOR = (-1.050, -0.512, 0.121, 0.526, -2.461, 2.476, 0.478, 0.100, 0.0)
+NOISE_MINOR = (-1.018, -0.725, -0.605, 0.967, -2.681, 0.191, 1.029, -0.206, 0.0)
 
 
 @lru_cache(maxsize=4)
@@ -56,8 +58,8 @@ def floor_roi(camera: Camera) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class FrameResult:
     """What the front-end made of one frame: every detection, where each lies on the floor
-    (robot frame, NaN if above the horizon), its landmark id (-1 for clutter), and the
-    observations of the matched ones."""
+    (robot frame, NaN if above the horizon), its ground-truth landmark id (-1: clutter, not
+    the image of any circle in view), and the observations of the identified ones."""
 
     detections: tuple[Detection, ...]
     floor_xy: np.ndarray
@@ -66,56 +68,127 @@ class FrameResult:
     missed: int
 
 
-def floor_positions(detections: list[Detection] | tuple[Detection, ...], camera: Camera
+def centres(detections: Sequence[Detection]) -> np.ndarray:
+    """The detected ellipse centres (N, 2) px."""
+    return np.array([d.centre for d in detections], float).reshape(-1, 2)
+
+
+def floor_positions(detections: Sequence[Detection], camera: Camera, radius: float = CIRCLE_RADIUS
                     ) -> np.ndarray:
-    """The perspective-correct floor point (robot frame) of each detected circle (N, 2); NaN
-    where the ellipse has no floor circle in view (across the horizon, degenerate)."""
-    out = np.full((len(detections), 2), np.nan)
-    for i, d in enumerate(detections):
-        try:
-            xy = camera.ellipse_centre_on_floor(d.centre, d.axes, d.angle)
-        except np.linalg.LinAlgError:
-            continue
-        _, ok = camera.project(xy)
-        if ok[0]:
-            out[i] = xy
-    return out
+    """The floor centre (robot frame) of each detected circle (N, 2), from its ellipse's centre
+    and the circles' known radius (`Camera.circle_centre_on_floor`: exact for a circle on the
+    floor, and free of the bias the blur-inflated measured axes gave); NaN where it is not in
+    view."""
+    xy = camera.circle_centre_on_floor(centres(detections), radius)
+    _, ok = camera.project(xy)
+    xy[~ok] = np.nan
+    return xy
 
 
-def associate(world_xy: np.ndarray, world: World, gate: float = GATE) -> np.ndarray:
-    """The id of the nearest true landmark within `gate` of each point (N, 2), -1 if none;
-    when two points claim one landmark the nearer keeps it and the other becomes clutter."""
-    ids = np.full(len(world_xy), -1, dtype=int)
-    if len(world_xy) == 0 or len(world.landmarks) == 0:
+def associate(detections: Sequence[Detection], floor_xy: np.ndarray, pose: np.ndarray, world: World,
+              visible_ids: np.ndarray, visible_px: np.ndarray, camera: Camera,
+              radius: float = CIRCLE_RADIUS) -> np.ndarray:
+    """Ground-truth ids, from the truth of the frame: a detection is the image of a circle in
+    view when its ellipse's centre lies inside that circle's image (its ray meets the floor
+    within `radius` of the circle's centre); one detection per circle, the nearest in the image
+    (its floor centre's pixel to the circle centre's pixel) when several are; every other
+    detection is clutter (-1). `visible_ids` (V,) and `visible_px` (V, 2) are the circles in
+    view and the images of their centres (the renderer's truth); `pose` the true pose."""
+    ids = np.full(len(detections), -1, dtype=int)
+    visible_ids = np.asarray(visible_ids, int).reshape(-1)
+    if len(detections) == 0 or len(visible_ids) == 0:
         return ids
-    d = np.linalg.norm(world_xy[:, None, :] - world.landmarks[None, :, :], axis=2)
-    d = np.where(np.isfinite(d), d, np.inf)
-    nearest = np.argmin(d, axis=1)
-    best = d[np.arange(len(world_xy)), nearest]
+    index = {int(i): k for k, i in enumerate(world.ids)}
+    truth = observe_many(np.broadcast_to(pose, (len(visible_ids), 3)),
+                         world.landmarks[[index[int(i)] for i in visible_ids]])
+    ray_xy, _ = camera.backproject(centres(detections))
+    inside = np.linalg.norm(ray_xy[:, None, :] - truth[None, :, :], axis=2) <= radius
+    px = np.where(np.isfinite(floor_xy), camera.project(np.nan_to_num(floor_xy))[0], centres(detections))
+    gap = np.linalg.norm(px[:, None, :] - np.asarray(visible_px, float)[None, :, :], axis=2)
+    gap = np.where(inside, gap, np.inf)
     taken: set[int] = set()
-    for i in np.argsort(best):
-        if best[i] <= gate and nearest[i] not in taken:
-            taken.add(int(nearest[i]))
-            ids[i] = int(world.ids[nearest[i]])
+    for flat in np.argsort(gap, axis=None):
+        i, j = np.unravel_index(flat, gap.shape)
+        if not np.isfinite(gap[i, j]):
+            break
+        if ids[i] < 0 and j not in taken:
+            taken.add(int(j))
+            ids[i] = visible_ids[j]
     return ids
 
 
-def pixel_sigma(xy: np.ndarray, camera: Camera, model: tuple[float, float] = PIXEL_SIGMA
-                ) -> np.ndarray:
-    """The centre error (px, 1-sigma per image axis) of circles at floor points xy (N, 2):
-    model (a, b) is a + b * their range from the camera's foot point."""
-    reach = np.hypot(xy[:, 0] - camera.mount_forward, xy[:, 1])
-    return model[0] + model[1] * reach
+@lru_cache(maxsize=4)
+def _edge_distance(camera: Camera) -> np.ndarray:
+    """Per pixel, the distance (px) to the nearest pixel outside the floor region."""
+    roi = np.pad(floor_roi(camera).astype(np.uint8), 1)
+    return cv2.distanceTransform(roi, cv2.DIST_L2, 5)[1:-1, 1:-1]
 
 
-def observation_covariance(xy: np.ndarray, camera: Camera,
-                           model: tuple[float, float] = PIXEL_SIGMA) -> np.ndarray:
-    """(N, 2, 2) covariance of floor points xy (N, 2) in the robot frame: the isotropic pixel
-    error of `pixel_sigma` at their image, through the back-projection's Jacobian."""
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    uv, _ = camera.project(xy)
-    var = pixel_sigma(xy, camera, model) ** 2
-    return camera.backproject_covariance(uv, var[:, None, None] * np.eye(2))
+def detection_features(detections: Sequence[Detection], floor_xy: np.ndarray, camera: Camera,
+                       radius: float = CIRCLE_RADIUS) -> np.ndarray:
+    """What the detector knows about each detection, as the noise model's FEATURES (N, 9):
+    its range from the camera's foot point; its measured semi-axes against those a circle of
+    `radius` at its floor point would have (merged, cut or blurred blobs differ); its quality;
+    how near its ellipse comes to the image border and to the edge of the floor region (the
+    robot's body, the region's far edge), in units of its major semi-axis (1 where it touches,
+    falling off beyond); its contrast; how lopsided the blob is (its skew)."""
+    n = len(detections)
+    if n == 0:
+        return np.zeros((0, len(FEATURES)))
+    uv = centres(detections)
+    axes = np.array([d.axes for d in detections], float)
+    reach = np.hypot(floor_xy[:, 0] - camera.mount_forward, floor_xy[:, 1])
+    _, expected, _ = camera.circle_images(floor_xy, radius)
+    border = np.minimum.reduce([uv[:, 0] + 0.5, camera.width - 0.5 - uv[:, 0],
+                                uv[:, 1] + 0.5, camera.height - 0.5 - uv[:, 1]]) / axes[:, 0]
+    rows = np.clip(np.round(uv[:, 1]).astype(int), 0, camera.height - 1)
+    cols = np.clip(np.round(uv[:, 0]).astype(int), 0, camera.width - 1)
+    edge = _edge_distance(camera)[rows, cols] / axes[:, 0]
+    return np.column_stack([
+        np.ones(n), np.log(reach), np.log(axes[:, 0] / expected[:, 0]), np.log(axes[:, 1] / expected[:, 1]),
+        [d.quality for d in detections], np.exp(-np.maximum(border - 1.0, 0.0)),
+        np.exp(-np.maximum(edge - 1.0, 0.0)), np.array([d.contrast for d in detections]) / 100.0,
+        [d.skew for d in detections],
+    ])
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """The pixel noise of a detected ellipse centre: a Gaussian with standard deviations along
+    the ellipse's major and minor axes, log sigma = weights . detection_features (FEATURES)."""
+
+    major: tuple[float, ...] = NOISE_MAJOR
+    minor: tuple[float, ...] = NOISE_MINOR
+
+    def __post_init__(self) -> None:
+        for name in ("major", "minor"):
+            w = getattr(self, name)
+            if len(w) != len(FEATURES) or not np.all(np.isfinite(w)):
+                raise ConfigError(f"NoiseModel.{name}: expected {len(FEATURES)} finite weights, got {w!r}")
+
+    def sigmas(self, features: np.ndarray) -> np.ndarray:
+        """(N, 2) standard deviations (px) along the major and minor axes."""
+        return np.exp(np.column_stack([features @ np.asarray(self.major), features @ np.asarray(self.minor)]))
+
+    def pixel_covariance(self, features: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """(N, 2, 2) pixel covariances, the major axis at `angles` (rad from the u axis)."""
+        sig = self.sigmas(features)
+        c, s = np.cos(angles), np.sin(angles)
+        rot = np.stack([np.column_stack([c, -s]), np.column_stack([s, c])], axis=1)
+        return rot @ (sig[:, :, None] ** 2 * np.eye(2)) @ np.swapaxes(rot, 1, 2)
+
+
+def observation_covariance(detections: Sequence[Detection], floor_xy: np.ndarray, camera: Camera,
+                           noise: NoiseModel = NoiseModel(), radius: float = CIRCLE_RADIUS) -> np.ndarray:
+    """(N, 2, 2) covariance of the detections' floor centres floor_xy (N, 2) in the robot frame:
+    the noise model's pixel covariance of each ellipse centre, through the back-projection's
+    Jacobian at the image of the floor centre."""
+    if len(detections) == 0:
+        return np.zeros((0, 2, 2))
+    features = detection_features(detections, floor_xy, camera, radius)
+    pixel_cov = noise.pixel_covariance(features, np.array([d.angle for d in detections], float))
+    uv, _ = camera.project(floor_xy)
+    return camera.backproject_covariance(uv, pixel_cov)
 
 
 @dataclass(frozen=True)
@@ -128,8 +201,8 @@ class StreamConfig:
     exposure_sd: float = 0.08  # log-exposure standard deviation (slow AR(1) drift)
     camera: Camera = DEFAULT_CAMERA
     limits: Limits = field(default_factory=lambda: Limits(min_quality=MIN_QUALITY, max_axis=MAX_AXIS))
-    gate: float = GATE
-    pixel_model: tuple[float, float] = PIXEL_SIGMA
+    noise: NoiseModel = NoiseModel()
+    circle_radius: float = CIRCLE_RADIUS  # m, the landmarks' known size
     min_range: float = MIN_RANGE
 
     def __post_init__(self) -> None:
@@ -137,30 +210,29 @@ class StreamConfig:
             raise ConfigError(f"StreamConfig.light: must be >= 0, got {self.light}")
         if not (np.isfinite(self.exposure_sd) and self.exposure_sd >= 0):
             raise ConfigError(f"StreamConfig.exposure_sd: must be >= 0, got {self.exposure_sd}")
+        if not (np.isfinite(self.circle_radius) and self.circle_radius > 0):
+            raise ConfigError(f"StreamConfig.circle_radius: must be > 0, got {self.circle_radius}")
 
 
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
-                  config: StreamConfig = StreamConfig()) -> FrameResult:
+                  visible_px: np.ndarray, config: StreamConfig = StreamConfig()) -> FrameResult:
     """One frame through the front-end as `config` sets it (its light and seed are not used
-    here); `pose` is the true pose (for the ground-truth ids) and `visible_ids` the circles
-    truly in view (to count the missed ones)."""
+    here); `pose` is the true pose, `visible_ids` and `visible_px` the circles truly in view and
+    the images of their centres (the renderer's `Frame.landmark_ids`, `Frame.landmark_px`): the
+    ground truth of the ids and of the count of missed circles, never of the measurements."""
     camera = config.camera
     if config.use_filter:
         image = remove_light(image, floor_roi(camera))
     found = detect_circles(image, config.limits, roi=floor_roi(camera))
-    xy = floor_positions(found, camera)
+    xy = floor_positions(found, camera, config.circle_radius)
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)
     xy = xy[~near]
-    ok = np.all(np.isfinite(xy), axis=1)
-    world_xy = np.full_like(xy, np.nan)
-    if ok.any():
-        world_xy[ok] = inverse_observe_many(np.broadcast_to(pose, (int(ok.sum()), 3)), xy[ok])
-    ids = associate(world_xy, world, config.gate)
-    matched = np.flatnonzero(ids >= 0)
-    covs = observation_covariance(xy[matched], camera, config.pixel_model) if len(matched) else []
-    observations = tuple(
-        Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs)
-    )
+    ids = associate(detections, xy, pose, world, visible_ids, visible_px, camera, config.circle_radius)
+    matched = np.flatnonzero((ids >= 0) & np.all(np.isfinite(xy), axis=1))
+    ids[np.setdiff1d(np.flatnonzero(ids >= 0), matched)] = -1  # no floor point: nothing to observe
+    covs = observation_covariance([detections[i] for i in matched], xy[matched], camera, config.noise,
+                                  config.circle_radius)
+    observations = tuple(Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs))
     missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
     return FrameResult(detections, xy, ids, observations, missed)

@@ -26,7 +26,7 @@ from bench.frontend.stream_cache import load_stream, save_stream
 from bench.sim.render import World, render
 from estimators import Observation, Odometry
 
-CODE_VERSION = "frontend-7"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-8"  # bump when anything that changes a stream's numbers changes
 DEFAULT_CACHE = Path(".cache") / "streams"
 EXPOSURE_STREAM = 2**32 - 1  # the exposure draw's seed, beside the per-frame ones (seed, t)
 
@@ -136,7 +136,7 @@ def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start:
     counts = np.zeros((len(poses), 4), dtype=np.int64)
     for i, pose in enumerate(poses):
         frame = render_frame(world, pose, start + i, config, exposure[i])
-        result = process_frame(frame.image, pose, world, frame.landmark_ids, config)
+        result = process_frame(frame.image, pose, world, frame.landmark_ids, frame.landmark_px, config)
         n_det = len(result.detections)
         n_obs = len(result.observations)
         counts[i] = (n_det, n_obs, n_det - n_obs, result.missed)

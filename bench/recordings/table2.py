@@ -25,7 +25,7 @@ def camera_frame(scenario: Scenario, k: int, exposure: float) -> CameraFrame:
     config = scenario.stream_config
     pose = scenario.route.truth[k]
     frame = render_frame(scenario.world, pose, k, config, exposure)
-    return frame_record(frame.image, pose, k, scenario.world, frame.landmark_ids, config)[0]
+    return frame_record(frame, pose, k, scenario.world, config)[0]
 
 
 _SCENARIO: list[Scenario] = []  # a worker's scenario (set once, at its start)

@@ -12,7 +12,6 @@ from bench.core.machine import machine_line
 from bench.experiments.frontend_eval import (
     FRAMES, PIXEL_GATE, RANGE_BINS, RECALL_RANGE, SEED, FigureRow, LevelResult, RenderedResult, Tally,
 )
-from bench.frontend.pipeline import PIXEL_SIGMA
 from bench.reports.files import save_figure
 
 
@@ -145,6 +144,26 @@ def _verdict_lines(levels: tuple[LevelResult, ...]) -> list[str]:
     ]
 
 
+def _building_rates(result: RenderedResult) -> list[str]:
+    """Recall and precision per range and light on the building's route."""
+    if not result.building_rates:
+        return []
+    first = result.building_rates[0]
+    heads = [f"{lo:g}-{hi:g} m" for lo, hi in first.bins]
+    lines = ["### Detection on the building, per range and light", "",
+             "Every frame of the main job's route (image seed 0, light filter on), scored against the "
+             "renderer's truth as the stream's ground truth is (`bench.frontend.pipeline.associate`): recall, the "
+             "circles in view (centre in the image and in range, not hidden) that a detection is the image of; "
+             "precision, the detections that are the image of a circle. Range from the camera's foot point: the "
+             "circle's for recall, the detection's floor centre's for precision; n in brackets.", "",
+             "| light | rate | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads)]
+    for r in result.building_rates:
+        lines.append(f"| {r.light:g} | recall | " + " | ".join(f"{_fmt(v)} ({n})" for v, n in zip(r.recall, r.in_view)) + " |")
+        lines.append(f"| {r.light:g} | precision | "
+                     + " | ".join(f"{_fmt(v)} ({n})" for v, n in zip(r.precision, r.detections)) + " |")
+    return lines + [""]
+
+
 def rendered_section(result: RenderedResult) -> str:
     """The markdown section on rendered frames (its figures: `frontend_figures`)."""
     camera, levels, speed = result.camera, result.levels, result.speeds
@@ -202,16 +221,14 @@ def rendered_section(result: RenderedResult) -> str:
         "",
         "### Range and pixel noise",
         "",
-        "| range (m) | circles in view | recall | found | centre RMS u / v (px) | model sd (px) "
+        "| range (m) | circles in view | recall | found | centre RMS u / v (px) "
         "| floor error median (cm) | mean squared Mahalanobis error |",
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
-    model = PIXEL_SIGMA
-    for (lo, hi, n, r), (found, rms_u, rms_v, mid, floor_cm, nees) in zip(base.by_range(), base.noise_by_range()):
+    for (lo, hi, n, r), (found, rms_u, rms_v, _, floor_cm, nees) in zip(base.by_range(), base.noise_by_range()):
         lines.append(f"| {lo:g}-{hi:g} | {n} | {_fmt(r)} | {found} | {_fmt(rms_u, 3)} / "
-                     f"{_fmt(rms_v, 3)} | {model[0] + model[1] * mid:.3f} | {_fmt(floor_cm, 1)} "
-                     f"| {_fmt(nees)} |")
-    reach, size, fit = result.reach, result.imaged_size, result.pixel_fit
+                     f"{_fmt(rms_v, 3)} | {_fmt(floor_cm, 1)} | {_fmt(nees)} |")
+    reach, size = result.reach, result.imaged_size
     lines += [
         "",
         f"Measured detection range (the farthest bin with recall >= 50 %): {reach:g} m of the "
@@ -220,17 +237,17 @@ def rendered_section(result: RenderedResult) -> str:
         "poorly localised.",
         "",
         f"Light 0, no filter, {len(base.px)} found circles. The centre error grows with range (the "
-        "circle's image shrinks), so the front-end's pixel sd per image axis is a + b * range "
-        f"with PIXEL_SIGMA = (a, b) = ({model[0]:g} px, {model[1]:g} px/m); the count-weighted "
-        f"least-squares fit of the RMS per bin above gives ({fit[0]:.3f}, {fit[1]:.3f}). It is "
-        "pushed through the back-projection Jacobian into each Observation's 2x2 covariance; "
-        "the mean squared Mahalanobis error of the floor positions under that covariance "
-        "should be 2 for a consistent 2-D Gaussian.",
+        "circle's image shrinks). The front-end's covariance is the noise model fitted on the "
+        "building's frames and checked there on held-out frames (results/calibration.md, "
+        "`vslam-bench calibrate`); the last column is the mean squared Mahalanobis error of the "
+        "floor positions under it on this corridor, which the model was not fitted on (2 for a "
+        "consistent 2-D Gaussian).",
         "",
         "![frames](figures/frontend_frames.png)",
         "",
         "![range](figures/frontend_range.png)",
         "",
+        *_building_rates(result),
         "### Detection method (measured, then chosen)",
         "",
         "| method | precision light 0 | recall light 0 | precision light 1 | recall light 1 "

@@ -66,7 +66,7 @@ def markdown(table: Table2, command: str) -> str:
         f"Machine: {machine_line()}", "",
         f"Observation stream `{table.observation_stream}` (light {table.light:g}, filter "
         f"{'on' if table.use_filter else 'off'}): {totals.get('matched', 0)} observations, "
-        f"{totals.get('clutter', 0)} clutter detections rejected by the association gate, "
+        f"{totals.get('clutter', 0)} clutter detections (the image of no circle in view, kept from the estimators), "
         f"{totals.get('missed', 0)} visible circles missed. Every estimator and every seed saw it; "
         "a seed changes only the odometry noise.", "",
         "The paper's column is what the paper reports: its EKF on the real DLR data, and CKF/SRCKF "

@@ -165,25 +165,46 @@ class Camera:
         cov = j @ np.asarray(pixel_cov, float) @ np.swapaxes(j, 1, 2)
         return 0.5 * (cov + np.swapaxes(cov, 1, 2))
 
-    def ellipse_centre_on_floor(
-        self, centre: np.ndarray, axes: np.ndarray, angle: float
-    ) -> np.ndarray:
-        """The floor point (x, y) in the robot frame whose circle images as this ellipse.
+    def circle_images(self, xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The image ellipses of floor circles of `radius` centred at xy (N, 2, robot frame):
+        their centres (N, 2) px, semi-axes (N, 2) px (major, minor) and the angle (N,) of the
+        major axis from the u axis. Exact: the floor conic through the homography. NaN where
+        the circle is not wholly in front of the camera."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        n = len(xy)
+        floor = np.zeros((n, 3, 3))
+        floor[:, 0, 0] = floor[:, 1, 1] = 1.0
+        floor[:, :2, 2] = floor[:, 2, :2] = -xy
+        floor[:, 2, 2] = np.einsum("ni,ni->n", xy, xy) - radius**2
+        h_inv = self.homography_inv
+        conic = h_inv.T[None] @ floor @ h_inv[None]
+        a, b = conic[:, :2, :2], conic[:, :2, 2]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            centre = -np.linalg.solve(a, b[..., None])[..., 0]
+            k = np.einsum("ni,nij,nj->n", centre, a, centre) - conic[:, 2, 2]
+            w, vectors = np.linalg.eigh(a / k[:, None, None])
+            axes = 1.0 / np.sqrt(w)  # ascending eigenvalues: major first
+            angle = np.arctan2(vectors[:, 1, 0], vectors[:, 0, 0])
+        bad = ~(np.all(np.isfinite(axes), axis=1) & (w[:, 0] > 0))
+        centre[bad], axes[bad], angle[bad] = np.nan, np.nan, np.nan
+        return centre, axes, angle
 
-        The centre of an imaged ellipse is not the image of the circle's centre. The ellipse
-        (centre px, semi-axes px, angle rad of the first axis from the u axis) is a conic C;
-        the floor conic is H^T C H, exactly the circle, and its centre is the answer.
-        """
-        c, s = np.cos(angle), np.sin(angle)
-        rot = np.array([[c, -s], [s, c]])
-        a_inv = rot @ np.diag(1.0 / np.asarray(axes, float) ** 2) @ rot.T
-        m = np.asarray(centre, float)
-        conic = np.zeros((3, 3))
-        conic[:2, :2] = a_inv
-        conic[:2, 2] = conic[2, :2] = -a_inv @ m
-        conic[2, 2] = m @ a_inv @ m - 1.0
-        floor = self.homography.T @ conic @ self.homography
-        return np.linalg.solve(floor[:2, :2], -floor[:2, 2])
-
+    def circle_centre_on_floor(self, centre_px: np.ndarray, radius: float, iterations: int = 4) -> np.ndarray:
+        """The floor centres (N, 2, robot frame) of circles of known `radius` whose image
+        ellipses are centred at centre_px (N, 2). The ellipse's centre is not the image of the
+        circle's centre; their offset depends only on where the circle lies, so the image of
+        the centre is found by fixed-point iteration from the ellipse's centre alone (a
+        measured ellipse's axes are inflated by blur and pixels, its centre is not). NaN where
+        a ray misses the floor."""
+        centre_px = np.asarray(centre_px, float).reshape(-1, 2)
+        target = centre_px.copy()
+        xy = np.full_like(centre_px, np.nan)
+        for _ in range(iterations):
+            xy, _ = self.backproject(target)
+            ellipse, _, _ = self.circle_images(xy, radius)
+            image_of_centre, _ = self.project(xy)
+            target = centre_px - (ellipse - image_of_centre)
+        xy, _ = self.backproject(target)
+        return xy
 
 DEFAULT_CAMERA = Camera()

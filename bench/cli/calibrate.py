@@ -1,0 +1,38 @@
+"""`vslam-bench calibrate`: the observation stream's stated uncertainty against the truth, and
+the fit of the front-end's noise model (results/calibration.md)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from bench.cli.options import positive_int, workers_option
+from bench.experiments.calibration import calibrate
+from bench.frontend.scenario import Scenario
+from bench.reports.calibration import write_calibration
+
+NAME = "calibrate"
+HELP = ("score every detection on the building's frames against the truth, fit the front-end's noise model "
+        "on some frames and check it on others (results/calibration.md)")
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", type=Path, default=Path("results") / "calibration.md",
+                        help="the report to write (its QQ plot goes to figures/ beside it; default "
+                             "results/calibration.md)")
+    parser.add_argument("--every", type=positive_int, default=1,
+                        help="score every EVERY-th frame of the route (default 1: all; the stream's own "
+                             "calibration is only complete with 1)")
+    workers_option(parser, "parallel processes (default: CPU count)")
+
+
+def run(args: argparse.Namespace) -> int:
+    result = calibrate(Scenario(cache_dir=None), every=args.every, workers=args.workers or os.cpu_count() or 1)
+    written = write_calibration(result, args.out, args.command)
+    print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
+    if result.fitted != result.used:
+        print("vslam-bench: the noise model fitted now differs from the stream's; see "
+              f"{args.out}", file=sys.stderr)
+    return 0

@@ -1,0 +1,405 @@
+"""Is the observation stream's stated uncertainty true? Every detection on the building's
+rendered frames is scored against the truth (the true pose and the true circle it is the image
+of), the front-end's noise model is fitted to the errors on some frames and checked on others.
+
+Data: the main job's route through the building, every frame rendered exactly as the stream
+renders it (its per-frame image seeds and exposures), at the lights of LIGHTS and the image
+seeds of SEEDS, through the front-end (`bench.frontend.pipeline.process_frame`). Per detection
+that is the image of a circle: what the detector knows about it (`detection_features`), the
+error of its ellipse centre against the true circle's image (px), its floor centre against the
+true one (m) and the covariance the stream states for it. Per circle in view: its range and
+whether it was found; per detection: whether it was a circle or clutter.
+
+Fit (`fit_noise`): maximum likelihood of the pixel errors along each ellipse's axes under
+`NoiseModel` (log sigma linear in the features) on the training split: image seed 0, every
+other frame of alternate blocks of BLOCK frames, all lights. Held out: image seed 1 on the
+other blocks (other image noise, other places). The stream's own model (`NoiseModel()`, baked into
+the front-end from this fit) is what the held-out frames and the main job's stream are scored
+with: squared Mahalanobis errors of the floor centres, per range and quality bin, against the
+chi-square distribution with 2 degrees of freedom.
+
+Association: the stream up to frontend-7 gave each detection the nearest true landmark within
+0.3 m on the floor (`gate_ids`, kept here to count what changed); since frontend-8 a detection
+has an id only when it is the image of that circle (`bench.frontend.pipeline.associate`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+from bench.core.pool import parallel_pool
+from bench.frontend.pipeline import FEATURES, NoiseModel, StreamConfig, detection_features, process_frame
+from bench.frontend.scenario import Scenario
+from bench.frontend.stream import render_frame, stream_exposures
+from bench.sim.render import World
+from estimators.models import inverse_observe_many, observe_many
+
+LIGHTS = (0.0, 1.0, 2.0)
+SEEDS = (0, 1)  # image seeds: 0 is the main job's stream, 1 is held out
+MAIN_LIGHT = 1.0
+RANGE_BINS = (1.0, 2.0, 3.0, 4.0, 6.0, 12.0)  # m, from the camera's foot point
+QUALITY_BINS = (0.0, 0.1, 0.2, 0.4, 1.0)
+OLD_GATE = 0.3  # m: frontend-7's association gate on the floor
+CHI2_999 = float(stats.chi2(2).ppf(0.999))
+
+
+def gate_ids(floor_xy: np.ndarray, pose: np.ndarray, world: World, gate: float = OLD_GATE) -> np.ndarray:
+    """frontend-7's ground truth: the nearest true landmark within `gate` of each floor point
+    (robot frame), the nearer keeping a landmark claimed twice; -1 otherwise."""
+    ids = np.full(len(floor_xy), -1, dtype=int)
+    ok = np.all(np.isfinite(floor_xy), axis=1)
+    if not ok.any() or len(world.landmarks) == 0:
+        return ids
+    world_xy = np.full_like(floor_xy, np.nan)
+    world_xy[ok] = inverse_observe_many(np.broadcast_to(pose, (int(ok.sum()), 3)), floor_xy[ok])
+    d = np.linalg.norm(world_xy[:, None, :] - world.landmarks[None, :, :], axis=2)
+    d = np.where(np.isfinite(d), d, np.inf)
+    nearest = np.argmin(d, axis=1)
+    best = d[np.arange(len(floor_xy)), nearest]
+    taken: set[int] = set()
+    for i in np.argsort(best):
+        if best[i] <= gate and nearest[i] not in taken:
+            taken.add(int(nearest[i]))
+            ids[i] = int(world.ids[nearest[i]])
+    return ids
+
+
+@dataclass(frozen=True, eq=False)
+class Samples:
+    """One (light, image seed)'s frames through the front-end, scored against the truth.
+
+    Per identified detection (N): frame, features (N, F), angle of its ellipse, pixel_error
+    (N, 2) of its centre against the true circle's image, floor (N, 2) and truth (N, 2) floor
+    centres in the robot frame, cov (N, 2, 2) the stated covariance. Per detection (D):
+    det_frame, det_range (m, its floor centre's; NaN off the floor), det_true (the image of a
+    circle), det_gate_id and det_id (frontend-7's and today's ground truth, -1 clutter). Per
+    circle in view (V): vis_frame, vis_range (m, true), vis_found."""
+
+    light: float
+    seed: int
+    n_frames: int
+    frame: np.ndarray
+    features: np.ndarray
+    angle: np.ndarray
+    pixel_error: np.ndarray
+    floor: np.ndarray
+    truth: np.ndarray
+    cov: np.ndarray
+    det_frame: np.ndarray
+    det_range: np.ndarray
+    det_true: np.ndarray
+    det_gate_id: np.ndarray
+    det_id: np.ndarray
+    vis_frame: np.ndarray
+    vis_range: np.ndarray
+    vis_found: np.ndarray
+
+    def select(self, frames: np.ndarray) -> Samples:
+        """The samples of the frames where `frames` (bool, per frame) is true."""
+        keep = {"": frames[self.frame], "det_": frames[self.det_frame], "vis_": frames[self.vis_frame]}
+        fields = {}
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if isinstance(value, np.ndarray):
+                prefix = "det_" if name.startswith("det_") else "vis_" if name.startswith("vis_") else ""
+                value = value[keep[prefix]]
+            fields[name] = value
+        return Samples(**fields)
+
+    @property
+    def reach(self) -> np.ndarray:
+        """The true range (m) of each identified detection's circle from the camera's foot point."""
+        return np.hypot(self.truth[:, 0] - _FOOT, self.truth[:, 1])
+
+    @property
+    def quality(self) -> np.ndarray:
+        return self.features[:, FEATURES.index("quality")]
+
+    def mahalanobis(self, noise: NoiseModel | None = None) -> np.ndarray:
+        """Squared Mahalanobis error (N,) of each floor centre under its stated covariance, or
+        under the covariance `noise` would state for it."""
+        err = self.floor - self.truth
+        cov = self.cov
+        if noise is not None:
+            camera = StreamConfig().camera
+            pixel_cov = noise.pixel_covariance(self.features, self.angle)
+            cov = camera.backproject_covariance(camera.project(self.floor)[0], pixel_cov)
+        return np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err)
+
+    def radial_error(self) -> np.ndarray:
+        """Each floor centre's error along its line of sight, as a fraction of its range."""
+        rng = np.linalg.norm(self.truth, axis=1)
+        return np.einsum("ni,ni->n", self.floor - self.truth, self.truth) / rng**2
+
+
+_FOOT = StreamConfig().camera.mount_forward
+
+
+def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence[int]) -> dict:
+    """The raw arrays of `Samples` for some frames of one (light, seed)."""
+    config = StreamConfig(light=light, use_filter=scenario.use_filter, seed=seed)
+    camera, world, truth_poses = config.camera, scenario.world, scenario.route.truth
+    exposure = stream_exposures(len(truth_poses), config)
+    index = {int(i): k for k, i in enumerate(world.ids)}
+    out: dict[str, list] = {k: [] for k in ("frame", "features", "angle", "pixel_error", "floor", "truth", "cov",
+                                            "det_frame", "det_range", "det_true", "det_gate_id", "det_id",
+                                            "vis_frame", "vis_range", "vis_found")}
+    for t in frames:
+        pose = truth_poses[t]
+        frame = render_frame(world, pose, t, config, exposure[t])
+        result = process_frame(frame.image, pose, world, frame.landmark_ids, frame.landmark_px, config)
+        dets, xy, ids = result.detections, result.floor_xy, result.ids
+        out["det_frame"].append(np.full(len(dets), t))
+        out["det_range"].append(np.hypot(xy[:, 0] - camera.mount_forward, xy[:, 1]))
+        out["det_true"].append(ids >= 0)
+        out["det_gate_id"].append(gate_ids(xy, pose, world))
+        out["det_id"].append(ids)
+        local = observe_many(np.broadcast_to(pose, (len(frame.landmark_ids), 3)),
+                             world.landmarks[[index[int(i)] for i in frame.landmark_ids]]).reshape(-1, 2)
+        out["vis_frame"].append(np.full(len(local), t))
+        out["vis_range"].append(np.hypot(local[:, 0] - camera.mount_forward, local[:, 1]))
+        out["vis_found"].append(np.isin(frame.landmark_ids, ids))
+        good = np.flatnonzero(ids >= 0)
+        truth = observe_many(np.broadcast_to(pose, (len(good), 3)),
+                             world.landmarks[[index[int(ids[i])] for i in good]]).reshape(-1, 2)
+        images, _, _ = camera.circle_images(truth, config.circle_radius)
+        chosen = [dets[i] for i in good]
+        out["frame"].append(np.full(len(good), t))
+        out["features"].append(detection_features(chosen, xy[good], camera, config.circle_radius).reshape(-1, len(FEATURES)))
+        out["angle"].append(np.array([d.angle for d in chosen], float))
+        out["pixel_error"].append(np.array([d.centre for d in chosen], float).reshape(-1, 2) - images)
+        out["floor"].append(xy[good].reshape(-1, 2))
+        out["truth"].append(truth)
+        out["cov"].append(np.array([o.cov for o in result.observations], float).reshape(-1, 2, 2))
+    return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
+
+
+def _sample_job(scenario: Scenario, light: float, seed: int, frames: tuple[int, ...]) -> dict:
+    return _sample_frames(scenario, light, seed, frames)
+
+
+def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence[int] = SEEDS,
+           every: int = 1, workers: int = 1) -> dict[tuple[float, int], Samples]:
+    """Samples of every `every`-th frame of the route for each (light, seed), built in
+    `workers` processes (the result does not depend on it)."""
+    n = len(scenario.route.truth)
+    frames = tuple(range(0, n, every))
+    keys = [(float(light), int(seed)) for light in lights for seed in seeds]
+    chunks = np.array_split(np.array(frames), max(1, workers))
+    jobs = [(scenario, light, seed, tuple(int(t) for t in c)) for light, seed in keys for c in chunks if len(c)]
+    if workers <= 1:
+        parts = [_sample_job(*job) for job in jobs]
+    else:
+        with parallel_pool(workers) as pool:
+            parts = list(pool.map(_sample_job, *zip(*jobs)))
+    out = {}
+    for key in keys:
+        mine = [p for job, p in zip(jobs, parts) if (job[1], job[2]) == key]
+        arrays = {k: np.concatenate([p[k] for p in mine]) for k in mine[0]}
+        arrays["features"] = arrays["features"].reshape(-1, len(FEATURES))
+        for k in ("pixel_error", "floor", "truth"):
+            arrays[k] = arrays[k].reshape(-1, 2)
+        arrays["cov"] = arrays["cov"].reshape(-1, 2, 2)
+        for k in ("frame", "det_frame", "vis_frame", "det_gate_id", "det_id"):
+            arrays[k] = arrays[k].astype(int)
+        for k in ("det_true", "vis_found"):
+            arrays[k] = arrays[k].astype(bool)
+        out[key] = Samples(light=key[0], seed=key[1], n_frames=n, **arrays)
+    return out
+
+
+def _axis_errors(samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """The pixel errors along each ellipse's major and minor axes."""
+    c, s = np.cos(samples.angle), np.sin(samples.angle)
+    e = samples.pixel_error
+    return e[:, 0] * c + e[:, 1] * s, -e[:, 0] * s + e[:, 1] * c
+
+
+def fit_noise(samples: Sequence[Samples]) -> NoiseModel:
+    """The maximum-likelihood `NoiseModel` of the pixel errors of `samples` (pooled)."""
+    features = np.concatenate([s.features for s in samples])
+    major, minor = (np.concatenate(e) for e in zip(*(_axis_errors(s) for s in samples)))
+
+    def nll(w: np.ndarray, e: np.ndarray) -> tuple[float, np.ndarray]:
+        log_sigma = features @ w
+        scaled = e**2 * np.exp(-2.0 * log_sigma)
+        return float(np.sum(log_sigma + 0.5 * scaled)), features.T @ (1.0 - scaled)
+
+    weights = []
+    for e in (major, minor):
+        start = np.zeros(len(FEATURES))
+        start[0] = np.log(np.sqrt(np.mean(e**2)))
+        done = optimize.minimize(nll, start, args=(e,), jac=True, method="BFGS")
+        weights.append(tuple(round(float(w), 4) for w in done.x))
+    return NoiseModel(major=weights[0], minor=weights[1])
+
+
+BLOCK = 200  # frames: the route is cut into blocks of this many, alternately for training and testing
+
+
+def split(samples: Samples, part: str) -> Samples:
+    """The training frames (every other frame of the even blocks of BLOCK frames) or the
+    held-out ones (the odd blocks): both halves of the route on both sides, since its two
+    halves differ (the second half's errors are heavier at every light); `calibrate` takes
+    the training frames from image seed 0 and the held-out ones from image seed 1."""
+    frames = np.arange(samples.n_frames)
+    even = (frames // BLOCK) % 2 == 0
+    if part == "train":
+        return samples.select(even & (frames % 2 == 0))
+    if part == "held-out":
+        return samples.select(~even)
+    raise ValueError(f"split: unknown part {part!r}")
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """How well stated covariances cover true errors on some observations: their count, the
+    mean and median squared Mahalanobis error (2 and 1.39 for a calibrated 2-D Gaussian) and
+    the share beyond the chi-square 99.9 % point (0.1 %)."""
+
+    count: int
+    mean: float | None
+    median: float | None
+    beyond_999: float | None
+
+    @classmethod
+    def of(cls, d2: np.ndarray) -> Calibration:
+        if len(d2) == 0:
+            return cls(0, None, None, None)
+        return cls(len(d2), float(np.mean(d2)), float(np.median(d2)), float(np.mean(d2 > CHI2_999)))
+
+
+@dataclass(frozen=True)
+class Bin:
+    """One range x quality bin: its bounds and its calibration."""
+
+    range: tuple[float, float]
+    quality: tuple[float, float] | None
+    calibration: Calibration
+    radial_bias: float | None  # mean error along the line of sight, fraction of range
+
+
+def bins(samples: Samples, by_quality: bool = True) -> list[Bin]:
+    """Calibration per range bin (and quality bin)."""
+    d2, reach, quality, radial = samples.mahalanobis(), samples.reach, samples.quality, samples.radial_error()
+    qualities = list(zip(QUALITY_BINS[:-1], QUALITY_BINS[1:])) if by_quality else [None]
+    out = []
+    for lo, hi in zip(RANGE_BINS[:-1], RANGE_BINS[1:]):
+        for q in qualities:
+            keep = (reach >= lo) & (reach < hi)
+            if q is not None:
+                keep &= (quality >= q[0]) & (quality < q[1] if q[1] < 1.0 else quality <= 1.0)
+            out.append(Bin((lo, hi), q, Calibration.of(d2[keep]),
+                           float(np.mean(radial[keep])) if keep.any() else None))
+    return out
+
+
+@dataclass(frozen=True)
+class Rates:
+    """The detector's recall (circles in view found) and precision (detections that are the
+    image of a circle) per range bin, on one (light, seed)'s frames."""
+
+    light: float
+    bins: tuple[tuple[float, float], ...]
+    in_view: tuple[int, ...]
+    recall: tuple[float | None, ...]
+    detections: tuple[int, ...]
+    precision: tuple[float | None, ...]
+
+
+def rates(samples: Samples, range_bins: Sequence[float] = (0.0, *RANGE_BINS)) -> Rates:
+    edges = list(zip(range_bins[:-1], range_bins[1:]))
+    in_view, recall, dets, precision = [], [], [], []
+    for lo, hi in edges:
+        v = (samples.vis_range >= lo) & (samples.vis_range < hi)
+        d = (samples.det_range >= lo) & (samples.det_range < hi)
+        in_view.append(int(v.sum()))
+        recall.append(float(samples.vis_found[v].mean()) if v.any() else None)
+        dets.append(int(d.sum()))
+        precision.append(float(samples.det_true[d].mean()) if d.any() else None)
+    return Rates(samples.light, tuple(edges), tuple(in_view), tuple(recall), tuple(dets), tuple(precision))
+
+
+@dataclass(frozen=True)
+class Associations:
+    """What frontend-8's ground truth changed against frontend-7's on one stream:
+    `correct_before`, frontend-7's observations that were right (the image of the circle they
+    named, identified alike now); `relabelled`, those it gave another circle's id;
+    `now_clutter`, those that are the image of no circle; `now_identified`, its clutter that is
+    the image of a circle."""
+
+    correct_before: int
+    relabelled: int
+    now_clutter: int
+    now_identified: int
+    correct_before: int
+    observations_before: int
+    observations_now: int
+
+
+def associations(samples: Samples) -> Associations:
+    old, new = samples.det_gate_id, samples.det_id
+    return Associations(
+        relabelled=int(np.sum((old >= 0) & (new >= 0) & (old != new))),
+        now_clutter=int(np.sum((old >= 0) & (new < 0))),
+        now_identified=int(np.sum((old < 0) & (new >= 0))),
+        correct_before=int(np.sum((old >= 0) & (old == new))),
+        observations_before=int(np.sum(old >= 0)),
+        observations_now=int(np.sum(new >= 0)),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationResult:
+    """Everything `vslam-bench calibrate` reports (see the module docstring): the model fitted
+    now and the one the stream uses, the training and held-out calibration, the main job's
+    stream per bin, per light the stream's calibration, radial bias, detection rates and
+    association changes, and the squared Mahalanobis errors for the QQ plot."""
+
+    fitted: NoiseModel
+    used: NoiseModel
+    train_count: int
+    train: Calibration
+    held_out: dict[float, Calibration]
+    main_bins: tuple[Bin, ...]
+    main_range_bins: tuple[Bin, ...]
+    streams: dict[float, Calibration]
+    stream_range_bins: dict[float, tuple[Bin, ...]]
+    radial_bias: dict[float, float]
+    rates: dict[float, Rates]
+    associations: dict[float, Associations]
+    qq: dict[str, np.ndarray]  # sorted squared Mahalanobis errors: "main stream", "held out"
+    n_frames: int
+
+
+def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1) -> CalibrationResult:
+    """Sample, fit and score (see the module docstring)."""
+    scenario = scenario or Scenario(cache_dir=None)
+    data = sample(scenario, LIGHTS, SEEDS, every, workers)
+    train = [split(data[(light, 0)], "train") for light in LIGHTS]
+    fitted = fit_noise(train)
+    used = StreamConfig().noise
+    held = {light: split(data[(light, 1)], "held-out") for light in LIGHTS}
+    main = data[(MAIN_LIGHT, 0)]
+    streams = {light: data[(light, 0)] for light in LIGHTS}
+    return CalibrationResult(
+        fitted=fitted,
+        used=used,
+        train_count=sum(len(s.frame) for s in train),
+        train=Calibration.of(np.concatenate([s.mahalanobis() for s in train])),
+        held_out={light: Calibration.of(s.mahalanobis()) for light, s in held.items()},
+        main_bins=tuple(bins(main)),
+        main_range_bins=tuple(bins(main, by_quality=False)),
+        streams={light: Calibration.of(s.mahalanobis()) for light, s in streams.items()},
+        stream_range_bins={light: tuple(bins(s, by_quality=False)) for light, s in streams.items()},
+        radial_bias={light: float(np.mean(s.radial_error())) for light, s in streams.items()},
+        rates={light: rates(s) for light, s in streams.items()},
+        associations={light: associations(s) for light, s in streams.items()},
+        qq={"main stream": np.sort(main.mahalanobis()),
+            "held out": np.sort(np.concatenate([s.mahalanobis() for s in held.values()]))},
+        n_frames=main.n_frames,
+    )

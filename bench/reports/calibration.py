@@ -1,0 +1,161 @@
+"""The calibration of the observation stream as a file a user keeps: results/calibration.md and
+its QQ plot (figures/calibration_qq.png). Presentation only: the numbers come from
+`bench.experiments.calibration`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from bench.core.machine import machine_line
+from bench.experiments.calibration import (BLOCK, CHI2_999, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
+                                           CalibrationResult)
+from bench.frontend.pipeline import FEATURES
+from bench.reports.files import save_figure, write_report
+
+# The targets the stream is held to (the observations issue): mean and median squared
+# Mahalanobis error, the share beyond the 99.9 % point, every range bin's mean, radial bias.
+TARGET_MEAN = (1.8, 2.2)
+TARGET_MEDIAN = (1.2, 1.6)
+TARGET_TAIL = 0.003
+TARGET_BIN_MEAN = (1.5, 2.6)
+TARGET_BIAS = 0.0005
+
+
+def _f(value: float | None, fmt: str = ".2f") -> str:
+    return "n/a" if value is None else format(value, fmt)
+
+
+def _pct(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.2f} %"
+
+
+def _within(value: float | None, bounds: tuple[float, float]) -> bool:
+    return value is not None and bounds[0] <= value <= bounds[1]
+
+
+def _calibration_cells(c: Calibration) -> str:
+    return f"{c.count} | {_f(c.mean)} | {_f(c.median)} | {_pct(c.beyond_999)}"
+
+
+def _verdicts(c: Calibration, range_bins: tuple[Bin, ...], bias: float) -> str:
+    """met / missed for each target on one stream."""
+    means = [b.calibration.mean for b in range_bins if b.calibration.count]
+    checks = [
+        ("mean", _within(c.mean, TARGET_MEAN), f"{_f(c.mean)} in {TARGET_MEAN[0]}-{TARGET_MEAN[1]}"),
+        ("median", _within(c.median, TARGET_MEDIAN), f"{_f(c.median)} in {TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}"),
+        ("tail", c.beyond_999 is not None and c.beyond_999 <= TARGET_TAIL,
+         f"{_pct(c.beyond_999)} <= {100 * TARGET_TAIL:.1f} %"),
+        ("range bins", all(_within(m, TARGET_BIN_MEAN) for m in means),
+         f"means {', '.join(_f(m) for m in means)} each in {TARGET_BIN_MEAN[0]}-{TARGET_BIN_MEAN[1]}"),
+        ("radial bias", abs(bias) < TARGET_BIAS, f"{100 * bias:+.3f} % of range, |.| < {100 * TARGET_BIAS:.2f} %"),
+    ]
+    return "; ".join(f"{name} {'met' if ok else 'MISSED'} ({text})" for name, ok, text in checks)
+
+
+def _weights(name: str, weights: tuple[float, ...]) -> str:
+    return f"| {name} | " + " | ".join(f"{w:+.3f}" for w in weights) + " |"
+
+
+def markdown(result: CalibrationResult, command: str) -> str:
+    main = result.streams[MAIN_LIGHT]
+    lines = [
+        "# Calibration of the observation stream", "",
+        f"Command: `{command}`  ",
+        f"Machine: {machine_line()}", "",
+        "Every detection on the simulated building's frames (the main job's route, "
+        f"{result.n_frames} frames, rendered exactly as the stream renders them: light filter on) is scored "
+        "against the truth: the true pose and the true circle it is the image of. A squared "
+        "Mahalanobis error is the floor centre's error under the covariance the stream states for it; "
+        "for a calibrated 2-D Gaussian its mean is 2, its median 1.39 and 0.1 % lie beyond "
+        f"{CHI2_999:.2f} (the chi-square 99.9 % point).", "",
+        "## Targets", "",
+        "| light | stream | observations | mean | median | beyond 99.9 % | targets |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for light in LIGHTS:
+        c = result.streams[light]
+        lines.append(f"| {light:g} | image seed 0{' (the main job)' if light == MAIN_LIGHT else ''} | "
+                     f"{_calibration_cells(c)} | {_verdicts(c, result.stream_range_bins[light], result.radial_bias[light])} |")
+    lines += ["", "## The noise model, fitted and held out", "",
+              "Per detection, along its ellipse's major and minor axes, log sigma (px) = weights . "
+              "features, fitted by maximum likelihood of the ellipse centres' pixel errors on the training "
+              f"frames (image seed 0, every other frame of alternate blocks of {BLOCK} frames along the route, "
+              f"lights {', '.join(f'{v:g}' for v in LIGHTS)}: {result.train_count} detections) and checked on "
+              "held-out frames (image seed 1, the other blocks: other image noise, other places).", "",
+              "| axis | " + " | ".join(FEATURES) + " |",
+              "|---|" + "---|" * len(FEATURES),
+              _weights("major (fitted now)", result.fitted.major), _weights("minor (fitted now)", result.fitted.minor),
+              _weights("major (the stream's)", result.used.major), _weights("minor (the stream's)", result.used.minor),
+              "",
+              "The stream's model is the one this command fitted when it was baked into "
+              "`bench.frontend.pipeline` (NOISE_MAJOR, NOISE_MINOR)"
+              + ("; the fit now is the same." if result.fitted == result.used else
+                 "; the fit now DIFFERS: bake the new weights and bump CODE_VERSION."), "",
+              "| frames | observations | mean | median | beyond 99.9 % |",
+              "|---|---|---|---|---|",
+              f"| training (all lights) | {_calibration_cells(result.train)} |"]
+    lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
+    lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
+              "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
+              "mean error along the line of sight as a fraction of the range.", "",
+              "| range m | quality | observations | mean | median | beyond 99.9 % | radial bias |",
+              "|---|---|---|---|---|---|---|"]
+    for b in result.main_bins:
+        q = "all" if b.quality is None else f"{b.quality[0]:g}-{b.quality[1]:g}"
+        lines.append(f"| {b.range[0]:g}-{b.range[1]:g} | {q} | {_calibration_cells(b.calibration)} | "
+                     f"{'n/a' if b.radial_bias is None else f'{100 * b.radial_bias:+.3f} %'} |")
+    for b in result.main_range_bins:
+        lines.append(f"| {b.range[0]:g}-{b.range[1]:g} | all | {_calibration_cells(b.calibration)} | "
+                     f"{'n/a' if b.radial_bias is None else f'{100 * b.radial_bias:+.3f} %'} |")
+    lines += ["", "![QQ plot](figures/calibration_qq.png)", "",
+              "## Ground-truth association", "",
+              f"Up to frontend-7 the stream gave each detection the nearest true landmark within {OLD_GATE} m on "
+              "the floor; now a detection has an id only when it is the image of that circle (its ellipse's "
+              "centre inside the circle's image; one detection per circle, the nearest in the image). On each "
+              "light's stream (image seed 0):", "",
+              "| light | frontend-7 observations | of them right | given another circle's id | "
+              "the image of no circle | clutter then, identified now | observations now |",
+              "|---|---|---|---|---|---|---|"]
+    for light, a in result.associations.items():
+        lines.append(f"| {light:g} | {a.observations_before} | {a.correct_before} | {a.relabelled} | "
+                     f"{a.now_clutter} | {a.now_identified} | {a.observations_now} |")
+    a = result.associations[MAIN_LIGHT]
+    lines += ["", f"On the main job's stream: {a.observations_now} observations now against {a.correct_before} right "
+              f"ones of frontend-7's {a.observations_before} "
+              f"({'at least as many: met' if a.observations_now >= a.correct_before else 'FEWER: missed'}).", ""]
+    return "\n".join(lines)
+
+
+def qq_figure(result: CalibrationResult, path: Path) -> Path:
+    """Squared Mahalanobis errors against the chi-square (2 dof) quantiles, log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 5.5))
+    top = 0.0
+    for (label, d2), colour in zip(result.qq.items(), ("tab:blue", "tab:orange")):
+        if len(d2) == 0:
+            continue
+        p = (np.arange(len(d2)) + 0.5) / len(d2)
+        theory = stats.chi2(2).ppf(p)
+        keep = np.unique(np.geomspace(1, len(d2), 400).astype(int) - 1)
+        ax.loglog(theory[keep], d2[keep], ".", ms=3, color=colour, label=f"{label} ({len(d2)})")
+        top = max(top, float(theory[-1]), float(d2[-1]))
+    ax.loglog([1e-3, top], [1e-3, top], "k-", lw=0.8, label="calibrated")
+    ax.axhline(CHI2_999, color="0.6", ls=":", lw=0.8)
+    ax.set_xlabel("chi-square (2 dof) quantile")
+    ax.set_ylabel("squared Mahalanobis error")
+    ax.set_title("Observation errors against their stated covariance")
+    ax.legend(fontsize=8)
+    return save_figure(fig, path)
+
+
+def write_calibration(result: CalibrationResult, out: Path, command: str) -> list[Path]:
+    """OUT (the markdown) and figures/calibration_qq.png beside it."""
+    png = qq_figure(result, out.parent / "figures" / "calibration_qq.png")
+    return [write_report(out, markdown(result, command)), png]

@@ -1,0 +1,92 @@
+"""The noise model's fit and the calibration it gives: maximum likelihood recovers known
+weights, and a model fitted on some of the building's frames covers the errors on held-out
+frames (a reduced-size version of results/calibration.md's targets)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.experiments.calibration import (Calibration, associations, bins, calibrate, fit_noise, gate_ids, rates,
+                                           sample, split)
+from bench.frontend.pipeline import FEATURES, NoiseModel
+from bench.frontend.scenario import Scenario
+from bench.reports.calibration import markdown, write_calibration
+
+
+def test_the_fit_recovers_the_weights_of_a_known_model():
+    rng = np.random.default_rng(3)
+    n = 20000
+    features = np.column_stack([np.ones(n), rng.normal(1.0, 0.5, n), rng.normal(0, 0.3, (n, len(FEATURES) - 2))])
+    truth = NoiseModel(major=(-1.0, 0.4, 0.3, 0.0, -0.5, 0.8, 0.0, 0.1, 0.6), minor=(-1.6, 0.2, 0.0, 0.5, -0.3, 0.2, 0.3, 0.0, -0.4))
+    angle = rng.uniform(-np.pi, np.pi, n)
+    sig = truth.sigmas(features)
+    along = rng.normal(0, 1, (n, 2)) * sig
+    c, s = np.cos(angle), np.sin(angle)
+    error = np.column_stack([along[:, 0] * c - along[:, 1] * s, along[:, 0] * s + along[:, 1] * c])
+
+    class Fake:
+        pass
+
+    fake = Fake()
+    fake.features, fake.angle, fake.pixel_error = features, angle, error
+    fitted = fit_noise([fake])
+    np.testing.assert_allclose(fitted.major, truth.major, atol=0.05)
+    np.testing.assert_allclose(fitted.minor, truth.minor, atol=0.05)
+
+
+@pytest.fixture(scope="module")
+def samples():
+    return sample(Scenario(cache_dir=None), lights=(1.0,), seeds=(0, 1), every=8, workers=2)
+
+
+def test_a_model_fitted_on_some_frames_covers_the_errors_on_held_out_frames(samples):
+    train, held = split(samples[(1.0, 0)], "train"), split(samples[(1.0, 1)], "held-out")
+    assert len(train.frame) > 500 and len(held.frame) > 500
+    assert set(train.frame.tolist()).isdisjoint(held.frame.tolist())
+    model = fit_noise([train])
+    on_held = Calibration.of(held.mahalanobis(model))
+    assert 1.5 <= on_held.mean <= 2.6 and 0.7 <= on_held.median <= 1.8, on_held
+    assert on_held.beyond_999 < 0.03, on_held
+    wide = NoiseModel(major=tuple(w + np.log(3.0) * (i == 0) for i, w in enumerate(model.major)),
+                      minor=tuple(w + np.log(3.0) * (i == 0) for i, w in enumerate(model.minor)))
+    assert Calibration.of(held.mahalanobis(wide)).mean < 0.4  # sigmas three times too wide: caught
+
+
+def test_the_streams_own_model_is_calibrated_and_unbiased_on_its_frames(samples):
+    stream = samples[(1.0, 0)]
+    c = Calibration.of(stream.mahalanobis())
+    assert 1.5 <= c.mean <= 2.6, c
+    assert abs(np.mean(stream.radial_error())) < 0.0005  # the known-radius floor centre
+    per_bin = [b.calibration.mean for b in bins(stream, by_quality=False) if b.calibration.count >= 30]
+    assert per_bin and all(1.0 <= m <= 3.5 for m in per_bin), per_bin
+
+
+def test_rates_and_association_changes_add_up(samples):
+    s = samples[(1.0, 0)]
+    r = rates(s)
+    assert sum(r.in_view) <= len(s.vis_range) and sum(r.detections) <= len(s.det_range)
+    assert all(p is None or 0 <= p <= 1 for p in r.recall + r.precision)
+    a = associations(s)
+    assert a.observations_now == int(np.sum(s.det_id >= 0)) == len(s.frame)
+    assert a.correct_before + a.relabelled + a.now_clutter == a.observations_before
+    assert a.observations_now == a.correct_before + a.relabelled + a.now_identified
+
+
+def test_gate_ids_take_the_nearest_landmark_within_the_gate():
+    from bench.sim.render import World
+
+    world = World(landmarks=np.array([[0.0, 0.0], [1.0, 0.0]]), polarity=np.zeros(2, bool), walls=np.zeros((0, 2, 2)),
+                  lamps=np.zeros((0, 2)), ids=np.array([100, 101]))
+    ids = gate_ids(np.array([[0.1, 0.0], [0.9, 0.1], [0.5, 0.5], [np.nan, np.nan], [0.05, 0.0]]), np.zeros(3), world)
+    assert ids.tolist() == [-1, 101, -1, -1, 100]
+
+
+def test_the_report_states_every_target(tmp_path):
+    result = calibrate(Scenario(cache_dir=None, max_steps=160), every=4, workers=1)
+    text = markdown(result, "vslam-bench calibrate --every 4")
+    for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7"):
+        assert word in text
+    written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
+    assert all(p.stat().st_size > 0 for p in written)
+    assert len(FEATURES) == len(result.fitted.major)
