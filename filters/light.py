@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from filters.specular import Settings, channel_max, channel_min, chroma, specular_to_diffuse
+from filters.specular import SATURATED, Settings, channel_max, channel_min, chroma, specular_to_diffuse
 from filters.validation import check_patch, check_rgb, check_roi, check_signal, to_float
 
 
@@ -109,10 +109,6 @@ def light_mask(
     return mask
 
 
-SATURATED = 0.98
-"""A channel at or above this fraction of full scale is clipped: its pixel's chroma is lost."""
-
-
 def colourful(image: np.ndarray, min_chroma: float) -> np.ndarray:
     """bool H x W: pixels whose chroma max_c I_c - min_c I_c is at least `min_chroma`
     (fraction of full scale), or whose brightest channel is saturated (clipping erases the
@@ -143,14 +139,17 @@ def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.nda
 
 
 REMOVE_LIGHT = Settings(
-    sigma_space=None, noise=0.01, min_chroma=10 / 255, ratio=2.0, guide_blur=1, scale=4, max_iterations=2
+    sigma_space=None, noise=0.01, min_chroma=10 / 255, ratio=2.0, guide_blur=1, scale=4, max_iterations=2,
+    sensor_noise=0.01,
 )
 """The per-frame settings of `remove_light` (measured in `bench.experiments.light_filter`): the fast path
 (the specular part estimated at a quarter of the resolution, where 4 x 4 averaging already
 quiets the guide, with a global range-only filter and two iterations) for the simulated
-camera, whose sensor noise is 0.01 of full scale (so the noise margin is 0.01, and chroma
-below 10 levels is no colour); a frame's walls are pale and share the floor's hue, hence the
-ratio cap of 2."""
+camera, whose sensor noise is 0.01 of full scale (so the noise margin is 0.01, chroma below 10
+levels is no colour on the shrunk image, and the no-harm rule keeps every full-resolution
+pixel with less chroma than 5 noise sds, 12.75 levels, or a clipped channel; the noise is given,
+not measured, which saves a frame 0.2 ms); a frame's walls are pale and share the floor's hue,
+hence the ratio cap of 2."""
 
 
 FRAME_PATCH = 7
@@ -177,8 +176,10 @@ def remove_light(
 ) -> np.ndarray:
     """The paper's filter end to end: dark channel -> threshold -> mask -> specular-to-diffuse on
     the masked pixels; `roi`, `patch`, `min_chroma` and `reopen` go to `light_mask` (the
-    threshold from the ROI's pixels, nothing outside it changed). Same dtype out as in;
-    ValueError on malformed, all-black or all-saturated images."""
+    threshold from the ROI's pixels, nothing outside it changed); masked pixels whose
+    separation is ill-posed (clipped, grey, near grey: the no-harm rule of `filters.specular`)
+    are kept as they are too. Same dtype out as in; ValueError on malformed, all-black or
+    all-saturated images."""
     image = check_signal(check_rgb(image))
     mask = light_mask(image, patch, roi, min_chroma=min_chroma, reopen=reopen)
     return specular_to_diffuse(image, mask, settings)

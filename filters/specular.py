@@ -21,7 +21,23 @@ What we change, each measured on the four standard images (see `bench.experiment
   so black and white landmarks keep their contrast; Lambda within 1e-4 of 1/3 also removes
   nothing; s is clipped to [0, min_c I_c], since no diffuse channel is negative;
 - spike suppression: s is cut to its Gaussian-smoothed value where it exceeds it
-  (`suppress_spikes`), since a highlight is smooth and inference errors are not.
+  (`suppress_spikes`), since a highlight is smooth and inference errors are not;
+- the no-harm rule: where the separation is ill-posed the pixel is kept as it is. A grey or
+  white surface under a white highlight keeps the chroma of grey, which is sensor noise; its
+  hue then points anywhere, the bilateral average hands it the Lambda of whichever coloured
+  surface shares that hue, and eq. 4, which divides by 3 Lambda - 1, turns the mismatch into a
+  large s (a grey pixel goes dark); a clipped channel has lost the chroma outright. So a pixel
+  is kept, and lends nothing, where a channel is clipped (`saturated`) or its chroma is below
+  `noise_chroma` sensor noise sds (`readable`); it is kept where the Lambda it receives would
+  leave less than `share` sd / chroma of its light diffuse (`borrowed`: a near-grey surface
+  next to a coloured one of its hue); and s is at most the lift of its weakest channel over
+  that channel's minimum around it plus `noise_chroma` sds (`lift`, eq. 1's dark channel:
+  light lifts the weakest channel above its unlit surroundings). The noise margin is at least
+  one sd. The sd is measured on the image (`noise_level`) unless `sensor_noise` gives it.
+  Measured on seeded synthetic scenes of white, grey and near-grey objects with their true
+  diffuse image (`bench.experiments.light_filter.achromatic_scene`): without the rule the
+  filter lost up to 21 dB on them. What it cannot tell from a highlight: a near-grey or pale
+  surface touching a more saturated one of its hue, which takes that one's Lambda.
 For noisy cameras (the front-end's frames, `filters.light.REMOVE_LIGHT`): s may be capped at
 `ratio` times the chroma (a pale wall of the floor's hue is not a lit floor), and the fast path
 (`scale` > 1) estimates s on the shrunk image and interpolates it back.
@@ -38,6 +54,8 @@ from filters.bilateral import BilateralGrid
 from filters.validation import check_mask, check_rgb, check_signal, like, to_float
 
 GUIDES = ("hue", "lambda")
+SATURATED = 0.98
+"""A channel at or above this fraction of full scale is clipped: its pixel's chroma is lost."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +75,11 @@ class Settings:
     smooth: float = 0.8  # sigma (px) of `suppress_spikes`; 0 turns it off
     guide_blur: int = 1  # box (px) over which the specular-free image is averaged for the guide
     ratio: float = np.inf  # the specular part may not exceed ratio * (max_c I_c - min_c I_c)
+    saturated: float = SATURATED  # a pixel whose brightest channel reaches this is kept (inf: never)
+    noise_chroma: float = 5.0  # chroma below this many sensor noise sds is noise: the pixel is kept
+    share: float = 0.7  # kept if less than share * sd / chroma of its light would stay diffuse
+    lift_patch: int = 31  # px (full resolution): s <= min_c I_c - its minimum over this patch + 5 sds
+    sensor_noise: float | None = None  # sd of the sensor noise (fraction of full scale); None: measured
 
     def __post_init__(self) -> None:
         if self.guide not in GUIDES:
@@ -66,17 +89,25 @@ class Settings:
         for name in ("sigma_range", "tolerance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("noise", "min_chroma", "smooth", "ratio"):
+        if not self.saturated > 0:
+            raise ValueError(f"saturated must be positive (inf: never), got {self.saturated!r}")
+        if self.sensor_noise is not None and not self.sensor_noise >= 0:
+            raise ValueError(f"sensor_noise must be non-negative or None, got {self.sensor_noise!r}")
+        for name in ("noise", "min_chroma", "smooth", "ratio", "noise_chroma", "share"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
-        for name in ("max_iterations", "stride", "scale", "guide_blur"):
+        for name in ("max_iterations", "stride", "scale", "guide_blur", "lift_patch"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
 
 
-YANG = Settings(sigma_range=0.04, guide="lambda", noise=0.0, min_chroma=0.0, max_iterations=50, smooth=0.0)
-"""Plain Yang 2010 as SIHR runs it (lambda_max guide, no noise margin, no achromatic guard)."""
+YANG = Settings(
+    sigma_range=0.04, guide="lambda", noise=0.0, min_chroma=0.0, max_iterations=50, smooth=0.0,
+    saturated=np.inf, share=0.0, lift_patch=1, sensor_noise=0.0,
+)
+"""Plain Yang 2010 as SIHR runs it (lambda_max guide, no noise margin, no achromatic guard, no
+no-harm rule: clipped pixels are filtered and the sensor is taken to be noiseless)."""
 
 
 def specular_free_hue(rgb: np.ndarray) -> np.ndarray:
@@ -130,6 +161,44 @@ def _safe(denominator: np.ndarray) -> np.ndarray:
     return np.where(denominator > 0, denominator, 1.0)
 
 
+_HIGH_PASS = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)  # Immerkaer 1996: sd 6 sigma
+
+
+def noise_level(rgb: np.ndarray) -> float:
+    """The sd of white sensor noise in an H x W x 3 float image (in its units), robustly: the
+    median absolute response of Immerkaer's high-pass, which cancels smooth shading (edges and
+    texture are outliers the median mostly ignores), over the three channels, times 1.4826 / 6.
+    Zero for an image under 3 x 3 pixels."""
+    if min(rgb.shape[:2]) < 3:
+        return 0.0
+    response = cv2.filter2D(rgb, -1, _HIGH_PASS)[1:-1, 1:-1]
+    return float(np.median(np.abs(response))) * 1.4826 / 6.0
+
+
+def sensor_sd(rgb: np.ndarray, settings: Settings, scale: int = 1) -> float:
+    """The sensor noise sd of an image, fraction of full scale: `settings.sensor_noise` if
+    given, else `noise_level`; `rgb` is that image shrunk by area averaging over `scale` x
+    `scale` pixels and its own sd is returned (the noise the estimate there sees)."""
+    if settings.sensor_noise is not None:
+        return settings.sensor_noise / scale
+    return noise_level(rgb)
+
+
+def chroma_floor(settings: Settings, sensor: float) -> float:
+    """The chroma below which a pixel counts as having no colour: `settings.min_chroma`, or
+    `settings.noise_chroma` sensor noise sds if that is more (the chroma noise alone gives a
+    grey pixel: the range of three N(0, sd^2) exceeds 5 sd once in about 800)."""
+    return max(settings.min_chroma, settings.noise_chroma * sensor)
+
+
+def readable(rgb: np.ndarray, settings: Settings, sensor: float) -> np.ndarray:
+    """bool (...): the pixels of a (..., 3) float image whose colour the dichromatic model can
+    read (the no-harm rule; `sensor` is the noise sd): no channel clipped (all below
+    `settings.saturated`) and chroma at least `chroma_floor`. The others are kept as they are
+    and lend nothing to their neighbours."""
+    return (channel_max(rgb) < settings.saturated) & (chroma(rgb) >= max(chroma_floor(settings, sensor), 1e-6))
+
+
 def _strided(shape: tuple[int, int], stride: int) -> np.ndarray:
     """Flat indices of every stride-th pixel in each direction."""
     rows = np.arange(0, shape[0], stride)[:, None] * shape[1]
@@ -137,19 +206,25 @@ def _strided(shape: tuple[int, int], stride: int) -> np.ndarray:
 
 
 def estimate_lambda(
-    pixels: np.ndarray, shape: tuple[int, int], receivers: np.ndarray, settings: Settings
+    pixels: np.ndarray,
+    shape: tuple[int, int],
+    receivers: np.ndarray,
+    settings: Settings,
+    sensor: float = 0.0,
+    usable: np.ndarray | None = None,
 ) -> np.ndarray:
     """The maximum diffuse chromaticity Lambda at `receivers` (flat indices into the H x W
     image `shape` whose (H*W, 3) float `pixels` are given), by Yang's iterative joint
-    bilateral scheme with our guide, noise margin and achromatic guard (module docstring).
-    Achromatic receivers keep their own max chromaticity; achromatic and clipped pixels lend
-    nothing; with `settings.stride` > 1 only every stride-th pixel lends."""
-    top = channel_max(pixels)
-    reliable = top - channel_min(pixels) >= max(settings.min_chroma, 1e-6)
+    bilateral scheme with our guide, noise margin and achromatic guard (module docstring;
+    `sensor` is the sensor noise sd). Pixels that are not `usable` (flat bool; default
+    `readable`) keep their own max chromaticity and lend nothing, nor do pixels at full scale;
+    with `settings.stride` > 1 only every stride-th pixel lends."""
+    if usable is None:
+        usable = readable(pixels, settings, sensor)
     current = max_chromaticity(pixels)
     candidates = _strided(shape, settings.stride) if settings.stride > 1 else np.arange(len(pixels))
-    sources = candidates[reliable[candidates] & (top[candidates] < 1.0)]
-    targets = receivers[reliable[receivers]]
+    sources = candidates[usable[candidates] & (channel_max(pixels[candidates]) < 1.0)]
+    targets = receivers[usable[receivers]]
     if len(targets) == 0 or len(sources) == 0:
         return current[receivers]
     free = pixels
@@ -165,7 +240,7 @@ def estimate_lambda(
         (targets, guide[targets]),
         period=3.0 if settings.guide == "hue" else None,
     )
-    margin = settings.noise / np.maximum(channel_sum(pixels[targets]), 1e-6)
+    margin = max(settings.noise, sensor) / np.maximum(channel_sum(pixels[targets]), 1e-6)
     weight = np.ones(len(sources), np.float32)
     for _ in range(settings.max_iterations):
         before = current[targets]
@@ -186,16 +261,45 @@ def specular_part(rgb: np.ndarray, estimate: np.ndarray, ratio: float = np.inf) 
     return np.clip(np.where(chromatic, specular, 0.0), 0.0, ceiling(rgb, ratio)).astype(np.float32)
 
 
-def ceiling(rgb: np.ndarray, ratio: float = np.inf, min_chroma: float = 0.0) -> np.ndarray:
+def borrowed(rgb: np.ndarray, estimate: np.ndarray, doubt: float) -> np.ndarray:
+    """bool (...): pixels whose Lambda `estimate` would leave less of their light diffuse,
+    sum(I_D) / sum(I), than `doubt` / chroma: those whose colour is too faint for the
+    chromaticity their neighbours lent them (a near-grey surface of a coloured one's hue). The
+    share left is (3 sigma_max - 1) / (3 Lambda - 1), sigma_max the pixel's own max
+    chromaticity; `doubt` is a multiple of the noise sd, in the units of `rgb`."""
+    if doubt <= 0:
+        return np.zeros(rgb.shape[:-1], bool)
+    left = (3.0 * max_chromaticity(rgb) - 1.0) / np.maximum(3.0 * estimate - 1.0, 1e-6)
+    return left * chroma(rgb) < doubt
+
+
+def lift(rgb: np.ndarray, settings: Settings, sensor: float, scale: int = 1) -> np.ndarray:
+    """H x W: how far light may have lifted each pixel, min_c I_c less its minimum over the
+    `settings.lift_patch` patch (divided by `scale` on a shrunk image; the dark channel,
+    eq. 1, of that patch) plus `settings.noise_chroma` noise sds `sensor`: light lifts the
+    weakest channel above that of its unlit surroundings, so a removal beyond it is not light
+    but a chromaticity borrowed from another surface. Infinite (no bound) for a patch of 1."""
+    patch = max(settings.lift_patch // scale, 1) | 1
+    if patch == 1:
+        return np.full(rgb.shape[:2], np.inf, np.float32)
+    low = channel_min(rgb)
+    floor = cv2.erode(low, np.ones((patch, patch), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    return low - floor + np.float32(settings.noise_chroma * sensor)
+
+
+def ceiling(
+    rgb: np.ndarray, ratio: float = np.inf, min_chroma: float = 0.0, saturated: float = np.inf
+) -> np.ndarray:
     """The most specular light a pixel can hold: min_c I_c (no diffuse channel is negative),
     at most `ratio` times its chroma max_c I_c - min_c I_c (which a white highlight leaves
     unchanged: the less colour a pixel has, the less its chromaticity can tell), and none
-    when the chroma is below `min_chroma` (achromatic). In the units of `rgb`."""
+    when the chroma is below `min_chroma` (achromatic) or a channel reaches `saturated`
+    (clipped). In the units of `rgb`."""
     top = channel_min(rgb)
     spread = chroma(rgb)
     if np.isfinite(ratio):
         top = np.minimum(top, np.float32(ratio) * spread)
-    return np.where(spread < min_chroma, 0, top)
+    return np.where((spread < min_chroma) | (channel_max(rgb) >= saturated), 0, top)
 
 
 def suppress_spikes(specular: np.ndarray, sigma: float) -> np.ndarray:
@@ -207,14 +311,23 @@ def suppress_spikes(specular: np.ndarray, sigma: float) -> np.ndarray:
     return np.minimum(specular, cv2.GaussianBlur(specular, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE))
 
 
-def specular_image(rgb: np.ndarray, receivers: np.ndarray, settings: Settings) -> np.ndarray:
+def specular_image(
+    rgb: np.ndarray, receivers: np.ndarray, settings: Settings, sensor: float, scale: int = 1
+) -> np.ndarray:
     """The specular part (H x W float32) of an H x W x 3 float image at the `receivers` (flat
-    indices; zero elsewhere), spikes suppressed."""
+    indices; zero elsewhere), spikes suppressed, under the no-harm rule (`sensor` is the
+    image's noise sd; `scale` how far it was shrunk, for `settings.lift_patch`): zero where
+    the pixel is not `readable` or `borrowed`, and at most its `lift`."""
     shape = rgb.shape[:2]
     pixels = rgb.reshape(-1, 3)
     specular = np.zeros(len(pixels), np.float32)
+    usable = readable(pixels, settings, sensor)
+    estimate = estimate_lambda(pixels, shape, receivers, settings, sensor, usable)
     own = pixels[receivers]
-    specular[receivers] = specular_part(own, estimate_lambda(pixels, shape, receivers, settings), settings.ratio)
+    part = specular_part(own, estimate, settings.ratio)
+    part = np.minimum(part, lift(rgb, settings, sensor, scale).ravel()[receivers])
+    kept = ~usable[receivers] | borrowed(own, estimate, settings.share * sensor)
+    specular[receivers] = np.where(kept, np.float32(0.0), part)
     return suppress_spikes(specular.reshape(shape), settings.smooth)
 
 
@@ -225,8 +338,9 @@ def specular_to_diffuse(
     bool H x W `mask` only masked pixels change; a float mask in [0, 1] weighs the specular
     part removed from each pixel (a soft mask, see `filters.light.light_weight`). With
     `settings.scale` > 1 the specular part is estimated on the image shrunk by that factor and
-    interpolated back (a highlight is smooth), the fast path. All-black or all-saturated
-    images, and any malformed input, raise ValueError."""
+    interpolated back (a highlight is smooth), the fast path. Pixels where the separation is
+    ill-posed are kept as they are (the no-harm rule, module docstring). All-black or
+    all-saturated images, and any malformed input, raise ValueError."""
     image = check_signal(check_rgb(image))
     weight = None if mask is None else check_mask(mask, image.shape)
     if settings.scale > 1:
@@ -236,7 +350,8 @@ def specular_to_diffuse(
     if len(receivers) == 0:
         return result
     flat = image.reshape(-1, 3)
-    specular = specular_image(to_float(image), receivers, settings).ravel()[receivers]
+    rgb = to_float(image)
+    specular = specular_image(rgb, receivers, settings, sensor_sd(rgb, settings)).ravel()[receivers]
     if weight is not None and weight.dtype != np.bool_:
         specular = specular * weight.ravel()[receivers]
     base = to_float(flat[receivers]) if image.dtype == np.uint8 else flat[receivers]
@@ -244,29 +359,43 @@ def specular_to_diffuse(
     return result
 
 
+def _zero_where(values: np.ndarray, levels: np.ndarray, threshold: float, below: bool) -> np.ndarray:
+    """uint8 `values` set to 0 where the uint8 `levels` are below `threshold` (`below`) or at
+    or above it (not `below`), with OpenCV (a numpy boolean mask costs a frame 0.1 ms)."""
+    if threshold == np.inf:
+        return np.zeros_like(values) if below else values
+    kind = cv2.THRESH_BINARY if below else cv2.THRESH_BINARY_INV
+    return cv2.min(values, cv2.threshold(levels, float(np.ceil(threshold)) - 1.0, 255, kind)[1])
+
+
 def _fast(image: np.ndarray, weight: np.ndarray | None, settings: Settings) -> np.ndarray:
     """The fast path of `specular_to_diffuse`: the specular part estimated on the image
     shrunk by `settings.scale` and interpolated back (a highlight is smooth); at full
-    resolution only whole-frame operations run."""
+    resolution only whole-frame operations run: the pixels the no-harm rule keeps are found
+    there with the sensor noise of the full image (the shrunk one's times the scale)."""
     height, width = image.shape[:2]
     size = (max(width // settings.scale, 1), max(height // settings.scale, 1))
     small = to_float(cv2.resize(image, size, interpolation=cv2.INTER_AREA))
-    specular = specular_image(small, np.arange(size[0] * size[1]), settings)
+    sensor = sensor_sd(small, settings, settings.scale)
+    specular = specular_image(small, np.arange(size[0] * size[1]), settings, sensor, settings.scale)
+    floor = chroma_floor(settings, sensor * settings.scale)
     specular = cv2.resize(specular, (width, height), interpolation=cv2.INTER_LINEAR)
     if image.dtype == np.uint8:  # in 8-bit levels with OpenCV: a frame's budget is 2 ms
         red, green, blue = cv2.split(image)
         top = cv2.min(cv2.min(red, green), blue)
-        spread = cv2.subtract(cv2.max(cv2.max(red, green), blue), top)
+        brightest = cv2.max(cv2.max(red, green), blue)
+        spread = cv2.subtract(brightest, top)
         if np.isfinite(settings.ratio):
             top = cv2.min(top, cv2.convertScaleAbs(spread, alpha=settings.ratio))
-        top[spread < settings.min_chroma * 255.0] = 0
+        top = _zero_where(top, spread, floor * 255.0, below=True)  # no colour
+        top = _zero_where(top, brightest, settings.saturated * 255.0, below=False)  # clipped
         if weight is not None and weight.dtype != np.bool_:
             specular *= weight
         step = cv2.min(cv2.convertScaleAbs(specular, alpha=255.0), top)
         if weight is not None and weight.dtype == np.bool_:
             step *= weight
         return cv2.subtract(image, cv2.merge([step, step, step]))
-    specular = np.minimum(specular, ceiling(image, settings.ratio, settings.min_chroma))
+    specular = np.minimum(specular, ceiling(image, settings.ratio, floor, settings.saturated))
     if weight is not None:
         specular *= weight
     return np.clip(image - specular[..., None], 0.0, 1.0).astype(image.dtype)

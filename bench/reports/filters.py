@@ -13,7 +13,8 @@ import numpy as np
 from bench.core.machine import machine_line
 from bench.experiments.frontend_eval import RenderedResult
 from bench.experiments.light_filter import (
-    BEST_PUBLISHED, FAST, FRAME_POSES, FRAME_RUNS, MOONSHOT, NAMES, SIHR_YANG, HighlightResult,
+    BEST_PUBLISHED, ENTRY_POINTS, FAST, FRAME_POSES, FRAME_RUNS, MOONSHOT, NAMES, NO_HARM_DB, NO_HARM_LIGHTS,
+    COLOURED_SEEDS, SIHR_YANG, TEST_SEEDS, TUNE_SEEDS, HighlightResult, NoHarmResult,
 )
 from bench.reports.files import write_report
 from bench.reports.frontend import frontend_figures, rendered_section
@@ -103,6 +104,124 @@ def _frames(result: HighlightResult) -> list[str]:
     ]
 
 
+def _seeds(seeds: tuple[int, ...]) -> str:
+    """Runs of consecutive seeds, as "0-19, 100-139"."""
+    runs, start = [], seeds[0]
+    for previous, seed in zip(seeds, (*seeds[1:], None)):
+        if seed != previous + 1:
+            runs.append(f"{start}-{previous}" if previous > start else f"{start}")
+            start = seed
+    return ", ".join(runs)
+
+
+def _harm_verdict(result: NoHarmResult, group: str, entry: int) -> str:
+    """'met (worst +x.xx dB, image)' or 'missed by x.xx dB (n of N below, worst: image)'."""
+    worst, name = result.worst(group, entry)
+    rows = result.group(group)
+    below = sum(r.change[entry] < -NO_HARM_DB for r in rows)
+    if below == 0:
+        return f"met (worst {worst:+.2f} dB, {name})"
+    return f"missed by {-NO_HARM_DB - worst:.2f} dB ({below} of {len(rows)} below; worst {worst:+.2f} dB, {name})"
+
+
+def _harm_rows(result: NoHarmResult, groups: tuple[str, ...]) -> list[str]:
+    lines = [
+        "| set | image | PSNR before | " + " | ".join(f"`{e}` after (change)" for e in ENTRY_POINTS)
+        + " | change without the rule |",
+        "|---|---|---|" + "---|" * (len(ENTRY_POINTS) + 1),
+    ]
+    for group in groups:
+        for r in result.group(group):
+            cells = " | ".join(f"{a:.2f} ({c:+.2f})" for a, c in zip(r.after, r.change))
+            lines.append(f"| {group} | {r.name} | {r.before:.2f} | {cells} | "
+                         + " / ".join(f"{c:+.2f}" for c in r.unruled_change) + " |")
+    return lines
+
+
+def _means(result: NoHarmResult, group: str, rule: bool) -> list[float]:
+    """The mean PSNR change (dB) of each entry point over a group, with the rule or without."""
+    rows = result.group(group)
+    return [float(np.mean([(r.change if rule else r.unruled_change)[k] for r in rows]))
+            for k in range(len(ENTRY_POINTS))]
+
+
+def no_harm_section(result: NoHarmResult) -> list[str]:
+    """The markdown lines of the no-harm evaluation: the rule, one sentence per target, the
+    tuning scenes summed up and every other image in a table."""
+    tune, test = result.group("tune"), result.group("test")
+    lines = [
+        "### Does the filter ever harm? PSNR before and after, on every image with ground truth",
+        "",
+        "The dichromatic separation is ill-posed where the colour is grey, white or near grey (the "
+        "chroma of grey is sensor noise, a white highlight leaves it so, and eq. 4 divides by "
+        "3 Lambda - 1) and where a channel clips. The no-harm rule (`filters.specular`) keeps such "
+        "a pixel as it is: clipped (a channel >= 0.98 of full scale) or chroma below 5 sensor "
+        "noise sds (`readable`; these lend nothing either), or the Lambda it receives would leave "
+        "less than 0.7 sd / chroma of its light diffuse (`borrowed`); and it bounds s by the lift "
+        "of the weakest channel over its minimum in a 31 px patch plus 5 sds (`lift`). The noise "
+        "margin is at least one sd; the sd is measured on the image (median absolute response of "
+        "Immerkaer's high-pass), or given (`remove_light`: the simulated camera's 0.01).",
+        "",
+        "Images: seeded synthetic scenes I = m_d D + m_s (white light) with their true diffuse "
+        "image (`achromatic_scene(seed)` in bench/experiments/light_filter.py: a white, grey or "
+        "near-grey plane, 4-8 white, grey, near-grey or coloured spheres, smooth shading, specular "
+        "lobes that clip at 255, sensor noise sd 0.004-0.015, 320x240; with `coloured=True` the "
+        "plane and every sphere coloured), the four standard images, "
+        "and rendered frames (`demo_world(0)`, the poses above at light "
+        + ", ".join(f"{x:g}" for x in NO_HARM_LIGHTS) + "; `remove_light` with the front-end's ROI). "
+        f"Tuning scenes, seeds {_seeds(TUNE_SEEDS)}: everything looked at while the rule was made "
+        "(see `TUNE_SEEDS`); held-out scenes, seeds "
+        f"{_seeds(TEST_SEEDS)} (coloured: {_seeds(COLOURED_SEEDS)}): scored once the rule was fixed. "
+        "Target: PSNR after >= PSNR before "
+        f"- {NO_HARM_DB} dB on every image.",
+        "",
+    ]
+    for label, group in (("held-out scenes", "test"), ("tuning scenes", "tune"),
+                         ("held-out coloured scenes", "coloured"),
+                         ("four standard images", "standard"), ("rendered frames", "rendered")):
+        lines.append(f"- On the {label}: " + "; ".join(
+            f"`{e}` {_harm_verdict(result, group, k)}" for k, e in enumerate(ENTRY_POINTS)) + ".")
+    worst = [result.worst("test", k, rule=False)[0] for k in range(len(ENTRY_POINTS))]
+    below = [sum(r.unruled_change[k] < -NO_HARM_DB for r in test) for k in range(len(ENTRY_POINTS))]
+    failing = [f"{r.group} {r.name}" for g in ("test", "tune", "coloured") for r in result.group(g)
+               if min(r.change) < -NO_HARM_DB]
+    lines += [
+        "- Without the rule (the filter as designed on the four standard images) the worst "
+        "changes on the held-out scenes are " + ", ".join(f"{w:+.2f}" for w in worst) + " dB ("
+        + ", ".join(f"{b} of {len(test)}" for b in below) + " scenes below the target), in the "
+        "order above: the failure the rule is for.",
+        "- Its price, where the filter helps: the mean PSNR change on the held-out coloured scenes "
+        "is " + ", ".join(f"{m:+.2f}" for m in _means(result, "coloured", True)) + " dB with the "
+        "rule against " + ", ".join(f"{m:+.2f}" for m in _means(result, "coloured", False))
+        + " dB without it (mostly the clipped highlights, now left white), on the four standard "
+        "images " + ", ".join(f"{m:+.2f}" for m in _means(result, "standard", True)) + " against "
+        + ", ".join(f"{m:+.2f}" for m in _means(result, "standard", False)) + " dB.",
+        "",
+        "What remains (" + (", ".join(failing) or "no synthetic scene below the target") + "): a "
+        "near-grey or pale surface touching a more saturated one of its hue takes its Lambda, and "
+        "no chromaticity test tells the two apart from a highlight. On rendered frames the pale walls and the floor's own colour texture share "
+        "the floor's hue in the same way, which is why the front-end runs `remove_light` (a mask "
+        "within the floor ROI, chroma >= 30 levels, the ratio cap) and not the whole-image "
+        "scheme.",
+        "",
+        "Tuning scenes, summed up (worst PSNR change, dB, and scenes below the target):",
+        "",
+        "| seeds | scenes | " + " | ".join(f"`{e}`" for e in ENTRY_POINTS) + " |",
+        "|---|---|" + "---|" * len(ENTRY_POINTS),
+    ]
+    blocks: dict[int, list] = {}
+    for r in tune:
+        blocks.setdefault(int(r.name.split()[-1]) // 100, []).append(r)
+    for rows in blocks.values():
+        seeds = tuple(int(r.name.split()[-1]) for r in rows)
+        cells = []
+        for k in range(len(ENTRY_POINTS)):
+            changes = [r.change[k] for r in rows]
+            cells.append(f"{min(changes):+.2f}, {sum(c < -NO_HARM_DB for c in changes)} below")
+        lines.append(f"| {_seeds(seeds)} | {len(rows)} | " + " | ".join(cells) + " |")
+    return lines + ["", *_harm_rows(result, ("test", "coloured", "standard", "rendered"))]
+
+
 def highlight_section(result: HighlightResult, command: str) -> str:
     """The markdown section on the light filter: the standard images, each step, rendered frames."""
     lines = [
@@ -124,7 +243,9 @@ def highlight_section(result: HighlightResult, command: str) -> str:
         "The hue guide stops lambda_max from pairing a red with a green; the noise margin stops "
         "diffuse pixels darker than their neighbours' mean from being stripped of their noise; the "
         "achromatic guard and the spike suppression stop near-grey and mixed edge pixels from "
-        "being read as highlights; the soft light mask spares the pixels the light does not reach. "
+        "being read as highlights; the no-harm rule keeps the pixels whose separation is "
+        "ill-posed (clipped, grey, near grey: the last section), which costs these images little; "
+        "the soft light mask spares the pixels the light does not reach. "
         "The front-end's remove_light runs settings made for the simulated camera (noise 0.01, "
         f"hard mask with a {FRAME_PATCH} px patch, chroma >= {FRAME_MIN_CHROMA * 255:.0f} levels, reopened, "
         "fast path), not for these images.",
@@ -134,6 +255,8 @@ def highlight_section(result: HighlightResult, command: str) -> str:
         *_frames(result),
         "",
     ]
+    if result.no_harm is not None:
+        lines += [*no_harm_section(result.no_harm), ""]
     return "\n".join(lines)
 
 

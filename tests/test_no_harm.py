@@ -1,0 +1,171 @@
+"""The light filter's no-harm rule: where the dichromatic separation is ill-posed (grey, white and
+near-grey colours, clipped channels) both entry points, `specular_to_diffuse` and `remove_light`,
+leave the pixel as it is. Checked on the seeded synthetic scenes of
+`bench.experiments.light_filter.achromatic_scene` (held-out seeds), on grey and clipped pixels
+by hand, on a coloured scene (the highlight still goes) and on the four standard images (still
+above Yang 2010)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from bench.experiments.light_filter import (
+    NO_HARM_DB, OURS, SIHR_YANG, TEST_SEEDS, UNRULED, achromatic_scene, without_rule,
+)
+from filters.light import REMOVE_LIGHT, light_weight, remove_light
+from filters.quality import psnr
+from filters.specular import SATURATED, Settings, noise_level, readable, specular_to_diffuse
+from filters.validation import to_float
+
+ENTRY_POINTS = {
+    "specular_to_diffuse(image)": lambda image: specular_to_diffuse(image),
+    "specular_to_diffuse(image, light_weight(image))": lambda image: specular_to_diffuse(image, light_weight(image)),
+    "remove_light(image)": lambda image: remove_light(image),
+}
+HELD_OUT = TEST_SEEDS[:12]  # a fifth of the held-out set: the evaluation scores all of it
+
+
+def _change(run, image: np.ndarray, truth: np.ndarray) -> float:
+    return psnr(run(image), truth) - psnr(image, truth)
+
+
+# -- the failure, and the rule on held-out scenes --------------------------------------------
+def test_the_scenes_are_seeded_and_mostly_achromatic():
+    a, b = achromatic_scene(3), achromatic_scene(3)
+    np.testing.assert_array_equal(a.image, b.image)
+    np.testing.assert_array_equal(a.diffuse, b.diffuse)
+    assert a.image.shape == (240, 320, 3) and a.image.dtype == np.uint8
+    assert np.all(a.image >= a.diffuse)  # light is only ever added
+    grey = (a.diffuse.max(axis=2).astype(int) - a.diffuse.min(axis=2)) < 15
+    assert grey.mean() > 0.5
+    assert not np.array_equal(achromatic_scene(4).image, a.image)
+
+
+def test_without_the_rule_the_filter_loses_many_db_on_grey_objects():
+    """The failure of the issue, reproduced: a tuning scene of white, grey and near-grey spheres
+    (seed 9), on which the filter as designed on the four standard images loses over 10 dB."""
+    scene = achromatic_scene(9)
+    assert _change(lambda im: specular_to_diffuse(im, settings=UNRULED), scene.image, scene.diffuse) < -10
+    assert _change(lambda im: specular_to_diffuse(im, light_weight(im), UNRULED), scene.image, scene.diffuse) < -10
+    assert _change(ENTRY_POINTS["specular_to_diffuse(image)"], scene.image, scene.diffuse) > -NO_HARM_DB
+
+
+@pytest.mark.parametrize("seed", HELD_OUT)
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
+def test_no_entry_point_harms_a_held_out_scene(seed, entry):
+    scene = achromatic_scene(seed)
+    assert _change(ENTRY_POINTS[entry], scene.image, scene.diffuse) >= -NO_HARM_DB
+
+
+# -- by hand: grey under a white highlight, clipped pixels -------------------------------------
+def _grey_under_a_highlight(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A grey plane and a white disc with sensor noise (sd 0.01) under a white Gaussian
+    highlight that clips at its centre, beside a coloured square; uint8 image and its truth."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:120, 0:160].astype(float)
+    diffuse = np.full((120, 160, 3), 0.45)
+    diffuse[(yy - 60) ** 2 + (xx - 60) ** 2 < 25**2] = 0.85
+    diffuse[10:40, 110:150] = (0.7, 0.3, 0.1)
+    diffuse += rng.normal(0, 0.01, diffuse.shape)
+    light = 0.6 * np.exp(-((yy - 60) ** 2 + (xx - 70) ** 2) / (2 * 18.0**2))
+    eight_bit = lambda x: np.rint(np.clip(x, 0, 1) * 255).astype(np.uint8)  # noqa: E731
+    return eight_bit(diffuse + light[..., None]), eight_bit(diffuse)
+
+
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
+def test_a_grey_surface_under_a_white_highlight_is_kept(entry):
+    image, truth = _grey_under_a_highlight()
+    out = ENTRY_POINTS[entry](image)
+    grey = np.zeros(image.shape[:2], bool)
+    grey[50:110, 0:100] = True  # the grey plane and the white disc, highlight included
+    np.testing.assert_array_equal(out[grey], image[grey])
+    assert psnr(out, truth) >= psnr(image, truth) - NO_HARM_DB
+
+
+@pytest.mark.parametrize("as_float", [False, True])
+@pytest.mark.parametrize(
+    "run",
+    [
+        lambda im: specular_to_diffuse(im),
+        lambda im: specular_to_diffuse(im, light_weight(im)),
+        lambda im: specular_to_diffuse(im, settings=Settings(scale=2, max_iterations=3)),
+        lambda im: remove_light(im),
+    ],
+)
+def test_saturated_pixels_are_untouched(run, as_float):
+    scene = achromatic_scene(4, coloured=True)  # coloured spheres, strong lobes clipping at 255
+    image = scene.image.astype(np.float32) / 255 if as_float else scene.image
+    clipped = scene.image.max(axis=2) >= round(SATURATED * 255)
+    assert clipped.sum() > 50
+    out = run(image)
+    np.testing.assert_array_equal(out[clipped], image[clipped])
+    assert np.any(out[~clipped] != image[~clipped])  # the rest is still filtered
+
+
+def test_the_rule_can_be_turned_off_and_measures_the_noise():
+    image, _ = _grey_under_a_highlight()
+    assert noise_level(to_float(image)) == pytest.approx(0.01, rel=0.15)
+    assert noise_level(np.zeros((2, 8, 3), np.float32)) == 0.0
+    usable = readable(to_float(image).reshape(-1, 3), Settings(), 0.01).reshape(image.shape[:2])
+    assert usable[50:110, 0:100].mean() < 0.01  # noise gives a grey pixel 5 sds of chroma 1 in 800
+    assert usable[12:38, 112:148].all()
+    clipped = image.max(axis=2) >= 250
+    assert np.any(specular_to_diffuse(image, settings=UNRULED)[clipped] != image[clipped])
+    assert without_rule(REMOVE_LIGHT).sensor_noise == 0.0 and REMOVE_LIGHT.sensor_noise == 0.01
+    with pytest.raises(ValueError, match="saturated"):
+        Settings(saturated=0.0)
+    with pytest.raises(ValueError, match="sensor_noise"):
+        Settings(sensor_noise=-0.1)
+    with pytest.raises(ValueError, match="share"):
+        Settings(share=-1.0)
+    with pytest.raises(ValueError, match="lift_patch"):
+        Settings(lift_patch=0)
+
+
+# -- what the filter is for still works ----------------------------------------------------------
+@pytest.mark.parametrize("seed", [1, 4, 7])
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
+def test_a_coloured_highlight_is_still_removed(seed, entry):
+    scene = achromatic_scene(seed, coloured=True)
+    assert _change(ENTRY_POINTS[entry], scene.image, scene.diffuse) > 2.0
+
+
+def _load(folder, name: str) -> np.ndarray:
+    return cv2.cvtColor(cv2.imread(str(folder / f"{name}.png")), cv2.COLOR_BGR2RGB)
+
+
+@pytest.mark.parametrize("name", list(SIHR_YANG))
+def test_the_standard_images_stay_above_yang_2010(shared_data, name):
+    image, truth = (_load(shared_data / "highlights", n) for n in (name, f"{name}_gt"))
+    ours = psnr(OURS.run(image), truth)
+    assert ours > SIHR_YANG[name]
+    for run in ENTRY_POINTS.values():
+        assert psnr(run(image), truth) > psnr(image, truth)
+
+
+# -- the report ------------------------------------------------------------------------------------
+def test_the_report_states_each_target():
+    from bench.experiments.light_filter import HarmRow, NoHarmResult
+    from bench.reports.filters import no_harm_section
+
+    rows = (
+        HarmRow("tune", "seed 0", 30.0, (30.2, 30.1, 30.0), (20.0, 21.0, 30.0)),
+        HarmRow("tune", "seed 100", 30.0, (29.0, 30.1, 30.0), (20.0, 21.0, 30.0)),
+        HarmRow("test", "seed 400", 25.0, (25.5, 24.0, 25.0), (15.0, 16.0, 25.1)),
+        HarmRow("test", "seed 401", 25.0, (25.1, 25.2, 24.8), (24.0, 24.0, 25.0)),
+        HarmRow("coloured", "seed 400", 20.0, (24.0, 23.0, 22.0), (25.0, 24.0, 23.0)),
+        HarmRow("standard", "cups", 32.26, (37.0, 37.5, 33.5), (37.9, 37.7, 33.5)),
+        HarmRow("rendered", "light 1, x 3.5 m", 36.0, (20.0, 20.0, 36.2), (10.0, 10.0, 36.2)),
+    )
+    text = "\n".join(no_harm_section(NoHarmResult(rows)))
+    assert "### Does the filter ever harm?" in text
+    assert ("- On the held-out scenes: `specular_to_diffuse(image)` met (worst +0.10 dB, seed 401); "
+            "`specular_to_diffuse(image, light_weight(image))` missed by 0.50 dB (1 of 2 below; worst -1.00 dB, "
+            "seed 400); `remove_light(image, roi)` met (worst -0.20 dB, seed 401).") in text
+    assert "without the rule" in text.lower() and "-10.00, -9.00, +0.00 dB (2 of 2, 2 of 2, 0 of 2" in text
+    assert "| 0 | 1 | +0.20, 0 below |" in text and "| 100 | 1 | -1.00, 1 below |" in text
+    assert "| test | seed 400 | 25.00 | 25.50 (+0.50) | 24.00 (-1.00) | 25.00 (+0.00) | -10.00 / -9.00 / +0.10 |" in text
+    assert "| rendered | light 1, x 3.5 m |" in text and "| tune | seed 0 |" not in text
+    assert "What remains (test seed 400, tune seed 100):" in text
