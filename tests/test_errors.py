@@ -47,3 +47,12 @@ def test_a_missing_data_file_is_bad_input_from_the_real_command(tmp_path):
                            "--out", str(tmp_path / "out")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and "nope.txt" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_missing_highlight_images_are_bad_input_not_a_bug(monkeypatch, tmp_path, capsys):
+    from bench.experiments import light_filter
+
+    monkeypatch.setattr(light_filter, "HIGHLIGHTS", tmp_path)
+    assert cli.main(["filters", "--out", str(tmp_path / "filters.md")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "animals.png" in err and "shared/data/highlights" in err

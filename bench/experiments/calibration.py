@@ -234,7 +234,7 @@ def fit_noise(samples: Sequence[Samples]) -> NoiseModel:
         start = np.zeros(len(FEATURES))
         start[0] = np.log(np.sqrt(np.mean(e**2)))
         done = optimize.minimize(nll, start, args=(e,), jac=True, method="BFGS")
-        weights.append(tuple(round(float(w), 4) for w in done.x))
+        weights.append(tuple(round(float(w), 3) for w in done.x))  # as the report shows them
     return NoiseModel(major=weights[0], minor=weights[1])
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bench.core.errors import DataError
 from bench.sim.camera import DEFAULT_CAMERA
 from bench.frontend.pipeline import floor_roi
 from bench.sim.render import demo_world, render
@@ -87,7 +88,8 @@ def _load(name: str) -> np.ndarray:
     path = HIGHLIGHTS / f"{name}.png"
     image = cv2.imread(str(path))
     if image is None:
-        raise FileNotFoundError(f"{path}: missing or unreadable (the repository must sit beside shared/)")
+        raise DataError("missing or unreadable: the highlight images with ground truth are read from "
+                        "shared/data/highlights beside the repository", path=str(path))
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 

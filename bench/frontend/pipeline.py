@@ -45,8 +45,8 @@ MAX_AXIS = 8.0
 # ellipse's major and minor axes, log sigma (px) = weights . FEATURES.
 FEATURES = ("1", "log range", "log(a / a expected)", "log(b / b expected)", "quality",
             "near the image border", "near the floor region's edge", "contrast / 100", "skew")
-NOISE_MAJOR = (-1.050, -0.512, 0.121, 0.526, -2.461, 2.476, 0.478, 0.100, 0.0)
-NOISE_MINOR = (-1.018, -0.725, -0.605, 0.967, -2.681, 0.191, 1.029, -0.206, 0.0)
+NOISE_MAJOR = (-1.417, -0.449, -0.111, 0.615, -1.928, 2.260, 0.495, 0.032, 1.126)
+NOISE_MINOR = (-1.083, -0.727, -0.389, 0.885, -2.205, 0.672, 0.290, -0.397, 0.877)
 
 
 @lru_cache(maxsize=4)
