@@ -90,3 +90,13 @@ def test_the_report_states_every_target(tmp_path):
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)
     assert len(FEATURES) == len(result.fitted.major)
+
+
+def test_the_report_says_whether_the_streams_model_is_the_fit():
+    result = calibrate(Scenario(cache_dir=None, max_steps=60), every=6, workers=1)
+    assert not result.matches  # so few frames give another fit
+    assert "DIFFERS" in markdown(result, "c")
+    from dataclasses import replace
+
+    same = replace(result, fitted=result.used)
+    assert same.matches and same.largest_difference == 0 and "is the same" in markdown(same, "c")

@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     result = calibrate(Scenario(cache_dir=None), every=args.every, workers=args.workers or os.cpu_count() or 1)
     written = write_calibration(result, args.out, args.command)
     print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
-    if result.fitted != result.used:
+    if not result.matches:
         print("vslam-bench: the noise model fitted now differs from the stream's; see "
               f"{args.out}", file=sys.stderr)
     return 0

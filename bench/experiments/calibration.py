@@ -45,6 +45,7 @@ RANGE_BINS = (1.0, 2.0, 3.0, 4.0, 6.0, 12.0)  # m, from the camera's foot point
 QUALITY_BINS = (0.0, 0.1, 0.2, 0.4, 1.0)
 OLD_GATE = 0.3  # m: frontend-7's association gate on the floor
 CHI2_999 = float(stats.chi2(2).ppf(0.999))
+FIT_TOLERANCE = 0.002  # weights this close are the same fit (rounding to 3 decimals, BFGS's tolerance)
 
 
 def gate_ids(floor_xy: np.ndarray, pose: np.ndarray, world: World, gate: float = OLD_GATE) -> np.ndarray:
@@ -374,6 +375,18 @@ class CalibrationResult:
     associations: dict[float, Associations]
     qq: dict[str, np.ndarray]  # sorted squared Mahalanobis errors: "main stream", "held out"
     n_frames: int
+
+    @property
+    def largest_difference(self) -> float:
+        """The largest difference between a weight fitted now and the stream's."""
+        pairs = zip(self.fitted.major + self.fitted.minor, self.used.major + self.used.minor)
+        return max(abs(a - b) for a, b in pairs)
+
+    @property
+    def matches(self) -> bool:
+        """Whether the stream's model is this fit (to its last rounded digit and the
+        optimiser's tolerance)."""
+        return self.largest_difference <= FIT_TOLERANCE
 
 
 def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1) -> CalibrationResult:

@@ -92,8 +92,9 @@ def markdown(result: CalibrationResult, command: str) -> str:
               "",
               "The stream's model is the one this command fitted when it was baked into "
               "`bench.frontend.pipeline` (NOISE_MAJOR, NOISE_MINOR)"
-              + ("; the fit now is the same." if result.fitted == result.used else
-                 "; the fit now DIFFERS: bake the new weights and bump CODE_VERSION."), "",
+              + (f"; the fit now is the same (no weight differs by more than {result.largest_difference:.3f})."
+                 if result.matches else
+                 f"; the fit now DIFFERS (by up to {result.largest_difference:.3f}): bake the new weights."), "",
               "| frames | observations | mean | median | beyond 99.9 % |",
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
