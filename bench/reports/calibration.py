@@ -144,7 +144,8 @@ def qq_figure(result: CalibrationResult, path: Path) -> Path:
             continue
         p = (np.arange(len(d2)) + 0.5) / len(d2)
         theory = stats.chi2(2).ppf(p)
-        keep = np.unique(np.geomspace(1, len(d2), 400).astype(int) - 1)
+        ends = np.geomspace(1, len(d2), 300).astype(int)  # dense at both ends: the tail matters
+        keep = np.unique(np.concatenate([ends - 1, len(d2) - ends]))
         ax.loglog(theory[keep], d2[keep], ".", ms=3, color=colour, label=f"{label} ({len(d2)})")
         top = max(top, float(theory[-1]), float(d2[-1]))
     ax.loglog([1e-3, top], [1e-3, top], "k-", lw=0.8, label="calibrated")
