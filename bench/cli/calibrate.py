@@ -4,11 +4,10 @@ the fit of the front-end's noise model (results/calibration.md)."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from bench.cli.options import positive_int, workers_option
+from bench.cli.options import positive_int, workers_of, workers_option
 from bench.experiments.calibration import calibrate
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
@@ -29,7 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    result = calibrate(Scenario(cache_dir=None), every=args.every, workers=args.workers or os.cpu_count() or 1)
+    result = calibrate(Scenario(cache_dir=None), every=args.every, workers=workers_of(args))
     written = write_calibration(result, args.out, args.command)
     print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
     if not result.matches:

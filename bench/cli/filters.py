@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from bench.cli.options import workers_option
+from bench.cli.options import workers_of, workers_option
 from bench.experiments.frontend_eval import evaluate_rendered
 from bench.experiments.light_filter import evaluate_highlights
 from bench.reports.filters import write_filters
@@ -25,7 +24,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     highlights = evaluate_highlights()
-    rendered = evaluate_rendered(workers=args.workers or os.cpu_count() or 1)
+    rendered = evaluate_rendered(workers=workers_of(args))
     written = write_filters(highlights, rendered, args.out, args.command)
     print(f"wrote {len(written)} files: {args.out} and its figures in {args.out.parent / 'figures'}",
           file=sys.stderr)

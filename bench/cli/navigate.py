@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, light_options, positive_int, workers_option
+from bench.cli.options import estimator_names, light_options, positive_int, workers_of, workers_option
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
@@ -60,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
     recorder = None if args.no_rerun else DriveRecorder(args.out)
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
-                                 on_drive=recorder, workers=args.workers or os.cpu_count() or 1)
+                                 on_drive=recorder, workers=workers_of(args))
     written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
     if recorder is not None:
         written += [drive_path(args.out, r.name) for r in results]

@@ -4,6 +4,7 @@ scenario, the run cache)."""
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import estimators
@@ -83,6 +84,11 @@ def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: 
 
 def workers_option(parser: argparse.ArgumentParser, help_text: str) -> None:
     parser.add_argument("--workers", type=positive_int, help=help_text)
+
+
+def workers_of(args: argparse.Namespace) -> int:
+    """--workers, or one per CPU."""
+    return args.workers or os.cpu_count() or 1
 
 
 def scenario_of(args: argparse.Namespace) -> Scenario:

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from bench.cli.exits import FAILED, failures
-from bench.cli.options import estimator_names, light_options, run_cache_of, scenario_of, simulation_options
+from bench.cli.options import estimator_names, light_options, run_cache_of, scenario_of, simulation_options, workers_of
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
 from bench.recordings.table2 import record_table2
 from bench.reports.table2 import markdown, write_table2
@@ -31,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
                         workers=args.workers, cache=run_cache_of(args))
     written = write_table2(result, args.out, args.command)
     if result.seeds and not args.no_rerun:
-        written.append(record_table2(result, args.out / "table2.rrd", workers=args.workers or os.cpu_count() or 1))
+        written.append(record_table2(result, args.out / "table2.rrd", workers=workers_of(args)))
     print(markdown(result.table, args.command), end="")
     print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
     code = failures(result.failures)

@@ -32,7 +32,8 @@ import numpy as np
 from scipy import optimize, stats
 
 from bench.core.pool import parallel_pool
-from bench.frontend.pipeline import FEATURES, NoiseModel, StreamConfig, detection_features, process_frame
+from bench.frontend.pipeline import (FEATURES, NoiseModel, StreamConfig, detection_features, floor_covariance,
+                                     process_frame)
 from bench.frontend.scenario import Scenario
 from bench.frontend.stream import render_frame, stream_exposures
 from bench.sim.render import World
@@ -114,7 +115,7 @@ class Samples:
     @property
     def reach(self) -> np.ndarray:
         """The true range (m) of each identified detection's circle from the camera's foot point."""
-        return np.hypot(self.truth[:, 0] - _FOOT, self.truth[:, 1])
+        return StreamConfig().camera.foot_range(self.truth)
 
     @property
     def quality(self) -> np.ndarray:
@@ -126,18 +127,13 @@ class Samples:
         err = self.floor - self.truth
         cov = self.cov
         if noise is not None:
-            camera = StreamConfig().camera
-            pixel_cov = noise.pixel_covariance(self.features, self.angle)
-            cov = camera.backproject_covariance(camera.project(self.floor)[0], pixel_cov)
+            cov = floor_covariance(self.features, self.angle, self.floor, StreamConfig().camera, noise)
         return np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err)
 
     def radial_error(self) -> np.ndarray:
         """Each floor centre's error along its line of sight, as a fraction of its range."""
         rng = np.linalg.norm(self.truth, axis=1)
         return np.einsum("ni,ni->n", self.floor - self.truth, self.truth) / rng**2
-
-
-_FOOT = StreamConfig().camera.mount_forward
 
 
 def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence[int]) -> dict:
@@ -155,14 +151,14 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
         result = process_frame(frame.image, pose, world, frame.landmark_ids, frame.landmark_px, config)
         dets, xy, ids = result.detections, result.floor_xy, result.ids
         out["det_frame"].append(np.full(len(dets), t))
-        out["det_range"].append(np.hypot(xy[:, 0] - camera.mount_forward, xy[:, 1]))
+        out["det_range"].append(camera.foot_range(xy))
         out["det_true"].append(ids >= 0)
         out["det_gate_id"].append(gate_ids(xy, pose, world))
         out["det_id"].append(ids)
         local = observe_many(np.broadcast_to(pose, (len(frame.landmark_ids), 3)),
                              world.landmarks[[index[int(i)] for i in frame.landmark_ids]]).reshape(-1, 2)
         out["vis_frame"].append(np.full(len(local), t))
-        out["vis_range"].append(np.hypot(local[:, 0] - camera.mount_forward, local[:, 1]))
+        out["vis_range"].append(camera.foot_range(local))
         out["vis_found"].append(np.isin(frame.landmark_ids, ids))
         good = np.flatnonzero(ids >= 0)
         truth = observe_many(np.broadcast_to(pose, (len(good), 3)),
@@ -179,10 +175,6 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
     return {k: np.concatenate(v) if v else np.zeros(0) for k, v in out.items()}
 
 
-def _sample_job(scenario: Scenario, light: float, seed: int, frames: tuple[int, ...]) -> dict:
-    return _sample_frames(scenario, light, seed, frames)
-
-
 def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence[int] = SEEDS,
            every: int = 1, workers: int = 1) -> dict[tuple[float, int], Samples]:
     """Samples of every `every`-th frame of the route for each (light, seed), built in
@@ -193,10 +185,10 @@ def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence
     chunks = np.array_split(np.array(frames), max(1, workers))
     jobs = [(scenario, light, seed, tuple(int(t) for t in c)) for light, seed in keys for c in chunks if len(c)]
     if workers <= 1:
-        parts = [_sample_job(*job) for job in jobs]
+        parts = [_sample_frames(*job) for job in jobs]
     else:
         with parallel_pool(workers) as pool:
-            parts = list(pool.map(_sample_job, *zip(*jobs)))
+            parts = list(pool.map(_sample_frames, *zip(*jobs)))
     out = {}
     for key in keys:
         mine = [p for job, p in zip(jobs, parts) if (job[1], job[2]) == key]

@@ -107,7 +107,7 @@ class Tally:
         local = observe_many(np.broadcast_to(pose, (len(world.landmarks), 3)), world.landmarks)
         index = {int(i): k for k, i in enumerate(world.ids)}
         true_xy = local[[index[int(i)] for i in frame.landmark_ids]].reshape(-1, 2)
-        reach = np.hypot(true_xy[:, 0] - camera.mount_forward, true_xy[:, 1])
+        reach = camera.foot_range(true_xy)
         hit = np.zeros(len(frame.landmark_ids), bool)
         hit[which[which >= 0]] = True
         self.detections += len(detections)

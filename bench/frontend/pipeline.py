@@ -137,7 +137,7 @@ def detection_features(detections: Sequence[Detection], floor_xy: np.ndarray, ca
         return np.zeros((0, len(FEATURES)))
     uv = centres(detections)
     axes = np.array([d.axes for d in detections], float)
-    reach = np.hypot(floor_xy[:, 0] - camera.mount_forward, floor_xy[:, 1])
+    reach = camera.foot_range(floor_xy)
     _, expected, _ = camera.circle_images(floor_xy, radius)
     border = np.minimum.reduce([uv[:, 0] + 0.5, camera.width - 0.5 - uv[:, 0],
                                 uv[:, 1] + 0.5, camera.height - 0.5 - uv[:, 1]]) / axes[:, 0]
@@ -186,9 +186,15 @@ def observation_covariance(detections: Sequence[Detection], floor_xy: np.ndarray
     if len(detections) == 0:
         return np.zeros((0, 2, 2))
     features = detection_features(detections, floor_xy, camera, radius)
-    pixel_cov = noise.pixel_covariance(features, np.array([d.angle for d in detections], float))
+    return floor_covariance(features, np.array([d.angle for d in detections], float), floor_xy, camera, noise)
+
+
+def floor_covariance(features: np.ndarray, angles: np.ndarray, floor_xy: np.ndarray, camera: Camera,
+                     noise: NoiseModel) -> np.ndarray:
+    """(N, 2, 2): the pixel covariance `noise` gives detections with `features` and ellipse
+    `angles`, through the back-projection's Jacobian at the image of their floor centres."""
     uv, _ = camera.project(floor_xy)
-    return camera.backproject_covariance(uv, pixel_cov)
+    return camera.backproject_covariance(uv, noise.pixel_covariance(features, angles))
 
 
 @dataclass(frozen=True)

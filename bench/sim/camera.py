@@ -122,6 +122,12 @@ class Camera:
         near = (np.hypot(ahead[:, 0], ahead[:, 1]) <= reach).reshape(self.height, self.width)
         return front.astype(bool) & near
 
+    def foot_range(self, xy: np.ndarray) -> np.ndarray:
+        """The range (N,) of floor points xy (N, 2, robot frame) from the camera's foot point,
+        the distance that sets how large a circle images."""
+        xy = np.asarray(xy, float).reshape(-1, 2)
+        return np.hypot(xy[:, 0] - self.mount_forward, xy[:, 1])
+
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Floor points (N, 2) in the robot frame -> pixels (N, 2) and whether each lies in
         front of the camera and inside the image."""
