@@ -9,9 +9,10 @@ minus opening) with a square larger than any circle's image give each pixel's co
 its surroundings; they vanish along straight edges (walls, skirting boards, the robot's body),
 so those never seed. Seeds are pixels whose hat and whose offset from the local mean both pass
 a threshold (texture flecks pass the first, rarely the second). Each seed component, grown by
-one pixel to take in its partly covered edge, is measured at once with coverage weights (the
-hat over the component's peak, above the floor's own hat level): the weighted first moments
-give the sub-pixel centre, the second moments plus the 1/12 px^2 of the pixel box give the
+one pixel to take in its partly covered edge, is measured at once with coverage weights: how
+far each pixel stands out from the floor around the blob (a plane fitted to the grey levels of
+a ring just beyond it), above that floor's own ripple, over the blob's peak; the weighted first
+moments give the sub-pixel centre, the second moments plus the 1/12 px^2 of the pixel box give the
 ellipse, semi-axes 2 sqrt(eigenvalue). Blobs too faint, too small or large, too elongated or
 too empty for their ellipse are dropped; the quality (0 bad .. 1 good, as in the DLR set)
 combines fill, contrast and size. Everything after the four image filters is vectorised over
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from filters.ellipse_fit import EllipseFit
 from filters.validation import check_rgb, check_roi
 
 METHODS = ("moments", "cv-blob")
@@ -39,7 +41,11 @@ class Detection:
     major axis from the u axis; white (True) or black; quality 0..1; area px (weighted);
     contrast grey levels against the local background; skew, the size of the blob's third
     moments along its axes in units of its spread (0 for a clean ellipse; a blob cut by an
-    edge or merged with a fleck is lopsided, and its centre is off)."""
+    edge or merged with a fleck is lopsided, and its centre is off); step, how much the floor
+    around it changes across its major semi-axis, and clutter, the rms ripple of that floor,
+    both in units of the blob's contrast against it (a wall, glare or texture beside a blob
+    pulls its centre); fit, how the ellipse fit refined its centre (None: the moments' centre,
+    see `filters.ellipse_fit`)."""
 
     centre: np.ndarray
     axes: np.ndarray
@@ -49,6 +55,9 @@ class Detection:
     area: float
     contrast: float
     skew: float = 0.0
+    step: float = 0.0
+    clutter: float = 0.0
+    fit: EllipseFit | None = None
 
 
 @dataclass(frozen=True)
@@ -110,7 +119,7 @@ def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray
         else:
             hat = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, kernel) - grey
             seed = (hat > limits.contrast) & (offset < -limits.contrast)
-        found.extend(_blobs(hat, seed, white, limits, origin))
+        found.extend(_blobs(grey, hat, seed, white, limits, origin))
     return _inside(found, roi)
 
 
@@ -123,10 +132,11 @@ def _inside(found: list[Detection], roi: np.ndarray | None) -> list[Detection]:
                    min(max(int(round(d.centre[0])), 0), w - 1)]]
 
 
-def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
+def _blobs(grey: np.ndarray, hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
            origin: tuple[int, int]) -> list[Detection]:
     """Every blob of one polarity: components of the seed mask, grown by one pixel to take in
-    their partly covered edge, measured all at once with coverage weights from the hat.
+    their partly covered edge, measured all at once with coverage weights against the floor
+    around each (`_against_floor`).
     Centres are in the full image, whose pixel `origin` (u, v) is the hat's first."""
     w = hat.shape[1]
     n, labels = cv2.connectedComponents(seed.view(np.uint8), connectivity=8)
@@ -140,10 +150,17 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
     val = hat.ravel()[idx].astype(np.float64)
     peak = np.zeros(n)
     np.maximum.at(peak, lab, val)
-    level = 0.5 * limits.contrast  # the hat of bare textured floor stays mostly below this
-    wgt = np.clip((val - level) / np.maximum(peak[lab] - level, 1e-9), 0.0, 1.0)
     u = (idx % w + origin[0]).astype(np.float64)
     v = (idx // w + origin[1]).astype(np.float64)
+    stand_out, rms, slope = _against_floor(grey, labels, grown, idx, lab, n, white)
+    top = np.zeros(n)
+    np.maximum.at(top, lab, stand_out)
+    top = np.maximum(top, 1e-9)
+    # coverage: how far a pixel stands out from the floor, above the floor's own ripple and at
+    # least half the seeding contrast (measured on the building: half the centre error of
+    # weighing the hat above a fixed level)
+    level = np.maximum(rms, 0.5 * limits.contrast)
+    wgt = np.clip((stand_out - level[lab]) / np.maximum(top[lab] - level[lab], 1e-9), 0.0, 1.0)
 
     def total(x: np.ndarray) -> np.ndarray:
         return np.bincount(lab, x, n)
@@ -165,6 +182,8 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
     skew = np.hypot(total(wgt * along**3) / m00 / (0.5 * major) ** 3,
                     total(wgt * across**3) / m00 / (0.5 * minor) ** 3)
     fill = m00 / (np.pi * major * minor)
+    step = slope * major / top
+    clutter = rms / top
     quality = _quality(fill, peak, m00, limits)
     keep = (
         ok
@@ -181,9 +200,38 @@ def _blobs(hat: np.ndarray, seed: np.ndarray, white: bool, limits: Limits,
     return [
         Detection(centre=np.array([cu[k], cv_[k]]), axes=np.array([major[k], minor[k]]),
                   angle=float(angle[k]), white=white, quality=float(quality[k]),
-                  area=float(m00[k]), contrast=float(peak[k]), skew=float(skew[k]))
+                  area=float(m00[k]), contrast=float(peak[k]), skew=float(skew[k]),
+                  step=float(step[k]), clutter=float(clutter[k]))
         for k in np.flatnonzero(keep)
     ]
+
+
+def _against_floor(grey: np.ndarray, labels: np.ndarray, grown: np.ndarray, idx: np.ndarray,
+                   lab: np.ndarray, n: int, white: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The floor around each component, as a plane of grey levels fitted to a ring 2-3 px
+    beyond its seed (outside every grown blob); then per grown pixel (flat indices `idx`,
+    labels `lab`) how far it stands out from that plane towards the blob's polarity, and per
+    component the ring's rms residual (the floor's texture and clutter, grey levels) and the
+    plane's slope (grey levels per px: a wall, glare or the robot's body beside the blob).
+    Measured against the grey levels, not the hat: the hat of bright textured floor, or beside
+    walls, is uneven and would weigh in as partial coverage on one side."""
+    w = grey.shape[1]
+    outer = cv2.dilate(labels.astype(np.float32), np.ones((7, 7), np.uint8))
+    ring = np.flatnonzero((outer > 0) & (grown == 0))
+    ring_lab = outer.ravel()[ring].astype(np.int64)
+    g = grey.ravel()[ring].astype(np.float64)
+    count = np.maximum(np.bincount(ring_lab, minlength=n), 1).astype(np.float64)
+    ru, rv = (ring % w).astype(np.float64), (ring // w).astype(np.float64)
+    mu, mv = np.bincount(ring_lab, ru, n) / count, np.bincount(ring_lab, rv, n) / count
+    terms = (np.ones_like(ru), ru - mu[ring_lab], rv - mv[ring_lab])
+    normal = np.stack([np.stack([np.bincount(ring_lab, p * q, n) for q in terms], -1) for p in terms], -2)
+    rhs = np.stack([np.bincount(ring_lab, p * g, n) for p in terms], -1)
+    coef = np.linalg.solve(normal + 1e-6 * np.eye(3), rhs[..., None])[..., 0]
+    residual = g - np.einsum("nk,kn->n", coef[ring_lab], np.stack(terms))
+    rms = np.sqrt(np.bincount(ring_lab, residual**2, n) / count)
+    plane = coef[lab, 0] + coef[lab, 1] * (idx % w - mu[lab]) + coef[lab, 2] * (idx // w - mv[lab])
+    stand_out = grey.ravel()[idx].astype(np.float64) - plane
+    return (stand_out if white else -stand_out), rms, np.hypot(coef[:, 1], coef[:, 2])
 
 
 def _quality(fill: np.ndarray, contrast: np.ndarray, area: np.ndarray, limits: Limits

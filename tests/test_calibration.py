@@ -18,7 +18,8 @@ def test_the_fit_recovers_the_weights_of_a_known_model():
     rng = np.random.default_rng(3)
     n = 20000
     features = np.column_stack([np.ones(n), rng.normal(1.0, 0.5, n), rng.normal(0, 0.3, (n, len(FEATURES) - 2))])
-    truth = NoiseModel(major=(-1.0, 0.4, 0.3, 0.0, -0.5, 0.8, 0.0, 0.1, 0.6), minor=(-1.6, 0.2, 0.0, 0.5, -0.3, 0.2, 0.3, 0.0, -0.4))
+    slopes = np.round(rng.uniform(-0.8, 0.8, (2, len(FEATURES) - 2)), 1)
+    truth = NoiseModel(major=(-1.0, 0.4, *slopes[0]), minor=(-1.6, 0.2, *slopes[1]))
     angle = rng.uniform(-np.pi, np.pi, n)
     sig = truth.sigmas(features)
     along = rng.normal(0, 1, (n, 2)) * sig

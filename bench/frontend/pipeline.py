@@ -1,7 +1,8 @@
 """One camera frame through the front-end: light filter -> circles -> floor positions -> ids.
 
 frame -> `filters.light.remove_light` (or nothing, for ablations) -> `detect_circles` ->
-the circle's centre on the floor in the robot frame (from the ellipse's centre and the circles'
+each centre refined by fitting the ellipse a circle of the known radius makes there
+(`refine_centres`) -> the circle's centre on the floor in the robot frame (from the ellipse's centre and the circles'
 known radius, exact for a circle on the floor; the ellipse's own centre would be biased towards
 the camera) -> the ground-truth id, like the DLR set's: the circle whose image the detection is
 (scored in the image, from the renderer's truth; every other detection is clutter, counted and
@@ -14,7 +15,7 @@ Jacobian.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import cv2
@@ -26,7 +27,8 @@ from bench.sim.camera import DEFAULT_CAMERA, Camera
 from bench.sim.render import World
 from estimators import Observation
 from estimators.models import observe_many
-from filters.detection import Detection, Limits, detect_circles
+from filters.detection import Detection, Limits, detect_circles, grey_levels
+from filters.ellipse_fit import EllipseFit, fit_ellipses
 from filters.light import remove_light
 
 # Detections below this quality are dropped before association (0 keeps all): a low quality is
@@ -44,9 +46,13 @@ MAX_AXIS = 8.0
 # and how well the covariance it gives covers the true errors). Per detection, along the
 # ellipse's major and minor axes, log sigma (px) = weights . FEATURES.
 FEATURES = ("1", "log range", "log(a / a expected)", "log(b / b expected)", "quality",
-            "near the image border", "near the floor region's edge", "contrast / 100", "skew")
-NOISE_MAJOR = (-1.417, -0.449, -0.111, 0.615, -1.928, 2.260, 0.495, 0.032, 1.126)
-NOISE_MINOR = (-1.083, -0.727, -0.389, 0.885, -2.205, 0.672, 0.290, -0.397, 0.877)
+            "near the image border", "near the floor region's edge", "contrast / 100", "skew",
+            "background step", "log clutter", "fit outliers", "log fit noise", "not refined",
+            "log se major", "log se minor")
+NOISE_MAJOR = (-1.449, -0.421, 0.145, 0.353, -0.990, 2.534, 0.059, 0.037, 0.337, 0.356, -0.029,
+               7.611, 0.350, 0.723, 0.543, -0.294)
+NOISE_MINOR = (-2.287, 0.348, 1.459, -0.671, -0.207, 1.010, -0.302, -0.403, 0.315, 1.082, -0.139,
+               7.901, 0.487, 1.027, -0.189, 0.193)
 
 
 @lru_cache(maxsize=4)
@@ -117,6 +123,9 @@ def associate(detections: Sequence[Detection], floor_xy: np.ndarray, pose: np.nd
     return ids
 
 
+UNFITTED = EllipseFit(refined=False, outliers=0.0, noise=1.0, se=(1.0, 1.0))  # the features of no fit
+
+
 @lru_cache(maxsize=4)
 def _edge_distance(camera: Camera) -> np.ndarray:
     """Per pixel, the distance (px) to the nearest pixel outside the floor region."""
@@ -126,12 +135,15 @@ def _edge_distance(camera: Camera) -> np.ndarray:
 
 def detection_features(detections: Sequence[Detection], floor_xy: np.ndarray, camera: Camera,
                        radius: float = CIRCLE_RADIUS) -> np.ndarray:
-    """What the detector knows about each detection, as the noise model's FEATURES (N, 9):
+    """What the detector knows about each detection, as the noise model's FEATURES (N, 16):
     its range from the camera's foot point; its measured semi-axes against those a circle of
     `radius` at its floor point would have (merged, cut or blurred blobs differ); its quality;
     how near its ellipse comes to the image border and to the edge of the floor region (the
     robot's body, the region's far edge), in units of its major semi-axis (1 where it touches,
-    falling off beyond); its contrast; how lopsided the blob is (its skew)."""
+    falling off beyond); its contrast; how lopsided the blob is (its skew); how much the floor
+    around it changes across it and how cluttered that floor is (`Detection.step`, `.clutter`);
+    how its ellipse fit went: the share of pixels it set aside, its residual over its contrast,
+    whether it was refined, and its standard errors along both axes (`EllipseFit`)."""
     n = len(detections)
     if n == 0:
         return np.zeros((0, len(FEATURES)))
@@ -144,11 +156,16 @@ def detection_features(detections: Sequence[Detection], floor_xy: np.ndarray, ca
     rows = np.clip(np.round(uv[:, 1]).astype(int), 0, camera.height - 1)
     cols = np.clip(np.round(uv[:, 0]).astype(int), 0, camera.width - 1)
     edge = _edge_distance(camera)[rows, cols] / axes[:, 0]
+    fits = [d.fit or UNFITTED for d in detections]
     return np.column_stack([
         np.ones(n), np.log(reach), np.log(axes[:, 0] / expected[:, 0]), np.log(axes[:, 1] / expected[:, 1]),
         [d.quality for d in detections], np.exp(-np.maximum(border - 1.0, 0.0)),
         np.exp(-np.maximum(edge - 1.0, 0.0)), np.array([d.contrast for d in detections]) / 100.0,
-        [d.skew for d in detections],
+        [d.skew for d in detections], [d.step for d in detections],
+        np.log(np.maximum([d.clutter for d in detections], 1e-3)),
+        [f.outliers for f in fits], np.log(np.maximum([f.noise for f in fits], 1e-3)),
+        [0.0 if f.refined else 1.0 for f in fits],
+        np.log(np.maximum([f.se[0] for f in fits], 1e-4)), np.log(np.maximum([f.se[1] for f in fits], 1e-4)),
     ])
 
 
@@ -220,6 +237,24 @@ class StreamConfig:
             raise ConfigError(f"StreamConfig.circle_radius: must be > 0, got {self.circle_radius}")
 
 
+def refine_centres(image: np.ndarray, detections: Sequence[Detection], camera: Camera,
+                   radius: float = CIRCLE_RADIUS) -> tuple[Detection, ...]:
+    """The detections with their centres refined by fitting the ellipse a circle of `radius`
+    makes where each lies (`filters.ellipse_fit`: robust to a wall, glare or a fleck beside it,
+    which pull a moment centroid); those off the floor are kept as they are."""
+    if not detections:
+        return tuple(detections)
+    xy = floor_positions(detections, camera, radius)
+    _, axes, angle = camera.circle_images(np.nan_to_num(xy, nan=1.0), radius)
+    good = np.flatnonzero(np.all(np.isfinite(axes), axis=1) & np.all(np.isfinite(xy), axis=1))
+    contrast = np.array([d.contrast if d.white else -d.contrast for d in detections], float)
+    fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good])
+    out = list(detections)
+    for k, i in enumerate(good):
+        out[i] = replace(detections[i], centre=fits.centre[k], fit=fits[k])
+    return tuple(out)
+
+
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
                   visible_px: np.ndarray, config: StreamConfig = StreamConfig()) -> FrameResult:
     """One frame through the front-end as `config` sets it (its light and seed are not used
@@ -229,7 +264,8 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     camera = config.camera
     if config.use_filter:
         image = remove_light(image, floor_roi(camera))
-    found = detect_circles(image, config.limits, roi=floor_roi(camera))
+    found = refine_centres(image, detect_circles(image, config.limits, roi=floor_roi(camera)), camera,
+                           config.circle_radius)
     xy = floor_positions(found, camera, config.circle_radius)
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)

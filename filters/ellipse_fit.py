@@ -1,0 +1,155 @@
+"""Sub-pixel centres of ellipses of known shape, fitted to the image with a robust loss.
+
+A moment centroid weighs every pixel of a blob alike, so whatever touches the blob (a wall
+cutting it, glare beside it, a fleck of texture in its edge) pulls its centre, by up to a pixel
+on the building's far circles. When the ellipse's shape is known (a circle of known size on the
+floor images as an ellipse whose axes follow from where it lies), its centre is better found by
+fitting that ellipse: per pixel of a window, grey = floor plane + contrast x coverage(centre),
+the coverage anti-aliased over the pixel box; Gauss-Newton on the centre, the plane and the
+contrast at once, with Tukey weights on the residuals, so pixels the model does not explain (a
+wall, glare, a fleck) drop out and the visible part of the edge fixes the centre. Saturated
+pixels carry no weight. Pure numpy; the caller supplies the shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+HALF = 13  # px, half-side of the largest window (semi-major axes up to HALF - MARGIN)
+MARGIN = 3  # px of floor around the ellipse in the window
+ITERATIONS = 8
+REACH = 0.3  # of the semi-axes: a fit that moves the centre further from its start is not trusted
+TUKEY = 4.685  # in robust standard deviations
+SCALE_FLOOR = 0.12  # of the contrast: residuals this size are the model's own (its anti-aliasing), not outliers
+SATURATED = (1.0, 254.0)  # grey levels at or beyond which a pixel tells nothing
+
+
+@dataclass(frozen=True)
+class EllipseFit:
+    """How one ellipse's fit went: whether its centre was refined (False: the fit failed or
+    moved the centre further than REACH of its semi-axes, and the start was kept); the share of
+    its window's pixels the robust loss set aside (0 clean .. 1); the residuals' robust scale
+    over the fitted contrast; the centre's standard errors (px) along the ellipse's major and
+    minor axes, from the fit's normal equations."""
+
+    refined: bool
+    outliers: float
+    noise: float
+    se: tuple[float, float]
+
+
+@dataclass(frozen=True, eq=False)
+class EllipseFits:
+    """The fits of N ellipses: centres (N, 2) px (the start where not refined) and, per
+    ellipse, the `EllipseFit` fields as arrays."""
+
+    centre: np.ndarray
+    refined: np.ndarray
+    outliers: np.ndarray
+    noise: np.ndarray
+    se: np.ndarray
+
+    def __getitem__(self, k: int) -> EllipseFit:
+        return EllipseFit(bool(self.refined[k]), float(self.outliers[k]), float(self.noise[k]),
+                          (float(self.se[k, 0]), float(self.se[k, 1])))
+
+
+def _median(values: np.ndarray, mask: np.ndarray, empty: float) -> np.ndarray:
+    """Per row, the (upper) median of `values` where `mask` (`empty` where none)."""
+    count = mask.sum(axis=1)
+    ordered = np.sort(np.where(mask, values, np.inf), axis=1)
+    out = ordered[np.arange(len(values)), np.minimum(count // 2, values.shape[1] - 1)]
+    return np.where(count > 0, out, empty)
+
+
+def coverage(du: np.ndarray, dv: np.ndarray, axes: np.ndarray, angle: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The share of each pixel (offsets du, dv (N, P) px of its centre from the ellipse's
+    centre) covered by the ellipse with semi-axes (N, 2) and angle (N,), and its derivatives
+    with respect to the ellipse's centre (u, v). With rho the ellipse's normalised radius
+    (1 on its edge), the share is a linear ramp, 0.5 - (rho - 1) / (|d rho/du| + |d rho/dv|):
+    the distance to the edge over the edge's span across the pixel box (exact for a straight
+    edge; the renderer's anti-aliasing)."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    ia, ib = 1.0 / axes[:, :1] ** 2, 1.0 / axes[:, 1:] ** 2
+    quu, quv, qvv = c * c * ia + s * s * ib, c * s * (ia - ib), s * s * ia + c * c * ib
+    rho = np.maximum(np.sqrt(quu * du * du + 2 * quv * du * dv + qvv * dv * dv), 1e-9)
+    ru, rv = (quu * du + quv * dv) / rho, (quv * du + qvv * dv) / rho
+    span = np.maximum(np.abs(ru) + np.abs(rv), 1e-9)
+    ramp = 0.5 - (rho - 1.0) / span
+    inside = (ramp > 0.0) & (ramp < 1.0)
+    huu, huv, hvv = (quu - ru * ru) / rho, (quv - ru * rv) / rho, (qvv - rv * rv) / rho
+    su, sv = np.sign(ru), np.sign(rv)
+    k = (rho - 1.0) / span**2
+    ramp_u = -ru / span + k * (su * huu + sv * huv)
+    ramp_v = -rv / span + k * (su * huv + sv * hvv)
+    # moving the centre by +d moves every pixel's offset by -d
+    return np.clip(ramp, 0.0, 1.0), np.where(inside, -ramp_u, 0.0), np.where(inside, -ramp_v, 0.0)
+
+
+def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: np.ndarray,
+                 contrast: np.ndarray) -> EllipseFits:
+    """Fit ellipses of known semi-axes (N, 2) and angles (N,) to `grey` (H, W, grey levels),
+    starting at centres `start` (N, 2) px with signed contrasts (N,: positive for bright
+    ellipses, grey levels)."""
+    start = np.asarray(start, float).reshape(-1, 2)
+    n = len(start)
+    if n == 0:
+        return EllipseFits(np.zeros((0, 2)), np.zeros(0, bool), np.zeros(0), np.zeros(0), np.zeros((0, 2)))
+    h, w = grey.shape
+    axes = np.minimum(np.asarray(axes, float).reshape(-1, 2), HALF - MARGIN)
+    angle = np.asarray(angle, float).reshape(-1)
+    half = int(min(HALF, np.ceil(np.nanmax(axes[:, 0])) + MARGIN))
+    offs = np.arange(-half, half + 1)
+    ou, ov = np.meshgrid(offs, offs)
+    ou, ov = ou.ravel()[None, :], ov.ravel()[None, :]
+    base = np.round(start).astype(int)
+    pu, pv = base[:, :1] + ou, base[:, 1:] + ov
+    inside = (pu >= 0) & (pu < w) & (pv >= 0) & (pv < h)
+    g = grey[np.clip(pv, 0, h - 1), np.clip(pu, 0, w - 1)].astype(np.float64)
+    reach = axes[:, :1] + MARGIN
+    window = inside & (np.hypot(pu - start[:, :1], pv - start[:, 1:]) <= reach)
+    window &= (g > SATURATED[0]) & (g < SATURATED[1])
+    cu, cv = start[:, 0].copy(), start[:, 1].copy()
+    around = window & (np.hypot(pu - cu[:, None], pv - cv[:, None]) > axes[:, :1] + 1)
+    around |= window & ~around.any(axis=1, keepdims=True)
+    floor = _median(g, around, 0.0)
+    params = np.column_stack([floor, np.zeros(n), np.zeros(n), np.asarray(contrast, float)])
+    robust = window.astype(float)
+    scale = mad = np.full(n, 1.0)
+    du0, dv0 = pu - start[:, :1], pv - start[:, 1:]
+    for it in range(ITERATIONS):
+        du, dv = pu - cu[:, None], pv - cv[:, None]
+        cov, d_u, d_v = coverage(du, dv, axes, angle)
+        model = params[:, :1] + params[:, 1:2] * du0 + params[:, 2:3] * dv0 + params[:, 3:4] * cov
+        res = g - model
+        if it > 0:  # robust weights from the residuals of the last fit
+            mad = _median(np.abs(res), window, 1.0)
+            scale = np.maximum(1.4826 * mad, np.maximum(SCALE_FLOOR * np.abs(params[:, 3]), 1.0))
+            t = res / (TUKEY * scale[:, None])
+            robust = np.where(window & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
+        jac = np.stack([np.ones_like(du), du0, dv0, cov, params[:, 3:4] * d_u, params[:, 3:4] * d_v], axis=-1)
+        jw = jac * robust[..., None]
+        normal = np.einsum("npi,npj->nij", jw, jac) + 1e-6 * np.eye(6)
+        rhs = np.einsum("npi,np->ni", jw, res)
+        step = np.linalg.solve(normal, rhs[..., None])[..., 0]
+        shift = step[:, 4:]
+        big = np.linalg.norm(shift, axis=1)
+        shift *= np.minimum(1.0, 0.5 / np.maximum(big, 1e-12))[:, None]
+        params = params + step[:, :4]
+        cu, cv = cu + shift[:, 0], cv + shift[:, 1]
+    centre = np.column_stack([cu, cv])
+    cc = scale[:, None, None] ** 2 * np.linalg.inv(normal)[:, 4:, 4:]
+    ca, sa = np.cos(angle), np.sin(angle)
+    along = np.stack([np.column_stack([ca, sa]), np.column_stack([-sa, ca])], axis=1)  # rows: major, minor
+    se = np.sqrt(np.abs(np.einsum("nai,nij,naj->na", along, cc, along)))
+    moved = np.einsum("nai,ni->na", along, centre - start)
+    ok = np.all(np.isfinite(centre), axis=1) & np.all(np.abs(moved) <= REACH * axes, axis=1)
+    ok &= np.sign(params[:, 3]) == np.sign(contrast)
+    centre[~ok] = start[~ok]
+    used = window.sum(axis=1)
+    outliers = 1.0 - robust.sum(axis=1) / np.maximum(used, 1)
+    noise = 1.4826 * mad / np.maximum(np.abs(params[:, 3]), 1e-9)
+    return EllipseFits(centre, ok, outliers, noise, se)
