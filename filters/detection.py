@@ -150,9 +150,11 @@ def _blobs(grey: np.ndarray, hat: np.ndarray, seed: np.ndarray, white: bool, lim
     val = hat.ravel()[idx].astype(np.float64)
     peak = np.zeros(n)
     np.maximum.at(peak, lab, val)
+    faint = (peak < limits.min_contrast)[lab]  # never kept: not worth measuring against the floor
+    idx, lab, val = idx[~faint], lab[~faint], val[~faint]
     u = (idx % w + origin[0]).astype(np.float64)
     v = (idx // w + origin[1]).astype(np.float64)
-    stand_out, rms, slope = _against_floor(grey, labels, grown, idx, lab, n, white)
+    stand_out, rms, slope = _against_floor(grey, labels, grown, idx, lab, n, white, peak >= limits.min_contrast)
     top = np.zeros(n)
     np.maximum.at(top, lab, stand_out)
     top = np.maximum(top, 1e-9)
@@ -207,18 +209,21 @@ def _blobs(grey: np.ndarray, hat: np.ndarray, seed: np.ndarray, white: bool, lim
 
 
 def _against_floor(grey: np.ndarray, labels: np.ndarray, grown: np.ndarray, idx: np.ndarray,
-                   lab: np.ndarray, n: int, white: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   lab: np.ndarray, n: int, white: bool, wanted: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The floor around each component, as a plane of grey levels fitted to a ring 2-3 px
     beyond its seed (outside every grown blob); then per grown pixel (flat indices `idx`,
     labels `lab`) how far it stands out from that plane towards the blob's polarity, and per
     component the ring's rms residual (the floor's texture and clutter, grey levels) and the
     plane's slope (grey levels per px: a wall, glare or the robot's body beside the blob).
     Measured against the grey levels, not the hat: the hat of bright textured floor, or beside
-    walls, is uneven and would weigh in as partial coverage on one side."""
+    walls, is uneven and would weigh in as partial coverage on one side. Only the `wanted`
+    components (bool per label) are measured."""
     w = grey.shape[1]
     outer = cv2.dilate(labels.astype(np.float32), np.ones((7, 7), np.uint8))
     ring = np.flatnonzero((outer > 0) & (grown == 0))
     ring_lab = outer.ravel()[ring].astype(np.int64)
+    ring, ring_lab = ring[wanted[ring_lab]], ring_lab[wanted[ring_lab]]
     g = grey.ravel()[ring].astype(np.float64)
     count = np.maximum(np.bincount(ring_lab, minlength=n), 1).astype(np.float64)
     ru, rv = (ring % w).astype(np.float64), (ring // w).astype(np.float64)
