@@ -272,6 +272,8 @@ def rendered_section(result: RenderedResult) -> str:
         f"({1e3 / speed['render building']:.0f} frames/s) | >= 200 frames/s: "
         f"{_verdict(speed['render building'], 5.0)} |",
         f"| detect_circles | {speed['detect']:.2f} | <= 2 ms: {_verdict(speed['detect'], 2.0)} |",
+        f"| detect_circles + refine_centres (bench.frontend.pipeline: the front-end's) | "
+        f"{speed['detect + refine centres']:.2f} |  |",
         f"| light_mask (filters.light) | {speed['light_mask']:.2f} |  |",
         f"| remove_light (filters.light) | {speed['remove_light']:.2f} | "
         f"<= 2 ms: {_verdict(speed['remove_light'], 2.0)} |",
