@@ -106,8 +106,8 @@ def _rendered() -> RenderedResult:
     poses = drive(4)
     levels = tuple(evaluate_level(light, poses) for light in (LIGHTS[0], LIGHTS[3]))
     base = levels[0].raw
-    speeds = {"render": 3.0, "render building": 4.0, "detect": 1.0, "detect cv-blob": 1.5, "detect + refine centres": 2.5,
-              "light_mask": 0.5, "remove_light": 2.5}
+    speeds = {"render": 3.0, "render building": 4.0, "detect": 1.0, "detect cv-blob": 1.5,
+              "detect + refine centres": 2.5, "light_mask": 0.5, "remove_light": 2.5}
     streams = (StreamRow(False, "a" * 64, {"detections": 9, "matched": 7, "clutter": 2, "missed": 1}),
                StreamRow(True, "b" * 64, {"detections": 8, "matched": 7, "clutter": 1, "missed": 1}))
     return RenderedResult(DEFAULT_CAMERA, 50.0, levels, speeds, "1 wall", {
