@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bench.experiments.calibration import (Calibration, associations, bins, calibrate, fit_noise, gate_ids, rates,
-                                           sample, split)
+from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
+                                           calibrate, fit_noise, gate_ids, rates, sample, split)
 from bench.frontend.pipeline import FEATURES, NoiseModel
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
@@ -63,6 +63,15 @@ def test_the_streams_own_model_is_calibrated_and_unbiased_on_its_frames(samples)
     assert per_bin and all(1.0 <= m <= 3.5 for m in per_bin), per_bin
 
 
+def test_the_fitted_centres_are_more_accurate_than_frontend_8s_moments(samples):
+    errors = PixelErrors.of(samples[(1.0, 0)])
+    assert errors.count == len(samples[(1.0, 0)].frame)
+    assert errors.median_major < 0.6 * FRONTEND_8_PIXELS.median_major, errors
+    assert errors.median_minor < 0.6 * FRONTEND_8_PIXELS.median_minor, errors
+    assert errors.p999 < FRONTEND_8_PIXELS.p999, errors
+    assert errors.median_major <= errors.p99 <= errors.p999
+
+
 def test_rates_and_association_changes_add_up(samples):
     s = samples[(1.0, 0)]
     r = rates(s)
@@ -86,7 +95,8 @@ def test_gate_ids_take_the_nearest_landmark_within_the_gate():
 def test_the_report_states_every_target(tmp_path):
     result = calibrate(Scenario(cache_dir=None, max_steps=160), every=4, workers=1)
     text = markdown(result, "vslam-bench calibrate --every 4")
-    for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7"):
+    for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7",
+                 "The detector's accuracy", "frontend-8"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)

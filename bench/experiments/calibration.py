@@ -45,6 +45,7 @@ MAIN_LIGHT = 1.0
 RANGE_BINS = (1.0, 2.0, 3.0, 4.0, 6.0, 12.0)  # m, from the camera's foot point
 QUALITY_BINS = (0.0, 0.1, 0.2, 0.4, 1.0)
 OLD_GATE = 0.3  # m: frontend-7's association gate on the floor
+FRONTEND_7_CORRECT = 38057  # right observations of frontend-7's main stream (40,124), counted by frontend-8
 CHI2_999 = float(stats.chi2(2).ppf(0.999))
 FIT_TOLERANCE = 0.002  # weights this close are the same fit (rounding to 3 decimals, BFGS's tolerance)
 
@@ -267,6 +268,32 @@ class Calibration:
 
 
 @dataclass(frozen=True)
+class PixelErrors:
+    """How far the detected ellipse centres lie from the true ones (px): the median absolute
+    error along the ellipse's major and minor axes, and the 99th and 99.9th percentiles of the
+    error's length: the detector's accuracy, whatever covariance is stated for it."""
+
+    count: int
+    median_major: float
+    median_minor: float
+    p99: float
+    p999: float
+
+    @classmethod
+    def of(cls, samples: Samples) -> PixelErrors:
+        major, minor = _axis_errors(samples)
+        length = np.hypot(major, minor)
+        return cls(len(length), float(np.median(np.abs(major))), float(np.median(np.abs(minor))),
+                   float(np.quantile(length, 0.99)), float(np.quantile(length, 0.999)))
+
+
+# FRONTEND_8_PIXELS: the main stream's pixel errors with frontend-8's detector (moment centroids
+# weighed by the hat over a fixed level), measured by this module on frontend-8's code:
+# its observations, median |error| along the major / minor axes, 99th and 99.9th percentile of |error| (px)
+FRONTEND_8_PIXELS = PixelErrors(38058, 0.087, 0.059, 0.82, 2.05)
+
+
+@dataclass(frozen=True)
 class Bin:
     """One range x quality bin: its bounds and its calibration."""
 
@@ -323,7 +350,8 @@ class Associations:
     `correct_before`, frontend-7's observations that were right (the image of the circle they
     named, identified alike now); `relabelled`, those it gave another circle's id;
     `now_clutter`, those that are the image of no circle; `now_identified`, its clutter that is
-    the image of a circle."""
+    the image of a circle. Counted on today's detections; the issue's reference is
+    FRONTEND_7_CORRECT, counted on frontend-7's own."""
 
     correct_before: int
     relabelled: int
@@ -365,6 +393,7 @@ class CalibrationResult:
     radial_bias: dict[float, float]
     rates: dict[float, Rates]
     associations: dict[float, Associations]
+    pixel_errors: dict[float, PixelErrors]
     qq: dict[str, np.ndarray]  # sorted squared Mahalanobis errors: "main stream", "held out"
     n_frames: int
 
@@ -404,6 +433,7 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         radial_bias={light: float(np.mean(s.radial_error())) for light, s in streams.items()},
         rates={light: rates(s) for light, s in streams.items()},
         associations={light: associations(s) for light, s in streams.items()},
+        pixel_errors={light: PixelErrors.of(s) for light, s in streams.items()},
         qq={"main stream": np.sort(main.mahalanobis()),
             "held out": np.sort(np.concatenate([s.mahalanobis() for s in held.values()]))},
         n_frames=main.n_frames,

@@ -10,8 +10,9 @@ import numpy as np
 from scipy import stats
 
 from bench.core.machine import machine_line
-from bench.experiments.calibration import (BLOCK, CHI2_999, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult)
+from bench.experiments.calibration import (BLOCK, CHI2_999, FRONTEND_7_CORRECT, FRONTEND_8_PIXELS, LIGHTS,
+                                           MAIN_LIGHT, OLD_GATE, Bin, Calibration, CalibrationResult,
+                                           PixelErrors)
 from bench.frontend.pipeline import FEATURES
 from bench.reports.files import save_figure, write_report
 
@@ -59,6 +60,10 @@ def _weights(name: str, weights: tuple[float, ...]) -> str:
     return f"| {name} | " + " | ".join(f"{w:+.3f}" for w in weights) + " |"
 
 
+def _pixel_row(label: str, e: PixelErrors) -> str:
+    return f"| {label} | {e.count} | {e.median_major:.3f} | {e.median_minor:.3f} | {e.p99:.2f} | {e.p999:.2f} |"
+
+
 def markdown(result: CalibrationResult, command: str) -> str:
     main = result.streams[MAIN_LIGHT]
     lines = [
@@ -79,6 +84,16 @@ def markdown(result: CalibrationResult, command: str) -> str:
         c = result.streams[light]
         lines.append(f"| {light:g} | image seed 0{' (the main job)' if light == MAIN_LIGHT else ''} | "
                      f"{_calibration_cells(c)} | {_verdicts(c, result.stream_range_bins[light], result.radial_bias[light])} |")
+    before = FRONTEND_8_PIXELS
+    lines += ["", "## The detector's accuracy", "",
+              "Pixel errors of the ellipse centres against the true circles' images (px): the median absolute "
+              "error along each ellipse's major and minor axes, and the 99th and 99.9th percentiles of the "
+              "error's length. frontend-8 (moment centroids, light 1) for comparison, measured by this "
+              "command on its code.", "",
+              "| light | observations | median major | median minor | 99 % | 99.9 % |",
+              "|---|---|---|---|---|---|",
+              _pixel_row("1 (frontend-8)", before)]
+    lines += [_pixel_row(f"{light:g}", e) for light, e in result.pixel_errors.items()]
     lines += ["", "## The noise model, fitted and held out", "",
               "Per detection, along its ellipse's major and minor axes, log sigma (px) = weights . "
               "features, fitted by maximum likelihood of the ellipse centres' pixel errors on the training "
@@ -124,9 +139,11 @@ def markdown(result: CalibrationResult, command: str) -> str:
         lines.append(f"| {light:g} | {a.observations_before} | {a.correct_before} | {a.relabelled} | "
                      f"{a.now_clutter} | {a.now_identified} | {a.observations_now} |")
     a = result.associations[MAIN_LIGHT]
-    lines += ["", f"On the main job's stream: {a.observations_now} observations now against {a.correct_before} right "
-              f"ones of frontend-7's {a.observations_before} "
-              f"({'at least as many: met' if a.observations_now >= a.correct_before else 'FEWER: missed'}).", ""]
+    lines += ["", f"On the main job's stream: {a.observations_now} observations now against the {FRONTEND_7_CORRECT} "
+              "right ones of frontend-7's own stream (40124 observations, counted when the issue was filed) "
+              f"({'at least as many: met' if a.observations_now >= FRONTEND_7_CORRECT else 'FEWER: missed'}); "
+              f"frontend-7's association on today's detections would have made {a.observations_before}, "
+              f"{a.correct_before} of them right.", ""]
     return "\n".join(lines)
 
 
