@@ -131,9 +131,9 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
             t = res / (TUKEY * scale[:, None])
             robust = np.where(window & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
         jac = np.stack([np.ones_like(du), du0, dv0, cov, params[:, 3:4] * d_u, params[:, 3:4] * d_v], axis=-1)
-        jw = jac * robust[..., None]
-        normal = np.einsum("npi,npj->nij", jw, jac) + 1e-6 * np.eye(6)
-        rhs = np.einsum("npi,np->ni", jw, res)
+        jw = np.swapaxes(jac * robust[..., None], 1, 2)
+        normal = jw @ jac + 1e-6 * np.eye(6)
+        rhs = (jw @ res[..., None])[..., 0]
         step = np.linalg.solve(normal, rhs[..., None])[..., 0]
         shift = step[:, 4:]
         big = np.linalg.norm(shift, axis=1)
