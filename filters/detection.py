@@ -59,6 +59,11 @@ class Detection:
     clutter: float = 0.0
     fit: EllipseFit | None = None
 
+    @property
+    def signed_contrast(self) -> float:
+        """The contrast, positive for a white blob and negative for a black one."""
+        return self.contrast if self.white else -self.contrast
+
 
 @dataclass(frozen=True)
 class Limits:
@@ -150,11 +155,11 @@ def _blobs(grey: np.ndarray, hat: np.ndarray, seed: np.ndarray, white: bool, lim
     val = hat.ravel()[idx].astype(np.float64)
     peak = np.zeros(n)
     np.maximum.at(peak, lab, val)
-    faint = (peak < limits.min_contrast)[lab]  # never kept: not worth measuring against the floor
-    idx, lab, val = idx[~faint], lab[~faint], val[~faint]
+    bright = peak >= limits.min_contrast  # the others are never kept: not worth measuring
+    idx, lab, val = idx[bright[lab]], lab[bright[lab]], val[bright[lab]]
     u = (idx % w + origin[0]).astype(np.float64)
     v = (idx // w + origin[1]).astype(np.float64)
-    stand_out, rms, slope = _against_floor(grey, labels, grown, idx, lab, n, white, peak >= limits.min_contrast)
+    stand_out, rms, slope = _against_floor(grey, labels, grown, idx, lab, n, white, bright)
     top = np.zeros(n)
     np.maximum.at(top, lab, stand_out)
     top = np.maximum(top, 1e-9)
@@ -190,7 +195,7 @@ def _blobs(grey: np.ndarray, hat: np.ndarray, seed: np.ndarray, white: bool, lim
     keep = (
         ok
         & (np.arange(n) > 0)
-        & (peak >= limits.min_contrast)
+        & bright
         & (m00 >= limits.min_area)
         & (m00 <= limits.max_area)
         & (major <= limits.max_elongation * minor)

@@ -109,17 +109,16 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
     pu, pv = base[:, :1] + ou, base[:, 1:] + ov
     inside = (pu >= 0) & (pu < w) & (pv >= 0) & (pv < h)
     g = grey[np.clip(pv, 0, h - 1), np.clip(pu, 0, w - 1)].astype(np.float64)
-    reach = axes[:, :1] + MARGIN
-    window = inside & (np.hypot(pu - start[:, :1], pv - start[:, 1:]) <= reach)
-    window &= (g > SATURATED[0]) & (g < SATURATED[1])
+    du0, dv0 = pu - start[:, :1], pv - start[:, 1:]  # offsets from the start (the plane's origin)
+    from_start = np.hypot(du0, dv0)
+    window = inside & (from_start <= axes[:, :1] + MARGIN) & (g > SATURATED[0]) & (g < SATURATED[1])
     cu, cv = start[:, 0].copy(), start[:, 1].copy()
-    around = window & (np.hypot(pu - cu[:, None], pv - cv[:, None]) > axes[:, :1] + 1)
+    around = window & (from_start > axes[:, :1] + 1)
     around |= window & ~around.any(axis=1, keepdims=True)
     floor = _median(g, around, 0.0)
     params = np.column_stack([floor, np.zeros(n), np.zeros(n), np.asarray(contrast, float)])
     robust = window.astype(float)
     scale = mad = np.full(n, 1.0)
-    du0, dv0 = pu - start[:, :1], pv - start[:, 1:]
     for it in range(ITERATIONS):
         du, dv = pu - cu[:, None], pv - cv[:, None]
         cov, d_u, d_v = coverage(du, dv, axes, angle)

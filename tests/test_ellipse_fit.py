@@ -46,6 +46,14 @@ def test_the_area_the_coverage_gives_is_the_ellipses():
         assert cov.sum() == pytest.approx(np.pi * axes[0][0] * axes[0][1], rel=rel)
 
 
+def _moments_and_fit(img, centre, axes, angle_deg):
+    found = detect_circles(img)
+    d = min(found, key=lambda f: np.linalg.norm(f.centre - centre))
+    fits = fit_ellipses(grey_levels(img), d.centre[None], np.array([axes]), np.radians([angle_deg]),
+                        np.array([d.signed_contrast]))
+    return np.linalg.norm(d.centre - centre), np.linalg.norm(fits.centre[0] - centre), fits
+
+
 @pytest.mark.parametrize("centre, axes, angle, value, tolerance",
                          [((40.3, 50.7), (4.0, 2.5), 20.0, 5, 0.03), ((100.6, 70.2), (3.0, 1.6), -35.0, 250, 0.03),
                           ((80.0, 30.45), (6.0, 5.0), 0.0, 10, 0.03), ((60.7, 60.2), (2.5, 0.8), 5.0, 20, 0.1)])
@@ -53,21 +61,12 @@ def test_a_clean_ellipse_is_fitted_to_a_few_hundredths_of_a_pixel(centre, axes, 
     """Drawn with exact area coverage; the fit's linear ramp (the renderer's) is a little off at
     the pointed ends of a thin ellipse, hence the looser tolerance there."""
     img = _image(centre, axes, angle, value)
-    (d,) = detect_circles(img)
-    fits = fit_ellipses(grey_levels(img), d.centre[None], np.array([axes]), np.radians([angle]),
-                        np.array([d.contrast if d.white else -d.contrast]))
+    assert len(detect_circles(img)) == 1
+    _, fitted, fits = _moments_and_fit(img, centre, axes, angle)
     assert fits.refined[0]
-    assert np.linalg.norm(fits.centre[0] - centre) < tolerance
+    assert fitted < tolerance
     assert 0 < fits.se[0, 0] < 0.15 and 0 < fits.se[0, 1] < 0.15
     assert fits.outliers[0] < 0.2
-
-
-def _moments_and_fit(img, centre, axes, angle_deg):
-    found = detect_circles(img)
-    d = min(found, key=lambda f: np.linalg.norm(f.centre - centre))
-    fits = fit_ellipses(grey_levels(img), d.centre[None], np.array([axes]), np.radians([angle_deg]),
-                        np.array([d.contrast if d.white else -d.contrast]))
-    return np.linalg.norm(d.centre - centre), np.linalg.norm(fits.centre[0] - centre), fits
 
 
 def test_a_wall_cutting_the_ellipse_pulls_the_moments_and_hardly_the_fit():

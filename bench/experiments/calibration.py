@@ -45,7 +45,8 @@ MAIN_LIGHT = 1.0
 RANGE_BINS = (1.0, 2.0, 3.0, 4.0, 6.0, 12.0)  # m, from the camera's foot point
 QUALITY_BINS = (0.0, 0.1, 0.2, 0.4, 1.0)
 OLD_GATE = 0.3  # m: frontend-7's association gate on the floor
-FRONTEND_7_CORRECT = 38057  # right observations of frontend-7's main stream (40,124), counted by frontend-8
+FRONTEND_7_OBSERVATIONS = 40124  # frontend-7's main stream, when issue 10 was filed
+FRONTEND_7_CORRECT = 38057  # of them right (the image of the circle they named), counted by frontend-8
 CHI2_999 = float(stats.chi2(2).ppf(0.999))
 FIT_TOLERANCE = 0.002  # weights this close are the same fit (rounding to 3 decimals, BFGS's tolerance)
 

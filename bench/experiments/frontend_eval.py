@@ -226,12 +226,6 @@ class LevelResult:
     filtered: Tally
 
 
-def _front_end_detections(image: np.ndarray, roi: np.ndarray, camera: Camera) -> list[Detection]:
-    """The detections as the front-end makes them: circles, their centres refined by the
-    ellipse fit (whose quality the noise model's covariance uses)."""
-    return list(pipeline.refine_centres(image, detect_circles(image, roi=roi), camera))
-
-
 def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAMERA
                    ) -> LevelResult:
     """Scores at one light level; the filter runs as the front-end runs it, on its ROI."""
@@ -249,7 +243,7 @@ def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAM
     for pose, e in zip(poses, exposures(len(poses), 0.08, rng)):
         frame = render(world, pose, light, rng, exposure=float(e), camera=camera)
         shares.append(frame.highlight_mask.mean())
-        raw.add(frame, pose, _front_end_detections(frame.image, roi, camera), world, camera)
+        raw.add(frame, pose, list(pipeline.detections_in(frame.image, camera)), world, camera)
         for name, make in MASKS.items():
             mask = make(frame.image, roi)
             ious[name].append(overlap(mask, frame.highlight_mask))
@@ -262,7 +256,7 @@ def evaluate_level(light: float, poses: np.ndarray, camera: Camera = DEFAULT_CAM
         lit = frame.floor & frame.highlight_mask
         image = frame.image[lit].astype(np.float64)
         light_sums += [np.sum(image - cleaned[lit]), np.sum(image - frame.diffuse[lit])]
-        filtered.add(frame, pose, _front_end_detections(cleaned, roi, camera), world, camera)
+        filtered.add(frame, pose, list(pipeline.detections_in(cleaned, camera)), world, camera)
 
     def mean(values: list) -> float:
         return float(np.mean(values)) if values else float("nan")
@@ -310,7 +304,7 @@ def speeds(camera: Camera = DEFAULT_CAMERA) -> tuple[dict[str, float], str]:
         "detect": median_ms(lambda: detect_circles(next_frame(), roi=roi)),
         "detect cv-blob": median_ms(lambda: detect_circles(next_frame(), roi=roi,
                                                            method="cv-blob")),
-        "detect + refine centres": median_ms(lambda: _front_end_detections(next_frame(), roi, camera)),
+        "detect + refine centres": median_ms(lambda: pipeline.detections_in(next_frame(), camera)),
     }
     out["render building"], holds = _render_building_ms(camera)
     out["light_mask"] = median_ms(lambda: frame_light_mask(next_frame(), roi), repeats=5, inner=5)

@@ -247,12 +247,19 @@ def refine_centres(image: np.ndarray, detections: Sequence[Detection], camera: C
     xy = floor_positions(detections, camera, radius)
     _, axes, angle = camera.circle_images(np.nan_to_num(xy, nan=1.0), radius)
     good = np.flatnonzero(np.all(np.isfinite(axes), axis=1) & np.all(np.isfinite(xy), axis=1))
-    contrast = np.array([d.contrast if d.white else -d.contrast for d in detections], float)
+    contrast = np.array([d.signed_contrast for d in detections], float)
     fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good])
     out = list(detections)
     for k, i in enumerate(good):
         out[i] = replace(detections[i], centre=fits.centre[k], fit=fits[k])
     return tuple(out)
+
+
+def detections_in(image: np.ndarray, camera: Camera, limits: Limits = Limits(),
+                  radius: float = CIRCLE_RADIUS) -> tuple[Detection, ...]:
+    """The front-end's detections in an image (after the light filter, if any): the circles
+    centred in the floor region, their centres refined (`refine_centres`)."""
+    return refine_centres(image, detect_circles(image, limits, roi=floor_roi(camera)), camera, radius)
 
 
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
@@ -264,8 +271,7 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     camera = config.camera
     if config.use_filter:
         image = remove_light(image, floor_roi(camera))
-    found = refine_centres(image, detect_circles(image, config.limits, roi=floor_roi(camera)), camera,
-                           config.circle_radius)
+    found = detections_in(image, camera, config.limits, config.circle_radius)
     xy = floor_positions(found, camera, config.circle_radius)
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)

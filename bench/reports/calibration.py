@@ -10,9 +10,9 @@ import numpy as np
 from scipy import stats
 
 from bench.core.machine import machine_line
-from bench.experiments.calibration import (BLOCK, CHI2_999, FRONTEND_7_CORRECT, FRONTEND_8_PIXELS, LIGHTS,
-                                           MAIN_LIGHT, OLD_GATE, Bin, Calibration, CalibrationResult,
-                                           PixelErrors)
+from bench.experiments.calibration import (BLOCK, CHI2_999, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
+                                           FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
+                                           CalibrationResult, PixelErrors)
 from bench.frontend.pipeline import FEATURES
 from bench.reports.files import save_figure, write_report
 
@@ -140,7 +140,8 @@ def markdown(result: CalibrationResult, command: str) -> str:
                      f"{a.now_clutter} | {a.now_identified} | {a.observations_now} |")
     a = result.associations[MAIN_LIGHT]
     lines += ["", f"On the main job's stream: {a.observations_now} observations now against the {FRONTEND_7_CORRECT} "
-              "right ones of frontend-7's own stream (40124 observations, counted when the issue was filed) "
+              f"right ones of frontend-7's own stream ({FRONTEND_7_OBSERVATIONS} observations, counted when the "
+              "issue was filed) "
               f"({'at least as many: met' if a.observations_now >= FRONTEND_7_CORRECT else 'FEWER: missed'}); "
               f"frontend-7's association on today's detections would have made {a.observations_before}, "
               f"{a.correct_before} of them right.", ""]
