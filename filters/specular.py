@@ -32,12 +32,14 @@ What we change, each measured on the four standard images (see `bench.experiment
   leave less than `share` sd / chroma of its light diffuse (`borrowed`: a near-grey surface
   next to a coloured one of its hue); and s is at most the lift of its weakest channel over
   that channel's minimum around it plus `noise_chroma` sds (`lift`, eq. 1's dark channel:
-  light lifts the weakest channel above its unlit surroundings). The noise margin is at least
+  light lifts the weakest channel above its unlit surroundings), or, tighter, over that
+  channel's opening (`lift_opening`, which `remove_light` uses). The noise margin is at least
   one sd. The sd is measured on the image (`noise_level`) unless `sensor_noise` gives it.
   Measured on seeded synthetic scenes of white, grey and near-grey objects with their true
   diffuse image (`bench.experiments.light_filter.achromatic_scene`): without the rule the
-  filter lost up to 21 dB on them. What it cannot tell from a highlight: a near-grey or pale
-  surface touching a more saturated one of its hue, which takes that one's Lambda.
+  filter lost up to 21 dB on them. What the minimum's bound cannot tell from a highlight: a
+  near-grey or pale surface touching a more saturated one of its hue, which takes that one's
+  Lambda; the opening's bound can, at a price in removal on textured surfaces.
 For noisy cameras (the front-end's frames, `filters.light.REMOVE_LIGHT`): s may be capped at
 `ratio` times the chroma (a pale wall of the floor's hue is not a lit floor), and the fast path
 (`scale` > 1) estimates s on the shrunk image and interpolates it back.
@@ -79,6 +81,7 @@ class Settings:
     noise_chroma: float = 5.0  # chroma below this many sensor noise sds is noise: the pixel is kept
     share: float = 0.7  # kept if less than share * sd / chroma of its light would stay diffuse
     lift_patch: int = 31  # px (full resolution): s <= min_c I_c - its minimum over this patch + 5 sds
+    lift_opening: bool = False  # the lift over the patch's opening instead of its minimum (see `lift`)
     sensor_noise: float | None = None  # sd of the sensor noise (fraction of full scale); None: measured
 
     def __post_init__(self) -> None:
@@ -278,12 +281,22 @@ def lift(rgb: np.ndarray, settings: Settings, sensor: float, scale: int = 1) -> 
     `settings.lift_patch` patch (divided by `scale` on a shrunk image; the dark channel,
     eq. 1, of that patch) plus `settings.noise_chroma` noise sds `sensor`: light lifts the
     weakest channel above that of its unlit surroundings, so a removal beyond it is not light
-    but a chromaticity borrowed from another surface. Infinite (no bound) for a patch of 1."""
+    but a chromaticity borrowed from another surface. Infinite (no bound) for a patch of 1.
+
+    With `settings.lift_opening` the lift is min_c I_c less its opening by the patch (the
+    white top-hat: what stands above its surroundings on a spot narrower than the patch, as a
+    highlight does), with no noise margin. The minimum bounds a pale surface beside a darker
+    one only a patch away from their edge, where it takes the darker one's Lambda; the opening
+    bounds it up to the edge. It is tighter on texture too (part of a highlight over a dark
+    pattern stays): measured in `bench.experiments.light_filter`, `remove_light` uses it."""
     patch = max(settings.lift_patch // scale, 1) | 1
     if patch == 1:
         return np.full(rgb.shape[:2], np.inf, np.float32)
     low = channel_min(rgb)
-    floor = cv2.erode(low, np.ones((patch, patch), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    square = np.ones((patch, patch), np.uint8)
+    floor = cv2.erode(low, square, borderType=cv2.BORDER_REPLICATE)
+    if settings.lift_opening:
+        return low - cv2.dilate(floor, square, borderType=cv2.BORDER_REPLICATE)
     return low - floor + np.float32(settings.noise_chroma * sensor)
 
 

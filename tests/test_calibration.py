@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
-                                           calibrate, fit_noise, gate_ids, rates, sample, split)
+                                           calibrate, fit_noise, gate_ids, rates, repeatability, sample, split)
 from bench.frontend.pipeline import FEATURES, NoiseModel
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
@@ -83,6 +83,41 @@ def test_rates_and_association_changes_add_up(samples):
     assert a.observations_now == a.correct_before + a.relabelled + a.now_identified
 
 
+def _twins(rng: np.random.Generator, repeat: float) -> dict:
+    """Fake samples of one light under two image seeds: the same 4000 detections (8 per frame),
+    their errors a fixed part of weight `repeat` plus fresh noise; seed 1 lists them reversed."""
+    class Fake:
+        pass
+
+    n = 4000
+    frame, ids = np.arange(n) // 8, np.arange(n) % 8
+    fixed = rng.normal(0, 1, (n, 2))
+    out = {}
+    for seed in (0, 1):
+        order = np.arange(n) if seed == 0 else np.arange(n)[::-1]
+        error = repeat * fixed + np.sqrt(1 - repeat**2) * rng.normal(0, 1, (n, 2))
+        fake = Fake()
+        fake.features = np.ones((n, 1))[order]
+        fake.frame, fake.det_frame, fake.det_id = frame[order], frame[order], ids[order]
+        fake.angle, fake.pixel_error = np.zeros(n), error[order]
+        out[(1.0, seed)] = fake
+    return out
+
+
+def test_repeatability_tells_a_fixed_error_from_fresh_noise():
+    rng = np.random.default_rng(5)
+    noise = repeatability(_twins(rng, 0.0), lights=(1.0,))
+    assert noise.pairs == 4000
+    assert all(abs(c) < 0.06 for c in noise.correlation)
+    assert all(abs(a / b - 1) < 0.1 for a, b in zip(noise.noise_sd, noise.total_sd))
+    fixed = repeatability(_twins(rng, 0.95), lights=(1.0,))
+    assert all(0.85 < c < 0.95 for c in fixed.correlation), fixed.correlation
+    assert all(a < 0.5 * b for a, b in zip(fixed.noise_sd, fixed.total_sd))
+    # Gaussian errors: the features alone are calibrated; knowing the fixed part's size helps the median
+    assert 1.8 < noise.features.mean < 2.2 and 1.2 < noise.features.median < 1.6
+    assert fixed.oracle.median > 0.9 * fixed.features.median
+
+
 def test_gate_ids_take_the_nearest_landmark_within_the_gate():
     from bench.sim.render import World
 
@@ -96,7 +131,8 @@ def test_the_report_states_every_target(tmp_path):
     result = calibrate(Scenario(cache_dir=None, max_steps=160), every=4, workers=1)
     text = markdown(result, "vslam-bench calibrate --every 4")
     for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7",
-                 "The detector's accuracy", "frontend-8"):
+                 "The detector's accuracy", "frontend-8", "Do the errors repeat under fresh image noise?",
+                 "the features and the oracle"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)

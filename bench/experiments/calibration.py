@@ -214,22 +214,25 @@ def _axis_errors(samples: Samples) -> tuple[np.ndarray, np.ndarray]:
     return e[:, 0] * c + e[:, 1] * s, -e[:, 0] * s + e[:, 1] * c
 
 
+def fit_log_sigma(features: np.ndarray, errors: np.ndarray) -> np.ndarray:
+    """The weights w of log sigma = features . w (the first feature the constant 1) that
+    maximise the Gaussian likelihood of the 1-D `errors`."""
+
+    def nll(w: np.ndarray) -> tuple[float, np.ndarray]:
+        log_sigma = features @ w
+        scaled = errors**2 * np.exp(-2.0 * log_sigma)
+        return float(np.sum(log_sigma + 0.5 * scaled)), features.T @ (1.0 - scaled)
+
+    start = np.zeros(features.shape[1])
+    start[0] = np.log(np.sqrt(np.mean(errors**2)))
+    return optimize.minimize(nll, start, jac=True, method="BFGS").x
+
+
 def fit_noise(samples: Sequence[Samples]) -> NoiseModel:
     """The maximum-likelihood `NoiseModel` of the pixel errors of `samples` (pooled)."""
     features = np.concatenate([s.features for s in samples])
-    major, minor = (np.concatenate(e) for e in zip(*(_axis_errors(s) for s in samples)))
-
-    def nll(w: np.ndarray, e: np.ndarray) -> tuple[float, np.ndarray]:
-        log_sigma = features @ w
-        scaled = e**2 * np.exp(-2.0 * log_sigma)
-        return float(np.sum(log_sigma + 0.5 * scaled)), features.T @ (1.0 - scaled)
-
-    weights = []
-    for e in (major, minor):
-        start = np.zeros(len(FEATURES))
-        start[0] = np.log(np.sqrt(np.mean(e**2)))
-        done = optimize.minimize(nll, start, args=(e,), jac=True, method="BFGS")
-        weights.append(tuple(round(float(w), 3) for w in done.x))  # as the report shows them
+    errors = (np.concatenate(e) for e in zip(*(_axis_errors(s) for s in samples)))
+    weights = [tuple(round(float(w), 3) for w in fit_log_sigma(features, e)) for e in errors]  # as reported
     return NoiseModel(major=weights[0], minor=weights[1])
 
 
@@ -292,6 +295,69 @@ class PixelErrors:
 # weighed by the hat over a fixed level), measured by this module on frontend-8's code:
 # its observations, median |error| along the major / minor axes, 99th and 99.9th percentile of |error| (px)
 FRONTEND_8_PIXELS = PixelErrors(38058, 0.087, 0.059, 0.82, 2.05)
+
+
+@dataclass(frozen=True)
+class Repeatability:
+    """Does a detection's error repeat under fresh image noise? The same detections (frame and
+    circle) under image seeds 0 and 1 at every light: the correlation of their signed pixel
+    errors along each axis, the robust sd (1.4826 MAD, px) of the error and of its noise part
+    (e0 - e1) / sqrt 2, and how well a Gaussian noise model covers the seed-0 errors of the
+    held-out blocks (pixel-space squared Mahalanobis: the floor's to first order) when fitted
+    on the training blocks with the detector's features, and with an oracle added: log |error|
+    of the same detection under the other seed, which no detector has. If even the oracle
+    leaves the tail, no covariance the detector could state removes it."""
+
+    pairs: int
+    correlation: tuple[float, float]
+    total_sd: tuple[float, float]
+    noise_sd: tuple[float, float]
+    features: Calibration
+    oracle: Calibration
+
+
+def _paired(a: Samples, b: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into a's and b's identified detections of the same (frame, circle)."""
+    def keys(s: Samples) -> list[tuple[int, int]]:
+        known = s.det_id >= 0
+        return list(zip(s.det_frame[known].tolist(), s.det_id[known].tolist()))
+
+    where = {k: n for n, k in enumerate(keys(b))}
+    pairs = [(n, where[k]) for n, k in enumerate(keys(a)) if k in where]
+    return np.array([p[0] for p in pairs], int), np.array([p[1] for p in pairs], int)
+
+
+def repeatability(data: dict[tuple[float, int], Samples], lights: Sequence[float] = LIGHTS) -> Repeatability:
+    """`Repeatability` of the (light, seed 0) and (light, seed 1) samples of `data`, pooled."""
+    features, mine, other, frames = [], [], [], []
+    for light in lights:
+        a, b = data[(light, 0)], data[(light, 1)]
+        i, j = _paired(a, b)
+        features.append(a.features[i])
+        mine.append(np.column_stack(_axis_errors(a))[i])
+        other.append(np.column_stack(_axis_errors(b))[j])
+        frames.append(a.frame[i])
+    x, e, o, frame = (np.concatenate(v) for v in (features, mine, other, frames))
+    train = (frame // BLOCK) % 2 == 0
+    d2 = {}
+    for name in ("features", "oracle"):
+        total = np.zeros(int((~train).sum()))
+        for axis in (0, 1):
+            z = x if name == "features" else np.column_stack([x, np.log(np.abs(o[:, axis]) + 1e-3)])
+            w = fit_log_sigma(z[train], e[train, axis])
+            total += (e[~train, axis] * np.exp(-(z[~train] @ w))) ** 2
+        d2[name] = Calibration.of(total)
+
+    def sd(v: np.ndarray) -> float:
+        return float(1.4826 * np.median(np.abs(v)))
+
+    noise = (e - o) / np.sqrt(2.0)
+    return Repeatability(
+        pairs=len(x),
+        correlation=tuple(float(np.corrcoef(e[:, k], o[:, k])[0, 1]) for k in (0, 1)),
+        total_sd=(sd(e[:, 0]), sd(e[:, 1])), noise_sd=(sd(noise[:, 0]), sd(noise[:, 1])),
+        features=d2["features"], oracle=d2["oracle"],
+    )
 
 
 @dataclass(frozen=True)
@@ -397,6 +463,7 @@ class CalibrationResult:
     pixel_errors: dict[float, PixelErrors]
     qq: dict[str, np.ndarray]  # sorted squared Mahalanobis errors: "main stream", "held out"
     n_frames: int
+    repeats: Repeatability
 
     @property
     def largest_difference(self) -> float:
@@ -438,4 +505,5 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         qq={"main stream": np.sort(main.mahalanobis()),
             "held out": np.sort(np.concatenate([s.mahalanobis() for s in held.values()]))},
         n_frames=main.n_frames,
+        repeats=repeatability(data),
     )

@@ -150,17 +150,21 @@ class FrameScores:
 
 
 # -- does the filter ever harm? ----------------------------------------------------------------
-TUNE_SEEDS = (*range(20), *range(100, 140), *range(200, 240), *range(300, 340))
+TUNE_SEEDS = (*range(20), *range(100, 140), *range(200, 240), *range(300, 340), *range(400, 460))
 """Every synthetic scene looked at while the no-harm rule was made (with the four standard
 images): seeds 0-19 gave the first rule (clipped pixels and chroma below 5 noise sds kept);
 scored once, seeds 100-139 showed it still lost 3.1 dB where a near-grey sphere takes a same-hue
 coloured one's Lambda (seed 127), which gave the borrowing test (share 0.7) and the lift bound
 (31 px, 5 sds); seeds 200-239 then showed one scene still losing 1.3 dB (seed 202), and seeds
 300-339 chose the full rule over the first one (worst -5.7 against -6.8 dB, 1 scene below
--0.5 dB against 3; the same near-grey case, seed 337)."""
-TEST_SEEDS = tuple(range(400, 460))
+-0.5 dB against 3; the same near-grey case, seed 337). Seeds 400-459 (coloured 400-419), held
+out then, showed `remove_light` losing 2.0 dB on a pale sphere beside a saturated one of its
+hue (coloured seed 416), as did fresh ones (coloured 500-539: seed 530, -1.3 dB); the opening's
+lift bound (`filters.specular.lift`) was chosen on them, and on seeds 500-559, over the same
+with its channel smoothed first (0.75 or 1.5 px on the shrunk frame: no better)."""
+TEST_SEEDS = tuple(range(600, 660))
 """Held-out synthetic scenes: generated and scored only once the rule was fixed."""
-COLOURED_SEEDS = TEST_SEEDS[:20]
+COLOURED_SEEDS = TEST_SEEDS[:40]
 """Held-out coloured scenes (`achromatic_scene(seed, coloured=True)`), scored the same way."""
 NO_HARM_DB = 0.5  # the target: PSNR after >= PSNR before - NO_HARM_DB on every image with ground truth
 NO_HARM_LIGHTS = (0.5, 1.0, 2.0)  # rendered frames: demo_world(0), FRAME_POSES at these light levels, rng seed 7
@@ -168,7 +172,11 @@ ENTRY_POINTS = (
     "specular_to_diffuse(image)",
     "specular_to_diffuse(image, light_weight(image))",
     "remove_light(image, roi)",
+    "specular_to_diffuse(image), the opening's lift bound",
 )
+OPENING = dataclasses.replace(Settings(), lift_opening=True)
+"""The whole-image scheme with `remove_light`'s lift bound (the opening's): measured beside the
+default to show what it would cost the standard images."""
 _KINDS = ("white", "grey", "near-grey", "coloured")
 
 
@@ -237,12 +245,13 @@ def achromatic_scene(seed: int, height: int = 240, width: int = 320, *, coloured
 
 
 def _entry_points(rule: bool) -> tuple[Callable[[np.ndarray, np.ndarray | None], np.ndarray], ...]:
-    """The three entry points of ENTRY_POINTS, with the no-harm rule or without it."""
-    plain, frame = (Settings(), REMOVE_LIGHT) if rule else (UNRULED, UNRULED_FRAME)
+    """The entry points of ENTRY_POINTS, with the no-harm rule or without it."""
+    plain, frame, opening = (Settings(), REMOVE_LIGHT, OPENING) if rule else (UNRULED, UNRULED_FRAME, UNRULED)
     return (
         lambda image, roi: specular_to_diffuse(image, settings=plain),
         lambda image, roi: specular_to_diffuse(image, light_weight(image), plain),
         lambda image, roi: remove_light(image, roi, settings=frame),
+        lambda image, roi: specular_to_diffuse(image, settings=opening),
     )
 
 

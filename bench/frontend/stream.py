@@ -26,7 +26,7 @@ from bench.frontend.stream_cache import load_stream, save_stream
 from bench.sim.render import World, render
 from estimators import Observation, Odometry
 
-CODE_VERSION = "frontend-9"  # bump when anything that changes a stream's numbers changes
+CODE_VERSION = "frontend-10"  # bump when anything that changes a stream's numbers changes
 DEFAULT_CACHE = Path(".cache") / "streams"
 EXPOSURE_STREAM = 2**32 - 1  # the exposure draw's seed, beside the per-frame ones (seed, t)
 

@@ -12,7 +12,7 @@ from scipy import stats
 from bench.core.machine import machine_line
 from bench.experiments.calibration import (BLOCK, CHI2_999, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult, PixelErrors)
+                                           CalibrationResult, PixelErrors, Repeatability)
 from bench.frontend.pipeline import FEATURES
 from bench.reports.files import save_figure, write_report
 
@@ -62,6 +62,36 @@ def _weights(name: str, weights: tuple[float, ...]) -> str:
 
 def _pixel_row(label: str, e: PixelErrors) -> str:
     return f"| {label} | {e.count} | {e.median_major:.3f} | {e.median_minor:.3f} | {e.p99:.2f} | {e.p999:.2f} |"
+
+
+def _repeats_section(r: Repeatability) -> list[str]:
+    """Why the median and the tail resist the noise model: the errors repeat under fresh noise."""
+    reached = _within(r.oracle.median, TARGET_MEDIAN), (r.oracle.beyond_999 or 0.0) <= TARGET_TAIL
+    return [
+        "## Do the errors repeat under fresh image noise?", "",
+        f"The same detections (frame and circle) under image seeds 0 and 1, every light ({r.pairs} pairs): "
+        f"their signed pixel errors correlate {r.correlation[0]:.2f} along the major axis and "
+        f"{r.correlation[1]:.2f} along the minor; the errors' robust sd is {r.total_sd[0]:.3f} / "
+        f"{r.total_sd[1]:.3f} px, that of their noise part (e0 - e1) / sqrt 2 only {r.noise_sd[0]:.3f} / "
+        f"{r.noise_sd[1]:.3f} px. Most of each error is a property of the scene, the same under any noise, "
+        "which the detector's features see only in part.", "",
+        f"A noise model fitted on the training blocks and scored on the held-out blocks ({BLOCK} frames each, "
+        "image seed 0, pixel-space squared Mahalanobis, the floor's to first order), with the detector's "
+        "features and with an oracle added that no detector has: log |error| of the same detection under "
+        "the other image seed.", "",
+        "| model | observations | mean | median | beyond 99.9 % |",
+        "|---|---|---|---|---|",
+        f"| the detector's features | {_calibration_cells(r.features)} |",
+        f"| the features and the oracle | {_calibration_cells(r.oracle)} |", "",
+        "With the oracle the median "
+        + ("reaches" if reached[0] else "still misses") + f" its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) "
+        "and the share beyond the 99.9 % point " + ("reaches" if reached[1] else "still misses")
+        + f" its ({100 * TARGET_TAIL:.1f} %): "
+        + ("a Gaussian covariance that knew each error's size would cover the errors."
+           if all(reached) else
+           "the tail is not a matter of stating a better covariance; it is the detector's errors, which a "
+           "Gaussian per detection cannot describe, whatever it knows."),
+    ]
 
 
 def markdown(result: CalibrationResult, command: str) -> str:
@@ -114,6 +144,7 @@ def markdown(result: CalibrationResult, command: str) -> str:
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
     lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
+    lines += ["", *_repeats_section(result.repeats)]
     lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
               "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
               "mean error along the line of sight as a fraction of the range.", "",

@@ -145,6 +145,21 @@ def _means(result: NoHarmResult, group: str, rule: bool) -> list[float]:
             for k in range(len(ENTRY_POINTS))]
 
 
+def _opening_price(result: NoHarmResult) -> str:
+    """What the opening's lift bound (the last entry point) does to the whole-image scheme."""
+    opening = len(ENTRY_POINTS) - 1
+    means = _means(result, "standard", True)
+    below = [f"{r.name} {r.after[opening]:.2f} dB against {SIHR_YANG[r.name]}"
+             for r in result.group("standard") if r.after[opening] <= SIHR_YANG[r.name]]
+    worst, name = result.worst("rendered", opening)
+    return (f"with the opening's, its mean PSNR gain on the four standard images would be "
+            f"{means[opening]:+.2f} dB against {means[0]:+.2f}"
+            + (f" (at or below Yang 2010: {'; '.join(below)})" if below else "")
+            + (f", and the rendered frames' pale walls would still lose up to {-worst:.2f} dB ({name})."
+               if worst < -NO_HARM_DB else f", and the rendered frames would meet the target (worst {worst:+.2f} dB).")
+            )
+
+
 def no_harm_section(result: NoHarmResult) -> list[str]:
     """The markdown lines of the no-harm evaluation: the rule, one sentence per target, the
     tuning scenes summed up and every other image in a table."""
@@ -158,7 +173,9 @@ def no_harm_section(result: NoHarmResult) -> list[str]:
         "a pixel as it is: clipped (a channel >= 0.98 of full scale) or chroma below 5 sensor "
         "noise sds (`readable`; these lend nothing either), or the Lambda it receives would leave "
         "less than 0.7 sd / chroma of its light diffuse (`borrowed`); and it bounds s by the lift "
-        "of the weakest channel over its minimum in a 31 px patch plus 5 sds (`lift`). The noise "
+        "of the weakest channel over its minimum in a 31 px patch plus 5 sds (`lift`; "
+        "`remove_light`: over its opening by that patch, the white top-hat, which bounds a pale "
+        "surface beside a darker one right up to their edge). The noise "
         "margin is at least one sd; the sd is measured on the image (median absolute response of "
         "Immerkaer's high-pass), or given (`remove_light`: the simulated camera's 0.01).",
         "",
@@ -199,10 +216,12 @@ def no_harm_section(result: NoHarmResult) -> list[str]:
         "",
         "What remains (" + (", ".join(failing) or "no synthetic scene below the target") + "): a "
         "near-grey or pale surface touching a more saturated one of its hue takes its Lambda, and "
-        "no chromaticity test tells the two apart from a highlight. On rendered frames the pale walls and the floor's own colour texture share "
-        "the floor's hue in the same way, which is why the front-end runs `remove_light` (a mask "
-        "within the floor ROI, chroma >= 30 levels, the ratio cap) and not the whole-image "
-        "scheme.",
+        "no chromaticity test tells the two apart from a highlight; only the opening's lift bound "
+        "does, and `remove_light` uses it. The whole-image scheme keeps the minimum's bound: "
+        + _opening_price(result) + " On rendered frames the "
+        "walls and the floor's own colour texture share the floor's hue, which is why the "
+        "front-end runs `remove_light` (a mask within the floor ROI, chroma >= 30 levels, the "
+        "ratio cap, the opening's bound) and not the whole-image scheme.",
         "",
         "Tuning scenes, summed up (worst PSNR change, dB, and scenes below the target):",
         "",
