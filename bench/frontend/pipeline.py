@@ -49,10 +49,10 @@ FEATURES = ("1", "log range", "log(a / a expected)", "log(b / b expected)", "qua
             "near the image border", "near the floor region's edge", "contrast / 100", "skew",
             "background step", "log clutter", "fit outliers", "log fit noise", "not refined",
             "log se major", "log se minor")
-NOISE_MAJOR = (-1.449, -0.421, 0.145, 0.353, -0.990, 2.534, 0.059, 0.037, 0.337, 0.356, -0.029,
-               7.611, 0.350, 0.723, 0.543, -0.294)
-NOISE_MINOR = (-2.287, 0.348, 1.459, -0.671, -0.207, 1.010, -0.302, -0.403, 0.315, 1.082, -0.139,
-               7.901, 0.487, 1.027, -0.189, 0.193)
+NOISE_MAJOR = (-1.486, -0.392, 0.148, 0.333, -0.952, 2.568, 0.020, 0.020, 0.338, 0.328, -0.025,
+               7.605, 0.336, 0.712, 0.547, -0.292)
+NOISE_MINOR = (-2.326, 0.417, 1.370, -0.690, -0.047, 0.965, -0.321, -0.432, 0.321, 1.094, -0.131,
+               7.605, 0.484, 0.999, -0.177, 0.189)
 
 
 @lru_cache(maxsize=4)
