@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench.cli.options import positive_int, workers_of, workers_option
+from bench.cli.options import out_of, positive_int, workers_of, workers_option
 from bench.experiments.calibration import calibrate
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
@@ -28,10 +28,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     result = calibrate(Scenario(cache_dir=None), every=args.every, workers=workers_of(args))
-    written = write_calibration(result, args.out, args.command)
+    written = write_calibration(result, out, args.command)
     print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
     if not result.matches:
         print("vslam-bench: the noise model fitted now differs from the stream's; see "
-              f"{args.out}", file=sys.stderr)
+              f"{out}", file=sys.stderr)
     return 0

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from bench.cli.options import light_options, scenario_of, stream_options
+from bench.cli.options import light_options, out_of, scenario_of, stream_options
 from bench.data.dlr import write_dlr
 from bench.frontend.scenario import DATASET_NAME
 
@@ -23,9 +23,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     dataset = scenario_of(args).dataset(args.seed)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_dlr(replace(dataset, name=DATASET_NAME), args.out)
-    print(f"wrote {args.out} ({len(dataset.steps)} steps, {dataset.n_observations} observations, stream "
-          f"{dataset.stream_hash()}) and its truth; run it with: vslam-bench run --dataset dlr:{args.out}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_dlr(replace(dataset, name=DATASET_NAME), out)
+    print(f"wrote {out} ({len(dataset.steps)} steps, {dataset.n_observations} observations, stream "
+          f"{dataset.stream_hash()}) and its truth; run it with: vslam-bench run --dataset dlr:{out}")
     return 0

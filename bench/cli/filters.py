@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench.cli.options import workers_of, workers_option
+from bench.cli.options import out_of, workers_of, workers_option
 from bench.experiments.frontend_eval import evaluate_rendered
 from bench.experiments.light_filter import evaluate_highlights
 from bench.reports.filters import write_filters
@@ -23,9 +23,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     highlights = evaluate_highlights()
     rendered = evaluate_rendered(workers=workers_of(args))
-    written = write_filters(highlights, rendered, args.out, args.command)
-    print(f"wrote {len(written)} files: {args.out} and its figures in {args.out.parent / 'figures'}",
+    written = write_filters(highlights, rendered, out, args.command)
+    print(f"wrote {len(written)} files: {out} and its figures in {out.parent / 'figures'}",
           file=sys.stderr)
     return 0

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, light_options, positive_int, workers_of, workers_option
+from bench.cli.options import estimator_names, light_options, out_of, positive_int, workers_of, workers_option
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
@@ -56,13 +56,14 @@ def run(args: argparse.Namespace) -> int:
         names = [n for n in names if n not in EXCLUDED_BY_DEFAULT]
     if not names:
         raise ConfigError("no estimator to navigate with ('batch' and 'batch-huber' run only when asked for)")
+    out = out_of(args)
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
-    recorder = None if args.no_rerun else DriveRecorder(args.out)
+    recorder = None if args.no_rerun else DriveRecorder(out)
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
                                  on_drive=recorder, workers=workers_of(args))
-    written = write_navigation(results, tour, scenario, args.out, args.command, args.seed)
+    written = write_navigation(results, tour, scenario, out, args.command, args.seed)
     if recorder is not None:
-        written += [drive_path(args.out, r.name) for r in results]
+        written += [drive_path(out, r.name) for r in results]
     print(markdown(results, tour, scenario, args.command, args.seed), end="")
-    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     return failures((r.name, r.error) for r in results if not r.ok)

@@ -1,10 +1,12 @@
 """The options several commands share, and what they describe (estimators, the simulated
-scenario, the run cache)."""
+scenario, the run cache, the output), the places a command writes checked writable before it
+computes anything (`writable`)."""
 
 from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 from pathlib import Path
 
 import estimators
@@ -94,9 +96,34 @@ def workers_of(args: argparse.Namespace) -> int:
 def scenario_of(args: argparse.Namespace) -> Scenario:
     """The simulated scenario the options describe (light options where the command has them)."""
     return Scenario(light=getattr(args, "light", DEFAULT_LIGHT), use_filter=not getattr(args, "no_filter", False),
-                    cache_dir=args.cache / "streams", max_steps=args.steps)
+                    cache_dir=writable(args.cache / "streams", "--cache"), max_steps=args.steps)
 
 
 def run_cache_of(args: argparse.Namespace) -> RunCache:
     """The run cache the options describe (with --recompute it is written, never read)."""
-    return RunCache(args.cache / "runs", read=not args.recompute)
+    return RunCache(writable(args.cache / "runs", "--cache"), read=not args.recompute)
+
+
+def out_of(args: argparse.Namespace, default: Path | None = None) -> Path:
+    """Where the command writes its results: --out, else `default` (for a command whose default
+    depends on its input or mode), checked writable."""
+    return writable(args.out if args.out is not None else default, "--out")
+
+
+def writable(path: Path, option: str) -> Path:
+    """`path` (a directory or a file, existing or to be made with its folders), once it is sure
+    that the command can write there: a file is created and removed in the directory it is or
+    will be made in, an existing file is opened for writing. Checked before any computing, so a
+    read-only place is one line now rather than a traceback after all the work: else a
+    ConfigError naming the path and the option `option` that chose it."""
+    folder = path if path.is_dir() else path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+        if path.is_file():
+            open(path, "ab").close()
+    except OSError as exc:
+        raise ConfigError(f"{option} {path}: cannot write there ({exc.strerror or exc}); "
+                          f"give {option} a place you can write") from None
+    return path

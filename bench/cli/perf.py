@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import OK, failures
-from bench.cli.options import positive_int
+from bench.cli.options import out_of, positive_int
 from bench.experiments.perf import BUILTIN, EstimatorRuns, estimators_to_time, run_perf
 from bench.experiments.perf_scaling import run_scaling
 from bench.reports.perf import scaling_markdown, write_perf, write_scaling
@@ -35,14 +35,15 @@ def _said(runs: EstimatorRuns) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args, Path("results") / ("perf_scaling.md" if args.scaling_only else "perf.md"))
     if args.scaling_only:
         scaling = run_scaling()
-        write_scaling(scaling, args.out or Path("results") / "perf_scaling.md")
+        write_scaling(scaling, out)
         sys.stdout.write(scaling_markdown(scaling))
         return OK
     names = estimators_to_time(args.estimators)
     result = run_perf(names, args.repeats, args.timeout, run_scaling, on_runs=_said)
-    write_perf(result, args.out or Path("results") / "perf.md", args.command)
+    write_perf(result, out, args.command)
     if result.scaling_error is not None:
         print(f"perf: the scaling section failed: {result.scaling_error}", file=sys.stderr)
     return failures(result.failures)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import OK
-from bench.cli.options import positive_int
+from bench.cli.options import out_of, positive_int
 from bench.recordings.size_benchmark import DEFAULT_REPEATS, DEFAULT_STEPS, markdown, measure_recording
 from bench.reports.files import write_report
 
@@ -25,7 +25,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     text = markdown(measure_recording(args.steps, args.repeats), args.command)
-    write_report(args.out, text)
+    write_report(out, text)
     sys.stdout.write(text)
     return OK

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import FAILED, OK
+from bench.cli.options import out_of
 from bench.experiments.perf_table2 import Table2Run, run_perf_table2
 from bench.reports.files import write_report
 from bench.reports.perf_table2 import markdown
@@ -28,8 +29,9 @@ def _said(run: Table2Run) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     result = run_perf_table2(args.table2_args, on_run=_said)
-    write_report(args.out, markdown(result, args.command))
+    write_report(out, markdown(result, args.command))
     failed = [r for r in result.runs if r.exit_code != 0]
     for r in failed:
         print(f"perf-table2: the {r.label} run exited {r.exit_code} (some estimator failed)", file=sys.stderr)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bench.cli.options import positive_int
+from bench.cli.options import out_of, positive_int
 from bench.experiments.planning import run_planning
 from bench.reports.files import write_report
 from bench.reports.planning import markdown
@@ -26,8 +26,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    out = out_of(args)
     result = run_planning(args.pairs, args.random_grids, args.seed)
     text = markdown(result, args.command)
-    write_report(args.out, text)
+    write_report(out, text)
     print(text)
     return 0

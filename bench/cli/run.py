@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, estimator_option
+from bench.cli.options import estimator_names, estimator_option, out_of
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
 from bench.data import load
@@ -30,7 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
     dataset = load(args.dataset)
-    out = args.out if args.out is not None else Path("results") / "runs" / dataset.name
+    out = out_of(args, Path("results") / "runs" / dataset.name)
     benchmark = run_estimators(dataset, names, progress=args.progress)
     written = write_outputs(benchmark, out, args.command)
     if not args.no_rerun:

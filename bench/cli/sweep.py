@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, light, run_cache_of, scenario_of, simulation_options
+from bench.cli.options import estimator_names, light, out_of, run_cache_of, scenario_of, simulation_options
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
 from bench.reports.sweep import markdown, write_sweep
 
@@ -22,8 +22,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
+    out = out_of(args)
     sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args))
-    written = write_sweep(sweep, names, args.out, args.command)
+    written = write_sweep(sweep, names, out, args.command)
     print(markdown(sweep, names, args.command), end="")
-    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     return failures(dict.fromkeys((r.name, "; ".join(r.failures)) for c in sweep.cells for r in c.rows if not r.ok))

@@ -6,7 +6,8 @@ import argparse
 import sys
 
 from bench.cli.exits import FAILED, failures
-from bench.cli.options import estimator_names, light_options, run_cache_of, scenario_of, simulation_options, workers_of
+from bench.cli.options import (estimator_names, light_options, out_of, run_cache_of, scenario_of, simulation_options,
+                               workers_of)
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
 from bench.recordings.table2 import record_table2
 from bench.reports.table2 import markdown, write_table2
@@ -26,12 +27,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
+    out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
                         workers=args.workers, cache=run_cache_of(args))
-    written = write_table2(result, args.out, args.command)
+    written = write_table2(result, out, args.command)
     if result.seeds and not args.no_rerun:
-        written.append(record_table2(result, args.out / "table2.rrd", workers=workers_of(args)))
+        written.append(record_table2(result, out / "table2.rrd", workers=workers_of(args)))
     print(markdown(result.table, args.command), end="")
-    print(f"wrote {len(written)} files under {args.out}", file=sys.stderr)
+    print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     code = failures(result.failures)
     return code if result.seeds else FAILED

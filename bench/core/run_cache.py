@@ -7,8 +7,16 @@ source file of the package that defines it (a plug-in's own package), of `estima
 the runner and the feeding loop (`FEEDING_MODULES`, found by module), and the versions of Python, numpy and gtsam and the machine type. Any edit to that
 code, another stream, another version: another key. Only registry names are cached (a factory
 handed in from Python has no fingerprint) and only successful runs (a failure is run again, so
-a transient error cannot stick). Entries are .npz files read without pickle; an unreadable one
-is a miss, reported, and rewritten by the run that replaces it.
+a transient error cannot stick).
+
+Entries are .npz files read without pickle that describe themselves: the key, the stream hash,
+the code fingerprint, the estimator's name and a SHA-256 of every array. A read verifies all of
+them and passes the run through the runner's own output check (`output_problem`), so a damaged
+entry (truncated, empty, a flipped bit, a NaN) or a wrong one (another key's or another seed's,
+copied here) is never a hit: it is reported (`RunCache.unreadable`), removed, and the run made
+again replaces it. An entry is written to a temporary file of its own beside it and renamed into
+place (`os.replace`), so readers and concurrent writers of one key only ever see whole entries.
+`bench.core.entries` is that machinery, shared with the observation-stream cache.
 """
 
 from __future__ import annotations
@@ -17,17 +25,19 @@ import hashlib
 import importlib.util
 import platform
 import sys
+from dataclasses import dataclass
 from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import numpy as np
 
-from bench.core.runner import RunResult
+from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
+from bench.core.runner import RunResult, output_problem
 from estimators.registry import target
 
 DEFAULT_RUN_CACHE = Path(".cache") / "runs"
-FORMAT = "runs-1"  # bump when the entry layout changes
+FORMAT = "runs-2"  # bump when the entry layout changes
 SOURCE_SUFFIXES = (".py", ".so", ".pyd")
 # The harness's modules that feed a data set to an estimator and record what it returns: the
 # runner and the data set's feeding loop (found by module, wherever the files lie).
@@ -75,74 +85,99 @@ def code_fingerprint(name: str) -> str:
     return h.hexdigest()
 
 
+@dataclass(frozen=True)
+class Identity:
+    """What a run-cache entry holds the run of: the estimator, the stream it saw and the
+    fingerprint of its code; `key` is their digest (the entry's file name)."""
+
+    name: str
+    stream_hash: str
+    fingerprint: str
+
+    @property
+    def key(self) -> str:
+        return hashlib.sha256(f"{self.stream_hash}\0{self.name}\0{self.fingerprint}".encode()).hexdigest()[:32]
+
+
 class RunCache:
     """Successful runs on disk under `directory` (None: a cache that never hits nor stores);
-    read False stores runs but never reads them (a forced re-run that refreshes the entries)."""
+    read False stores runs but never reads them (a forced re-run that refreshes the entries).
+    `unreadable` lists the entries found damaged or wrong (each removed and run again). Keys
+    come from `key`, which remembers what each was made of, so an entry can be checked against
+    it (get) and describe itself (put)."""
 
     def __init__(self, directory: Path | str | None = DEFAULT_RUN_CACHE, read: bool = True) -> None:
         self.directory = None if directory is None else Path(directory)
         self.read = read
         self.unreadable: list[str] = []
+        self._asked: dict[str, Identity] = {}
 
     def key(self, name: str, stream_hash: str) -> str | None:
         """The entry's key, or None where the run cannot be cached."""
         if self.directory is None:
             return None
         try:
-            fingerprint = code_fingerprint(name)
+            identity = Identity(name, stream_hash, code_fingerprint(name))
         except (ImportError, KeyError, OSError):  # not a registry name, or no readable source
             return None
-        return hashlib.sha256(f"{stream_hash}\0{name}\0{fingerprint}".encode()).hexdigest()[:32]
+        self._asked[identity.key] = identity
+        return identity.key
 
     def _path(self, key: str) -> Path:
         assert self.directory is not None
         return self.directory / f"{key}.npz"
 
     def get(self, key: str | None, name: str) -> RunResult | None:
-        """The stored run, or None (absent, or unreadable: recorded in `unreadable`)."""
-        if key is None or not self.read or not self._path(key).is_file():
+        """The stored run of `name` under `key`, or None: absent, or damaged or not the run the
+        key was made for (then recorded in `unreadable` and removed)."""
+        if key is None or not self.read:
             return None
-        try:
-            return _read(self._path(key), name)
-        except (OSError, KeyError, ValueError) as exc:
-            self.unreadable.append(f"{self._path(key)}: {exc}")
-            return None
+        identity = self._asked[key]
+        return read_entry(self._path(key), lambda arrays: _run_of(arrays, identity, name), self.unreadable)
 
     def put(self, key: str | None, result: RunResult) -> None:
+        """Store a successful run under `key`, with what it is the run of (see the module docstring)."""
         if key is None or not result.ok:
             return
-        path = self._path(key)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.stem + ".tmp.npz")
+        identity = self._asked[key]
         ids = sorted(result.landmarks)
         recorded = result.pose_means is not None
-        with open(tmp, "wb") as f:
-            np.savez(
-                f,
-                name=np.array(result.name),
-                seconds=np.array(result.seconds),
-                n_steps=np.array(result.n_steps),
-                trajectory=result.trajectory,
-                landmark_ids=np.array(ids, dtype=np.int64),
-                landmark_means=np.array([result.landmarks[i][0] for i in ids], float).reshape(-1, 2),
-                landmark_covs=np.array([result.landmarks[i][1] for i in ids], float).reshape(-1, 2, 2),
-                recorded=np.array(recorded),
-                pose_means=result.pose_means if recorded else np.zeros((0, 3)),
-                pose_covariances=result.pose_covariances if recorded else np.zeros((0, 3, 3)),
-            )
-        tmp.replace(path)
+        write_entry(self._path(key), {
+            "format": np.array(FORMAT),
+            "key": np.array(key),
+            "name": np.array(identity.name),
+            "stream_hash": np.array(identity.stream_hash),
+            "fingerprint": np.array(identity.fingerprint),
+            "seconds": np.array(result.seconds),
+            "n_steps": np.array(result.n_steps),
+            "trajectory": result.trajectory,
+            "landmark_ids": np.array(ids, dtype=np.int64),
+            "landmark_means": np.array([result.landmarks[i][0] for i in ids], float).reshape(-1, 2),
+            "landmark_covs": np.array([result.landmarks[i][1] for i in ids], float).reshape(-1, 2, 2),
+            "recorded": np.array(recorded),
+            "pose_means": result.pose_means if recorded else np.zeros((0, 3)),
+            "pose_covariances": result.pose_covariances if recorded else np.zeros((0, 3, 3)),
+        })
 
 
-def _read(path: Path, name: str) -> RunResult:
-    with np.load(path, allow_pickle=False) as z:
-        stored = str(z["name"])
-        if stored != name:
-            raise ValueError(f"entry is {stored!r}'s run, not {name!r}'s")
-        n_steps = int(z["n_steps"])
-        trajectory = z["trajectory"]
-        if trajectory.shape != (n_steps + 1, 3):
-            raise ValueError(f"trajectory has shape {trajectory.shape}, expected ({n_steps + 1}, 3)")
-        landmarks = {int(i): (m, c) for i, m, c in zip(z["landmark_ids"], z["landmark_means"], z["landmark_covs"])}
-        recorded = bool(z["recorded"])
-        return RunResult(name, None, trajectory, landmarks, z["pose_means"] if recorded else None,
-                         z["pose_covariances"] if recorded else None, float(z["seconds"]), n_steps)
+def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
+    """The run in a verified entry, checked to be `name`'s run under `identity` and to pass the
+    runner's output check (else ValueError saying what is wrong)."""
+    for field, wanted in (("format", FORMAT), ("key", identity.key), ("name", name),
+                          ("stream_hash", identity.stream_hash), ("fingerprint", identity.fingerprint)):
+        expect(z, field, wanted)
+    n_steps = int(shaped(z, "n_steps", ()))
+    ids = shaped(z, "landmark_ids", (-1,))
+    means, covs = shaped(z, "landmark_means", (len(ids), 2)), shaped(z, "landmark_covs", (len(ids), 2, 2))
+    landmarks = {int(i): (m, c) for i, m, c in zip(ids, means, covs)}
+    if len(landmarks) != len(ids):
+        raise ValueError("landmark_ids repeat an id")
+    recorded = bool(shaped(z, "recorded", ()))
+    n_recorded = n_steps + 1 if recorded else 0
+    pose_means, pose_covariances = shaped(z, "pose_means", (n_recorded, 3)), shaped(z, "pose_covariances", (n_recorded, 3, 3))
+    result = RunResult(name, None, z["trajectory"], landmarks, pose_means if recorded else None,
+                       pose_covariances if recorded else None, float(shaped(z, "seconds", ())), n_steps)
+    problem = output_problem(result)
+    if problem is not None:
+        raise ValueError(f"the stored run fails the runner's check: {problem}")
+    return result

@@ -146,24 +146,33 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
         seconds += time.perf_counter() - t0
     except Exception as exc:  # one estimator must not take the benchmark down
         return failed(f"{stage}: {type(exc).__name__}: {exc}")
+    result = RunResult(name, None, trajectory, landmarks, np.array(means) if recording else None,
+                       np.array(covs) if recording else None, seconds, n)
+    problem = output_problem(result)
+    return result if problem is None else failed(problem)
+
+
+def output_problem(result: RunResult) -> str | None:
+    """Why a successful run's output cannot be used (the trajectory's shape; a pose, landmark or
+    recorded pose that is not finite), or None. Every run passes it, fresh (`run_one`) or read
+    back from the run cache, so a cached entry is trusted no more than a new run."""
+    n = result.n_steps
+    trajectory = result.trajectory
+    if trajectory is None or result.landmarks is None:
+        return "no trajectory or landmarks"
     if trajectory.shape != (n + 1, 3):
-        return failed(f"trajectory(): shape {trajectory.shape}, expected ({n + 1}, 3)")
+        return f"trajectory(): shape {trajectory.shape}, expected ({n + 1}, 3)"
     bad_rows = np.flatnonzero(~np.all(np.isfinite(trajectory), axis=1))
     if bad_rows.size:
-        return failed(f"step {bad_rows[0]}: trajectory() pose {bad_rows[0]} is not finite")
-    bad_landmarks = [i for i, (m, c) in landmarks.items() if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c)))]
+        return f"step {bad_rows[0]}: trajectory() pose {bad_rows[0]} is not finite"
+    bad_landmarks = [i for i, (m, c) in result.landmarks.items()
+                     if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c)))]
     if bad_landmarks:
-        return failed(f"landmarks(): landmark {sorted(bad_landmarks)[0]} is not finite")
-    return RunResult(
-        name,
-        None,
-        trajectory,
-        landmarks,
-        np.array(means) if recording else None,
-        np.array(covs) if recording else None,
-        seconds,
-        n,
-    )
+        return f"landmarks(): landmark {sorted(bad_landmarks)[0]} is not finite"
+    for label, recorded in (("pose() mean", result.pose_means), ("pose() covariance", result.pose_covariances)):
+        if recorded is not None and not np.all(np.isfinite(recorded)):
+            return f"{label} is not finite"
+    return None
 
 
 def truth_reference(dataset: Dataset) -> Reference | None:

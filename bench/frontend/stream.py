@@ -98,12 +98,16 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
     poses = _check_route(poses, odometry)
     digest = config_hash(world, poses, odometry, config)
     path = None if cache_dir is None else Path(cache_dir) / f"{digest[:32]}.npz"
-    if path is not None and path.is_file():
-        stream = Stream(*load_stream(path, digest, len(poses)), digest, cached=True)
+    damaged: list[str] = []
+    stored = None if path is None else load_stream(path, digest, len(poses), CODE_VERSION, damaged)
+    for note in damaged:
+        print(f"observation stream cache: {note}", file=sys.stderr)
+    if stored is not None:
+        stream = Stream(*stored, digest, cached=True)
     else:
         stream = _compute(world, poses, config, digest, workers or os.cpu_count() or 1)
         if path is not None:
-            save_stream(path, stream.observations, stream.counts, digest)
+            save_stream(path, stream.observations, stream.counts, digest, CODE_VERSION)
     if not quiet:
         t = stream.totals()
         print(f"observation stream {digest[:16]} ({'cached' if stream.cached else 'built'}): "

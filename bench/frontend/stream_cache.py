@@ -1,5 +1,12 @@
-"""The observation stream's cache on disk: one .npz per configuration hash, read without pickle,
-written to a temporary file that is then renamed into place."""
+"""The observation stream's cache on disk: one .npz per configuration hash, read without pickle.
+
+An entry describes itself (its key, the configuration hash, the front-end's code version and a
+checksum of its arrays) and is written and verified by the run cache's machinery
+(`bench.core.run_cache.write_entry` / `read_entry`): written atomically through a temporary file
+of its own, and on read checked against what was asked for, its observations rebuilt through
+`Observation`'s own validation (the checks a fresh stream's pass). A damaged or wrong entry is
+reported, removed and rebuilt by the caller, never an error.
+"""
 
 from __future__ import annotations
 
@@ -7,43 +14,51 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.core.errors import DataError
+from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
 from estimators import Observation
 
 PerPose = tuple[tuple[Observation, ...], ...]
+FORMAT = "stream-2"  # bump when the entry layout changes
 
 
-def save_stream(path: Path, observations: PerPose, counts: np.ndarray, config_hash: str) -> None:
-    """Write a stream (its observations per pose, its counts per pose, its hash) to `path`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+def save_stream(path: Path, observations: PerPose, counts: np.ndarray, config_hash: str, code_version: str) -> None:
+    """Write a stream (its observations per pose, its counts per pose) to `path`, with what it is
+    the stream of (its configuration hash, the front-end's code version)."""
     step = [t for t, obs in enumerate(observations) for _ in obs]
     flat = [o for obs in observations for o in obs]
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(
-        tmp,
-        step=np.array(step, dtype=np.int64),
-        landmark=np.array([o.landmark for o in flat], dtype=np.int64),
-        xy=np.array([o.xy for o in flat], float).reshape(-1, 2),
-        cov=np.array([o.cov for o in flat], float).reshape(-1, 2, 2),
-        counts=counts,
-        config_hash=np.array(config_hash),
-    )
-    tmp.replace(path)
+    write_entry(path, {
+        "format": np.array(FORMAT),
+        "key": np.array(path.stem),
+        "config_hash": np.array(config_hash),
+        "code_version": np.array(code_version),
+        "step": np.array(step, dtype=np.int64),
+        "landmark": np.array([o.landmark for o in flat], dtype=np.int64),
+        "xy": np.array([o.xy for o in flat], float).reshape(-1, 2),
+        "cov": np.array([o.cov for o in flat], float).reshape(-1, 2, 2),
+        "counts": np.asarray(counts, dtype=np.int64),
+    })
 
 
-def load_stream(path: Path, digest: str, n_poses: int) -> tuple[PerPose, np.ndarray]:
+def load_stream(path: Path, digest: str, n_poses: int, code_version: str, notes: list[str]
+                ) -> tuple[PerPose, np.ndarray] | None:
     """The observations and counts per pose stored at `path`, checked to be the stream of
-    configuration `digest` with n_poses frames (else a DataError naming the file)."""
-    try:
-        with np.load(path) as z:
-            step, landmark, xy, cov = z["step"], z["landmark"], z["xy"], z["cov"]
-            counts, stored = z["counts"], str(z["config_hash"])
-    except (OSError, KeyError, ValueError) as exc:
-        raise DataError(f"unreadable stream cache ({exc}); delete it", path=str(path)) from None
-    if stored != digest or len(counts) != n_poses:
-        raise DataError(f"stream cache is for another configuration ({stored[:16]}); delete it",
-                        path=str(path))
+    configuration `digest` and `code_version` with n_poses frames; None if there is none, or
+    if it is damaged or another's (then said in `notes` and removed: build it again)."""
+    return read_entry(path, lambda arrays: _stream_of(arrays, path.stem, digest, n_poses, code_version), notes)
+
+
+def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str) -> tuple[PerPose, np.ndarray]:
+    """The stream in a verified entry, checked to be the one asked for (else ValueError)."""
+    for field, wanted in (("format", FORMAT), ("key", key), ("config_hash", digest), ("code_version", code_version)):
+        expect(z, field, wanted)
+    counts = shaped(z, "counts", (n_poses, 4))
+    step = shaped(z, "step", (-1,))
+    n = len(step)
+    if n and not (0 <= step.min() and step.max() < n_poses):
+        raise ValueError(f"an observation's pose index lies outside 0..{n_poses - 1}")
     per_step: list[list[Observation]] = [[] for _ in range(n_poses)]
-    for t, lid, p, c in zip(step, landmark, xy, cov):
+    for t, lid, p, c in zip(step, shaped(z, "landmark", (n,)), shaped(z, "xy", (n, 2)), shaped(z, "cov", (n, 2, 2))):
         per_step[int(t)].append(Observation(int(lid), p, c))
+    if [len(o) for o in per_step] != counts[:, 1].tolist():
+        raise ValueError("the observations per pose differ from the matched counts")
     return tuple(tuple(o) for o in per_step), counts
