@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from bench.data import Dataset, Step, load
-from bench.data.dlr import read_dlr, truth_path, write_dlr
 from bench.core.errors import DataError
+from bench.data.dlr import read_dlr, truth_path, write_dlr
+from bench.data.parsing import LANDMARK_ID
 from estimators import Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
 
@@ -103,7 +104,7 @@ def random_dataset(rng: np.random.Generator, n_steps: int = 30, truth: bool = Tr
         return a @ a.T * rng.uniform(1e-6, 1e-1) + np.eye(n) * 1e-9
 
     def observations(k: int) -> tuple[Observation, ...]:
-        return tuple(Observation(int(rng.integers(-3, 50)), rng.normal(size=2) * 5, cov(2)) for _ in range(k))
+        return tuple(Observation(int(rng.integers(0, 50)), rng.normal(size=2) * 5, cov(2)) for _ in range(k))
 
     steps = tuple(
         Step(Odometry(rng.normal(size=3) * [0.3, 0.05, 0.2], cov(3)), observations(int(rng.integers(0, 4))))
@@ -241,3 +242,48 @@ def test_bad_companion_truth_file(tmp_path: Path, companion: str, pattern: str) 
     with pytest.raises(DataError, match=pattern) as info:
         read_dlr(path)
     assert str(truth_path(path)) in str(info.value)
+
+
+def test_the_largest_landmark_id_reads_and_runs_through_gtsam(tmp_path: Path) -> None:
+    """LANDMARK_ID's bound is what the code needs: 2**56 - 1 is the largest index a GTSAM symbol
+    key holds (one more is refused by gtsam itself), and a file with it runs through the batch
+    optimum (every run's reference without truth) and the stream hash."""
+    import gtsam
+
+    from estimators import create
+    from estimators.factors import landmark_key
+
+    assert LANDMARK_ID.high == 2**56 - 1 and LANDMARK_ID.low == 0
+    landmark_key(LANDMARK_ID.high)
+    with pytest.raises(ValueError, match="too large"):
+        gtsam.symbol("l", LANDMARK_ID.high + 1)
+    path = tmp_path / "big.txt"
+    path.write_text(f"{STEP_LINE}\n{LANDMARK_LINE[:-1]}{LANDMARK_ID.high}\n{STEP_LINE}\n{LANDMARK_LINE[:-1]}"
+                    f"{LANDMARK_ID.high}\n")
+    d = read_dlr(path)
+    assert d.landmark_ids() == {LANDMARK_ID.high} and d.stream_hash()
+    assert set(d.drive(create("batch")).landmarks()) == {LANDMARK_ID.high}
+    path.write_text(path.read_text().replace(str(LANDMARK_ID.high), str(LANDMARK_ID.high + 1)))
+    with pytest.raises(DataError, match=r"field ID is '72057594037927936', outside 0\.\.2\*\*56 - 1"):
+        read_dlr(path)
+
+
+def test_writer_refuses_an_id_the_reader_would_refuse(tmp_path: Path) -> None:
+    d = random_dataset(np.random.default_rng(8), n_steps=2, truth=False)
+    bad = Step(d.steps[0].odometry, (Observation(-1, [1.0, 2.0], np.eye(2)),))
+    with pytest.raises(ValueError, match="landmark id -1 outside 0..2"):
+        write_dlr(Dataset(d.name, (bad,)), tmp_path / "x.txt")
+
+
+def test_real_excerpt_is_not_one_recording(excerpt: Path) -> None:
+    """Why `vslam-bench run --dataset dlr:<the excerpt>` exits 1: the excerpt stitches lines of
+    different files (its third STEP is image 2347, LANDMARK_C of a newer file), so its two
+    sightings of landmark 6 lie 1 m apart (some 20 sigma) while landmark 4's agree to 4 cm. The
+    Gaussian estimators absorb it; batch-huber's Levenberg-Marquardt needs about 160 iterations
+    there, past its cap of 100, and reports ConvergenceError: the reader is right."""
+    d = read_dlr(excerpt)
+    assert d.meta["images"][1:] == ("largemap240803e.0001.pgm", "largemap240803e.2347")
+    six = world_positions(d, 6)
+    assert np.linalg.norm(six[0] - six[1]) > 0.9
+    four = world_positions(d, 4)
+    assert np.linalg.norm(four[0] - four[1]) < 0.06

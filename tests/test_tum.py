@@ -75,15 +75,35 @@ def test_reader_takes_a_full_quaternion_from_another_tool(tmp_path: Path) -> Non
 @pytest.mark.parametrize(
     "line, pattern",
     [
-        ("0 1 2 0 0 0 0", "truncated line.*qw"),
-        ("0 1 2 0 0 0 0 1 9", "too many"),
-        ("0 1 x 0 0 0 0 1", "field y is not a number"),
-        ("0 1 2 0 0 0 0 0", "quaternion is zero"),
+        ("1 1 2 0 0 0 0", "truncated line.*qw"),
+        ("1 1 2 0 0 0 0 1 9", "too many"),
+        ("1 1 x 0 0 0 0 1", "field y is not a number"),
+        ("1 1 2 0 0 0 0 0", "quaternion is zero"),
+        ("0 1 2 0 0 0 0 1", r"timestamp 0\.0 does not follow 0\.0 of line 1"),
+        ("-1 1 2 0 0 0 0 1", r"timestamp -1\.0 does not follow 0\.0 of line 1"),
+        ("1 1 2 0 0 0 1e-300 1e-300", None),
     ],
 )
-def test_bad_lines(tmp_path: Path, line: str, pattern: str) -> None:
+def test_bad_lines(tmp_path: Path, line: str, pattern: str | None) -> None:
+    """Each bad line is a DataError at its line; a tiny quaternion (pattern None) is no error:
+    it is normalised without underflowing to zero (yaw pi/2)."""
     path = tmp_path / "bad.tum"
     path.write_text("0 0 0 0 0 0 0 1\n" + line + "\n")
+    if pattern is None:
+        assert read_tum(path)[1][1, 2] == pytest.approx(np.pi / 2)
+        return
     with pytest.raises(DataError, match=pattern) as info:
         read_tum(path)
     assert str(info.value).startswith(f"{path}:2: ")
+
+
+def test_only_comments_is_no_trajectory(tmp_path: Path) -> None:
+    path = tmp_path / "c.tum"
+    path.write_text("# timestamp x y z qx qy qz qw\n")
+    with pytest.raises(DataError, match="no pose line"):
+        read_tum(path)
+
+
+def test_writer_refuses_timestamps_the_reader_would_refuse(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="increase strictly"):
+        write_tum(tmp_path / "a.tum", poses(5, 3), np.array([0.0, 1.0, 1.0]))

@@ -88,3 +88,24 @@ def test_bad_g2d_input_names_file_and_line(tmp_path: Path, case: str) -> None:
     with pytest.raises(DataError, match=pattern) as info:
         read_g2d(path, "bad")
     assert str(info.value).startswith(f"{path}:{line}: ")
+
+
+def test_the_g2d_spec_reads_a_file_of_the_format_named_after_it(tmp_path: Path) -> None:
+    path = tmp_path / "loop.txt"
+    path.write_text("ODOMETRY 3 4 0.1 0 0 0.01 0 0 0.01 0 0.01\nLANDMARK 4 9 1 2 0.4 0 0.4\n"
+                    "LANDMARK 3 9 1.1 2 0.4 0 0.4\n")
+    d = load(f"g2d:{path}")
+    assert d.name == "loop" and len(d.steps) == 1
+    assert [o.landmark for o in d.initial_observations] == [9] and [o.landmark for o in d.steps[0].observations] == [9]
+
+
+@pytest.mark.parametrize("second, pattern", [("ODOMETRY 1 0", "pose 0 is already on the path"),
+                                             ("ODOMETRY 1 1", "pose 1 is already on the path")])
+def test_a_path_never_revisits_a_pose_id(tmp_path: Path, second: str, pattern: str) -> None:
+    """Before, a revisited id silently moved the observations made at it to the later pose."""
+    rest = " 0.1 0 0 0.01 0 0 0.01 0 0.01\n"
+    path = tmp_path / "bad.txt"
+    path.write_text("ODOMETRY 0 1" + rest + second + rest)
+    with pytest.raises(DataError, match=pattern) as info:
+        read_g2d(path)
+    assert str(info.value).startswith(f"{path}:2: ")

@@ -2,7 +2,9 @@
 
 `load(spec)` understands:
 - "victoria-park": gtsam's own Data/victoria_park.txt, found inside the installed gtsam package;
-- "dlr:PATH": a file in the DLR Spatial Cognition format (see `bench.data.dlr`).
+- "dlr:PATH": a file in the DLR Spatial Cognition format (see `bench.data.dlr`);
+- "g2d:PATH": a file of gtsam's ODOMETRY / LANDMARK lines, Victoria Park's format (see
+  `bench.data.victoria`).
 Each loader converts its data set's conventions once, here at the edge, into ours
 (x forward, y left, yaw counter-clockwise; SI units).
 """
@@ -18,6 +20,7 @@ DATASETS = {
     "victoria-park": "gtsam's Data/victoria_park.txt (6968 steps, 151 landmarks, no ground truth)",
     "dlr:PATH": "a DLR Spatial Cognition data set file (STEP / LANDMARK / LANDMARK_C lines; "
     "ground truth from PATH.truth if present)",
+    "g2d:PATH": "a file of gtsam's ODOMETRY / LANDMARK lines, the format of victoria_park.txt (no ground truth)",
 }
 
 
@@ -31,6 +34,10 @@ def load(spec: str) -> Dataset:
         from bench.data.dlr import read_dlr
 
         return read_dlr(spec[4:])
+    if spec.startswith("g2d:"):
+        from bench.data.victoria import read_g2d
+
+        return read_g2d(spec[4:])
     raise ConfigError(f"unknown data set {spec!r}; known: {', '.join(DATASETS)}")
 
 

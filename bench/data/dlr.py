@@ -8,8 +8,9 @@ Lines (real samples in ../shared/data/dlr/real_excerpt.txt):
 A STEP is the pose after it in the frame of the pose before it, with the upper triangle of its
 covariance in the order shown; a landmark line is a circle seen at the pose the previous STEP
 reached (before the first STEP: at the first pose), quality 0 (bad) .. 1 (good), ID the true
-data association. Image names and qualities are kept in `Dataset.meta` ("images",
-"quality", "initial_quality"); the LANDMARK_L count in meta["skipped_lines"].
+data association (0..2**56 - 1, the ids GTSAM can key: `bench.data.parsing.LANDMARK_ID`). Image
+names and qualities are kept in `Dataset.meta` ("images", "quality", "initial_quality"); the
+LANDMARK_L count in meta["skipped_lines"]. Numbers and ids follow `bench.data.parsing`'s grammar.
 
 Frame conversion, done once here. DLR's robot frame has X right and -Y forward, so a vector
 (X, Y) of it is, in ours (x forward, y left), x = -Y and y = -X:
@@ -49,8 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.dataset import Dataset, Step
-from bench.data.parsing import expect_fields, integer, message, numbers, read_lines
 from bench.core.errors import DataError
+from bench.data.parsing import LANDMARK_ID, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
 
 J = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -111,37 +112,27 @@ def read_dlr(path: str | Path) -> Dataset:
     skipped: Counter[str] = Counter()
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
-        where = dict(path=path, line=lineno, tag=tag)
         if tag == "STEP":
-            expect_fields(tokens, STEP_FIELDS, **where)
-            v = numbers(tokens[1:], STEP_FIELDS[1:], **where)
-            delta, cov = mirror(
-                np.array([v["dX"], v["dY"], v["dPhi"]]), _matrix(v, STEP_COV, 3)
-            )
-            fields = " ".join(n for n, _, _ in STEP_COV)
-            odometry.append(
-                message(lambda: Odometry(delta, cov), path=path, line=lineno, tag=f"{tag} covariance ({fields})")
-            )
-            images.append(tokens[1])
+            r = record(tokens, STEP_FIELDS, path=path, line=lineno)
+            v = r.numbers(STEP_FIELDS[1:])
+            delta, cov = mirror(np.array([v["dX"], v["dY"], v["dPhi"]]), _matrix(v, STEP_COV, 3))
+            odometry.append(r.build(lambda: Odometry(delta, cov), _covariance_name(STEP_COV)))
+            images.append(r.fields["image"])
             observations.append([])
             quality.append([])
         elif tag in LANDMARK_TAGS:
-            expect_fields(tokens, LANDMARK_FIELDS, **where)
-            v = numbers(tokens, LANDMARK_FIELDS[:-1], **where)
-            lid = integer(tokens[len(LANDMARK_FIELDS)], "ID", **where)
+            r = record(tokens, LANDMARK_FIELDS, path=path, line=lineno)
+            v = r.numbers(LANDMARK_FIELDS[:-1])
+            lid = r.identifier("ID", LANDMARK_ID)
             if not 0.0 <= v["quality"] <= 1.0:
-                raise DataError(f"{tag}: field quality is {v['quality']}, outside 0..1", path=path, line=lineno)
+                raise r.error(f"field quality is {v['quality']}, outside 0..1")
             xy, cov = mirror(np.array([v["pX"], v["pY"]]), _matrix(v, LANDMARK_COV, 2))
-            fields = " ".join(n for n, _, _ in LANDMARK_COV)
-            observations[-1].append(
-                message(lambda: Observation(lid, xy, cov), path=path, line=lineno, tag=f"{tag} covariance ({fields})")
-            )
+            observations[-1].append(r.build(lambda: Observation(lid, xy, cov), _covariance_name(LANDMARK_COV)))
             quality[-1].append(v["quality"])
         elif tag in SKIPPED_TAGS:
             skipped[tag] += 1
         else:
-            known = ", ".join(("STEP", *LANDMARK_TAGS, *SKIPPED_TAGS))
-            raise DataError(f"unknown tag {tag!r} (expected one of {known})", path=path, line=lineno)
+            raise unknown_tag(tag, ("STEP", *LANDMARK_TAGS, *SKIPPED_TAGS), path=path, line=lineno)
     if not odometry:
         raise DataError("no STEP line", path=path)
     companion = _read_truth(truth_path(path), len(odometry)) if truth_path(path).is_file() else {}
@@ -159,6 +150,11 @@ def read_dlr(path: str | Path) -> Dataset:
     )
 
 
+def _covariance_name(layout: tuple[tuple[str, int, int], ...]) -> str:
+    """How a covariance's fields are named in an error: "covariance (cXX cXY cYY)"."""
+    return f"covariance ({' '.join(n for n, _, _ in layout)})"
+
+
 def _read_truth(path: Path, n_steps: int) -> dict:
     """The Dataset fields a companion truth file gives (prior_pose, prior_cov, truth,
     landmarks_truth)."""
@@ -168,34 +164,26 @@ def _read_truth(path: Path, n_steps: int) -> dict:
     landmarks: dict[int, np.ndarray] = {}
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
-        where = dict(path=path_s, line=lineno, tag=tag)
         if tag == "PRIOR":
-            expect_fields(tokens, PRIOR_FIELDS, **where)
-            v = numbers(tokens, PRIOR_FIELDS, **where)
+            r = record(tokens, PRIOR_FIELDS, path=path_s, line=lineno)
+            v = r.numbers(PRIOR_FIELDS)
             cov = _matrix(v, PRIOR_COV, 3)
             if np.any(np.linalg.eigvalsh(cov) <= 0.0):
-                raise DataError(
-                    f"{tag}: covariance ({' '.join(PRIOR_FIELDS[3:])}) is not positive definite",
-                    path=path_s,
-                    line=lineno,
-                )
+                raise r.error(f"covariance ({' '.join(PRIOR_FIELDS[3:])}) is not positive definite")
             out["prior_pose"] = np.array([v["x"], v["y"], v["theta"]])
             out["prior_cov"] = cov
         elif tag == "TRUTH":
-            expect_fields(tokens, TRUTH_FIELDS, **where)
-            v = numbers(tokens, TRUTH_FIELDS, **where)
+            v = record(tokens, TRUTH_FIELDS, path=path_s, line=lineno).numbers(TRUTH_FIELDS)
             poses.append([v["x"], v["y"], v["theta"]])
         elif tag == "LANDMARK_TRUTH":
-            expect_fields(tokens, LANDMARK_TRUTH_FIELDS, **where)
-            lid = integer(tokens[1], "id", **where)
-            v = numbers(tokens[1:], LANDMARK_TRUTH_FIELDS[1:], **where)
+            r = record(tokens, LANDMARK_TRUTH_FIELDS, path=path_s, line=lineno)
+            lid = r.identifier("id", LANDMARK_ID)
+            v = r.numbers(LANDMARK_TRUTH_FIELDS[1:])
             if lid in landmarks:
-                raise DataError(f"{tag}: landmark {lid} given twice", path=path_s, line=lineno)
+                raise r.error(f"landmark {lid} given twice")
             landmarks[lid] = np.array([v["x"], v["y"]])
         else:
-            raise DataError(
-                f"unknown tag {tag!r} (expected PRIOR, TRUTH or LANDMARK_TRUTH)", path=path_s, line=lineno
-            )
+            raise unknown_tag(tag, ("PRIOR", "TRUTH", "LANDMARK_TRUTH"), path=path_s, line=lineno)
     if poses:
         if len(poses) != n_steps + 1:
             raise DataError(
@@ -237,9 +225,16 @@ def _landmark_lines(observations, quality, where: str) -> list[str]:
     for obs, q in zip(observations, quality):
         if not 0.0 <= q <= 1.0:
             raise ValueError(f"{where}: landmark {obs.landmark}: quality {q} outside 0..1")
+        _check_id(obs.landmark, where)
         xy, cov = mirror(obs.xy, obs.cov)
         lines.append(f"{WRITTEN_LANDMARK_TAG} {_text([*xy, q, *_entries(cov, LANDMARK_COV)])} {obs.landmark}")
     return lines
+
+
+def _check_id(lid: int, where: str) -> None:
+    """A ValueError for a landmark id the reader would refuse, so that what is written reads back."""
+    if not LANDMARK_ID.low <= lid <= LANDMARK_ID.high:
+        raise ValueError(f"{where}: landmark id {lid} outside {LANDMARK_ID}")
 
 
 def _write_truth(dataset: Dataset, path: Path) -> None:
@@ -253,6 +248,7 @@ def _write_truth(dataset: Dataset, path: Path) -> None:
     if dataset.truth is not None:
         lines += [f"TRUTH {_text(pose)}" for pose in np.asarray(dataset.truth, float)]
     for lid, xy in sorted((dataset.landmarks_truth or {}).items()):
+        _check_id(int(lid), "landmark truth")
         lines.append(f"LANDMARK_TRUTH {int(lid)} {_text(xy)}")
     if lines:
         header = f"# {dataset.name}: ground truth in vslam-bench's frame (x forward, y left, yaw CCW)"

@@ -1,9 +1,23 @@
-"""Helpers shared by the text loaders: numbers and messages with file-and-line errors."""
+"""Reading the loaders' text files exactly, and saying where they are wrong.
+
+Every loader (dlr, victoria, tum) reads its file through `read_lines` and its fields through a
+`Record`, so one grammar holds for all of them:
+- a number is ASCII decimal, `[+-]?(D+(.D*)?|.D+)([eE][+-]?D+)?` with D = [0-9], and finite;
+- an id is ASCII `[+-]?D+` within the range the code that stores it can hold (`IdRange`).
+Python's float() and int() are laxer (underscores, any Unicode digit, 'nan', 'infinity',
+surrounding white space: `0_5` reads as 5.0), so they only ever see text this grammar accepted.
+Lines end at "\\n" (a "\\r" before it is dropped), fields are separated by spaces and tabs.
+Every error is a DataError naming the file, the line and the field, and quotes at most
+QUOTE_LIMIT characters of the offending text, so a 50 MB line makes a one-line message.
+"""
 
 from __future__ import annotations
 
+import codecs
 import math
+import re
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
 
@@ -11,77 +25,142 @@ from bench.core.errors import DataError
 
 T = TypeVar("T")
 
+NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+INTEGER = re.compile(r"[+-]?[0-9]+")
+NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)  # float()'s spellings
+SEPARATOR = re.compile(r"[ \t]+")
+QUOTE_LIMIT = 60  # characters of a token quoted in a message
+
+
+@dataclass(frozen=True)
+class IdRange:
+    """The values an integer id may take, low..high (`high_text` spells high), and why: both
+    are said in the error."""
+
+    low: int
+    high: int
+    high_text: str
+    why: str
+
+    def __str__(self) -> str:
+        return f"{self.low}..{self.high_text} ({self.why})"
+
+
+# estimators/factors.landmark_key keys a landmark as gtsam.symbol('l', id): 8 bits of character,
+# 56 of index, which must be >= 0. Every GTSAM estimator goes through it, and so does the batch
+# optimum that a data set without truth is measured against. The bound also keeps ids inside the
+# int64 of Dataset.stream_hash and of the run cache's arrays (2**63 overflowed the hash before).
+LANDMARK_ID = IdRange(0, 2**56 - 1, "2**56 - 1", "a GTSAM key's 56-bit index")
+# gtsam's own reader of the ODOMETRY / LANDMARK format takes pose ids as unsigned 64-bit keys.
+POSE_ID = IdRange(0, 2**64 - 1, "2**64 - 1", "gtsam's unsigned 64-bit keys")
+
+
+def quote(text: str) -> str:
+    """`text` as an escaped ASCII literal, cut to QUOTE_LIMIT characters with its full length
+    said, so that a message quoting a huge or invisible token stays short and exact."""
+    shown = ascii(text[:QUOTE_LIMIT])
+    if len(text) <= QUOTE_LIMIT and len(shown) <= QUOTE_LIMIT + 2:
+        return shown
+    return f"{shown[:QUOTE_LIMIT + 1]}{shown[0]}... ({len(text)} characters)"
+
+
+def decode(data: bytes, path: str) -> str:
+    """`data` as UTF-8 text (a leading byte-order mark dropped); the first byte that is not
+    UTF-8 is a DataError at its line and column (counted in characters), not at a byte offset."""
+    body = data[len(codecs.BOM_UTF8):] if data.startswith(codecs.BOM_UTF8) else data
+    try:
+        return body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        start = body.rfind(b"\n", 0, exc.start) + 1
+        line = body.count(b"\n", 0, exc.start) + 1
+        column = len(body[start:exc.start].decode("utf-8")) + 1
+        raise DataError(f"not UTF-8 text (byte 0x{body[exc.start]:02x} at column {column})",
+                        path=path, line=line) from None
+
 
 def read_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
-    """(line number, tokens) of each non-blank, non-comment line; errors name the file."""
+    """(line number, fields) of each line that is neither blank nor a `#` comment; a missing,
+    unreadable, undecodable or empty file is a DataError naming it."""
     p = Path(path)
     if not p.is_file():
         raise DataError("no such file", path=str(p))
     try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"cannot read: {exc}", path=str(p)) from None
-    if not text.strip():
+        data = p.read_bytes()
+    except OSError as exc:
+        raise DataError(f"cannot read: {exc.strerror or exc}", path=str(p)) from None
+    text = decode(data, str(p))
+    if not text.strip(" \t\r\n"):
         raise DataError("the file is empty", path=str(p))
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
+    for lineno, raw in enumerate(text.split("\n"), start=1):
+        line = raw.removesuffix("\r").strip(" \t")
         if line and not line.startswith("#"):
-            yield lineno, line.split()
+            yield lineno, SEPARATOR.split(line)
 
 
-def _require(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str) -> None:
-    """A DataError for a line with fewer fields than `names` after its tag."""
-    have = len(tokens) - 1
-    if have < len(names):
-        missing = ", ".join(names[have:])
-        raise DataError(
-            f"{tag}: truncated line, {have} of {len(names)} fields (missing: {missing})",
-            path=path,
-            line=line,
-        )
+@dataclass(frozen=True)
+class Record:
+    """One line of a file: where it is, its tag and its fields by name, read by the one grammar."""
 
+    path: str
+    line: int
+    tag: str
+    fields: dict[str, str]
 
-def expect_fields(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str) -> None:
-    """A DataError unless the line has exactly the fields `names` after its tag."""
-    _require(tokens, names, path=path, line=line, tag=tag)
-    extra = tokens[1 + len(names) :]
-    if extra:
-        raise DataError(
-            f"{tag}: {len(extra)} field(s) too many after {names[-1]}: {' '.join(extra)!r}",
-            path=path,
-            line=line,
-        )
+    def error(self, text: str) -> DataError:
+        """A DataError at this line: `path:line: tag: text`."""
+        return DataError(f"{self.tag}: {text}", path=self.path, line=self.line)
 
-
-def numbers(
-    tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str
-) -> dict[str, float]:
-    """The fields `names` after the tag, as finite floats; a short line or a bad number is a
-    DataError naming the field."""
-    _require(tokens, names, path=path, line=line, tag=tag)
-    values = tokens[1 : 1 + len(names)]
-    out = {}
-    for name, token in zip(names, values):
-        try:
+    def number(self, name: str) -> float:
+        """Field `name` as a finite float of the exact grammar (module docstring)."""
+        token = self.fields[name]
+        if NUMBER.fullmatch(token):
             value = float(token)
-        except ValueError:
-            raise DataError(f"{tag}: field {name} is not a number: {token!r}", path=path, line=line) from None
-        if not math.isfinite(value):
-            raise DataError(f"{tag}: field {name} is not finite: {token!r}", path=path, line=line)
-        out[name] = value
-    return out
+            if math.isfinite(value):
+                return value
+            raise self.error(f"field {name} is {quote(token)}, beyond the range of a double")
+        if NON_FINITE.fullmatch(token):
+            raise self.error(f"field {name} is not finite: {quote(token)}")
+        raise self.error(f"field {name} is not a number: {quote(token)} (expected ASCII decimal, e.g. -1.5e-3)")
 
+    def numbers(self, names: Sequence[str]) -> dict[str, float]:
+        """The fields `names` as finite floats."""
+        return {name: self.number(name) for name in names}
 
-def integer(token: str, name: str, *, path: str, line: int, tag: str) -> int:
-    try:
+    def identifier(self, name: str, ids: IdRange) -> int:
+        """Field `name` as an ASCII integer within `ids`."""
+        token = self.fields[name]
+        if not INTEGER.fullmatch(token):
+            raise self.error(f"field {name} is not an integer: {quote(token)}")
+        # more digits than the bound has cannot fit (and int() refuses beyond 4300 digits)
+        fits = len(token.lstrip("+-").lstrip("0")) <= len(str(max(-ids.low, ids.high)))
+        if not (fits and ids.low <= int(token) <= ids.high):
+            raise self.error(f"field {name} is {quote(token)}, outside {ids}")
         return int(token)
-    except ValueError:
-        raise DataError(f"{tag}: field {name} is not an integer: {token!r}", path=path, line=line) from None
+
+    def build(self, make: Callable[[], T], what: str = "") -> T:
+        """make() (an Odometry or Observation), its ValueError a DataError at this line;
+        `what` names the fields it was built from."""
+        try:
+            return make()
+        except ValueError as exc:
+            raise DataError(f"{self.tag}{' ' + what if what else ''}: {exc}", path=self.path,
+                            line=self.line) from None
 
 
-def message(build: Callable[[], T], *, path: str, line: int, tag: str) -> T:
-    """Build an Odometry or Observation, turning its ValueError into a DataError at file:line."""
-    try:
-        return build()
-    except ValueError as exc:
-        raise DataError(f"{tag}: {exc}", path=path, line=line) from None
+def record(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int, tag: str | None = None) -> Record:
+    """The line `tokens` as a Record of exactly the fields `names`: the first token is its tag
+    unless `tag` is given (a format without tags); a short or long line is a DataError."""
+    values = list(tokens) if tag is not None else list(tokens[1:])
+    where = Record(path, line, tokens[0] if tag is None else tag, {})
+    if len(values) < len(names):
+        missing = ", ".join(names[len(values):])
+        raise where.error(f"truncated line, {len(values)} of {len(names)} fields (missing: {missing})")
+    extra = values[len(names):]
+    if extra:
+        raise where.error(f"{len(extra)} field(s) too many after {names[-1]}: {quote(' '.join(extra))}")
+    return Record(path, line, where.tag, dict(zip(names, values)))
+
+
+def unknown_tag(tag: str, known: Sequence[str], *, path: str, line: int) -> DataError:
+    """The DataError of a line whose tag is none of `known`."""
+    return DataError(f"unknown tag {quote(tag)} (expected one of {', '.join(known)})", path=path, line=line)

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.data.parsing import expect_fields, numbers, read_lines
 from bench.core.errors import DataError
+from bench.data.parsing import read_lines, record
 
 FIELDS = ("timestamp", "x", "y", "z", "qx", "qy", "qz", "qw")
 
@@ -27,6 +27,8 @@ def format_tum(poses: np.ndarray, timestamps: np.ndarray | None = None) -> str:
     stamps = np.arange(len(poses), dtype=float) if timestamps is None else np.asarray(timestamps, float)
     if stamps.shape != (len(poses),):
         raise ValueError(f"{len(stamps)} timestamps for {len(poses)} poses")
+    if np.any(~(np.diff(stamps) > 0)):
+        raise ValueError("timestamps must increase strictly (read_tum would refuse the file)")
     half = poses[:, 2] / 2.0
     zero = np.zeros(len(poses))
     rows = np.column_stack([stamps, poses[:, 0], poses[:, 1], zero, zero, zero, np.sin(half), np.cos(half)])
@@ -34,25 +36,35 @@ def format_tum(poses: np.ndarray, timestamps: np.ndarray | None = None) -> str:
 
 
 def write_tum(path: str | Path, poses: np.ndarray, timestamps: np.ndarray | None = None) -> None:
+    """`poses` (and their timestamps, default 0, 1, ...) as the TUM file `path`."""
     Path(path).write_text(format_tum(poses, timestamps))
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """(timestamps (N,), poses (N, 3) as x, y, yaw) of a TUM file; the yaw is that of the full
-    quaternion (so files from other tools read too), z is dropped."""
+    quaternion (so files from other tools read too), z is dropped. Timestamps must increase
+    strictly: an estimate is paired with its reference by them, so a repeated or earlier one
+    would pair poses wrongly."""
     path = str(path)
-    stamps, poses = [], []
+    stamps: list[float] = []
+    poses: list[list[float]] = []
+    previous = 0
     for lineno, tokens in read_lines(path):
-        row = ["TUM", *tokens]
-        where = dict(path=path, line=lineno, tag="TUM pose")
-        expect_fields(row, FIELDS, **where)
-        v = numbers(row, FIELDS, **where)
+        r = record(tokens, FIELDS, path=path, line=lineno, tag="TUM pose")
+        v = r.numbers(FIELDS)
+        if stamps and not v["timestamp"] > stamps[-1]:
+            raise r.error(f"timestamp {v['timestamp']!r} does not follow {stamps[-1]!r} of line {previous} "
+                          "(timestamps must increase)")
         q = np.array([v["qx"], v["qy"], v["qz"], v["qw"]])
-        norm = float(np.linalg.norm(q))
-        if norm == 0.0:
-            raise DataError("TUM pose: the quaternion is zero", path=path, line=lineno)
-        qx, qy, qz, qw = q / norm
+        scale = float(np.max(np.abs(q)))  # normalised in two steps: no overflow, no underflow
+        if scale == 0.0:
+            raise r.error("the quaternion is zero")
+        q = q / scale
+        qx, qy, qz, qw = q / np.linalg.norm(q)
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         stamps.append(v["timestamp"])
         poses.append([v["x"], v["y"], yaw])
+        previous = lineno
+    if not stamps:
+        raise DataError("no pose line", path=path)
     return np.array(stamps), np.array(poses)

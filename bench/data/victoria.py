@@ -2,18 +2,19 @@
 
 Format (gtsam's load2D): `ODOMETRY i j dx dy dtheta c_xx c_xy c_xt c_yy c_yt c_tt` (covariance,
 upper triangle row by row) and `LANDMARK i l x y c_xx c_xy c_yy` (landmark l in the frame of
-pose i, with its covariance). Pose and landmark ids share one id space; landmark ids are kept.
-The data set has no ground truth: its reference is the batch optimum.
+pose i, with its covariance). Pose and landmark ids share one id space; landmark ids are kept
+(0..2**56 - 1, `bench.data.parsing.LANDMARK_ID`), pose ids are 0..2**64 - 1 as in gtsam.
+The data set has no ground truth: its reference is the batch optimum. `read_g2d` reads any file
+of this format (the `g2d:PATH` data set spec).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-
 from bench.core.dataset import Dataset, Step
-from bench.data.parsing import expect_fields, integer, message, numbers, read_lines
 from bench.core.errors import DataError
+from bench.data.parsing import LANDMARK_ID, POSE_ID, Record, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
 
 ODOMETRY_FIELDS = ("from", "to", "dx", "dy", "dtheta", "c_xx", "c_xy", "c_xt", "c_yy", "c_yt", "c_tt")
@@ -32,61 +33,56 @@ def victoria_park_path() -> Path:
     return path
 
 
-def read_g2d(path: str | Path, name: str) -> Dataset:
-    """A file of gtsam's ODOMETRY / LANDMARK lines as a Dataset."""
+def read_g2d(path: str | Path, name: str | None = None) -> Dataset:
+    """A file of gtsam's ODOMETRY / LANDMARK lines as a Dataset (named `name`, else after the
+    file). The ODOMETRY lines must chain: each starts where the last ended and reaches a pose
+    not yet on the path."""
     path = str(path)
     steps_odometry: list[Odometry] = []
     pose_index: dict[int, int] = {}  # file pose id -> index along the path
     by_pose: dict[int, list[Observation]] = {}
-    pending: list[tuple[int, int, Observation]] = []  # (line, pose id, observation)
+    pending: list[tuple[Record, int, Observation]] = []  # (its line, pose id, observation)
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
-        where = dict(path=path, line=lineno, tag=tag)
         if tag == "ODOMETRY":
-            expect_fields(tokens, ODOMETRY_FIELDS, **where)
-            ids = [integer(t, n, **where) for t, n in zip(tokens[1:3], ODOMETRY_FIELDS[:2])]
-            v = numbers(tokens[2:], ODOMETRY_FIELDS[2:], **where)
-            a, b = ids
+            r = record(tokens, ODOMETRY_FIELDS, path=path, line=lineno)
+            a, b = r.identifier("from", POSE_ID), r.identifier("to", POSE_ID)
+            v = r.numbers(ODOMETRY_FIELDS[2:])
             if not pose_index:
                 pose_index[a] = 0
-            if a not in pose_index or pose_index[a] != len(steps_odometry):
-                raise DataError(
-                    f"{tag}: pose {a} does not continue the path (expected the last pose, "
-                    f"{next(reversed(pose_index))})",
-                    path=path,
-                    line=lineno,
-                )
+            last = next(reversed(pose_index))
+            if a != last:
+                raise r.error(f"pose {a} does not continue the path (expected the last pose, {last})")
+            if b in pose_index:
+                raise r.error(f"pose {b} is already on the path (at index {pose_index[b]}); a path reaches a new pose")
             cov = [[v["c_xx"], v["c_xy"], v["c_xt"]], [v["c_xy"], v["c_yy"], v["c_yt"]],
                    [v["c_xt"], v["c_yt"], v["c_tt"]]]
-            steps_odometry.append(
-                message(lambda: Odometry([v["dx"], v["dy"], v["dtheta"]], cov), **where)
-            )
+            steps_odometry.append(r.build(lambda: Odometry([v["dx"], v["dy"], v["dtheta"]], cov)))
             pose_index[b] = len(steps_odometry)
         elif tag == "LANDMARK":
-            expect_fields(tokens, LANDMARK_FIELDS, **where)
-            ids = [integer(t, n, **where) for t, n in zip(tokens[1:3], LANDMARK_FIELDS[:2])]
-            v = numbers(tokens[2:], LANDMARK_FIELDS[2:], **where)
-            pose_id, lid = ids
+            r = record(tokens, LANDMARK_FIELDS, path=path, line=lineno)
+            pose_id, lid = r.identifier("pose", POSE_ID), r.identifier("landmark", LANDMARK_ID)
+            v = r.numbers(LANDMARK_FIELDS[2:])
             cov = [[v["c_xx"], v["c_xy"]], [v["c_xy"], v["c_yy"]]]
-            obs = message(lambda: Observation(lid, [v["x"], v["y"]], cov), **where)
-            pending.append((lineno, pose_id, obs))
+            pending.append((r, pose_id, r.build(lambda: Observation(lid, [v["x"], v["y"]], cov))))
         else:
-            raise DataError(f"unknown tag {tag!r} (expected ODOMETRY or LANDMARK)", path=path, line=lineno)
+            raise unknown_tag(tag, ("ODOMETRY", "LANDMARK"), path=path, line=lineno)
     if not steps_odometry:
         raise DataError("no ODOMETRY line", path=path)
-    for lineno, pose_id, obs in pending:
+    for r, pose_id, obs in pending:
         if pose_id not in pose_index:
-            raise DataError(f"LANDMARK: pose {pose_id} is not on the path", path=path, line=lineno)
+            raise r.error(f"pose {pose_id} is not on the path")
         by_pose.setdefault(pose_index[pose_id], []).append(obs)
     steps = tuple(
         Step(odo, tuple(by_pose.get(k + 1, ()))) for k, odo in enumerate(steps_odometry)
     )
     return Dataset(
-        name=name,
+        name=Path(path).stem if name is None else name,
         steps=steps,
         initial_observations=tuple(by_pose.get(0, ())),
     )
 
 
 def load_victoria_park() -> Dataset:
+    """gtsam's Victoria Park, read from the installed gtsam package."""
     return read_g2d(victoria_park_path(), "victoria-park")
