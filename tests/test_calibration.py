@@ -116,6 +116,7 @@ def test_repeatability_tells_a_fixed_error_from_fresh_noise():
     # Gaussian errors: the features alone are calibrated; knowing the fixed part's size helps the median
     assert 1.8 < noise.features.mean < 2.2 and 1.2 < noise.features.median < 1.6
     assert fixed.oracle.median > 0.9 * fixed.features.median
+    assert 1.8 < fixed.noise_part.mean < 2.2 and 1.2 < fixed.noise_part.median < 1.6  # Gaussian noise part
 
 
 def test_gate_ids_take_the_nearest_landmark_within_the_gate():

@@ -305,8 +305,9 @@ class Repeatability:
     (e0 - e1) / sqrt 2, and how well a Gaussian noise model covers the seed-0 errors of the
     held-out blocks (pixel-space squared Mahalanobis: the floor's to first order) when fitted
     on the training blocks with the detector's features, and with an oracle added: log |error|
-    of the same detection under the other seed, which no detector has. If even the oracle
-    leaves the tail, no covariance the detector could state removes it."""
+    of the same detection under the other seed, which no detector has; and how a model
+    fitted to the noise part alone covers it. If even the oracle leaves the tail, and the noise
+    part is as heavy-tailed, the tail is in how the detector's errors change with the noise."""
 
     pairs: int
     correlation: tuple[float, float]
@@ -314,6 +315,7 @@ class Repeatability:
     noise_sd: tuple[float, float]
     features: Calibration
     oracle: Calibration
+    noise_part: Calibration
 
 
 def _paired(a: Samples, b: Samples) -> tuple[np.ndarray, np.ndarray]:
@@ -339,24 +341,29 @@ def repeatability(data: dict[tuple[float, int], Samples], lights: Sequence[float
         frames.append(a.frame[i])
     x, e, o, frame = (np.concatenate(v) for v in (features, mine, other, frames))
     train = (frame // BLOCK) % 2 == 0
+    noise = (e - o) / np.sqrt(2.0)
+    cases = {  # name: (the design matrix of an axis, the errors modelled)
+        "features": (lambda axis: x, e),
+        "oracle": (lambda axis: np.column_stack([x, np.log(np.abs(o[:, axis]) + 1e-3)]), e),
+        "noise_part": (lambda axis: x, noise),
+    }
     d2 = {}
-    for name in ("features", "oracle"):
+    for name, (design, errors) in cases.items():
         total = np.zeros(int((~train).sum()))
         for axis in (0, 1):
-            z = x if name == "features" else np.column_stack([x, np.log(np.abs(o[:, axis]) + 1e-3)])
-            w = fit_log_sigma(z[train], e[train, axis])
-            total += (e[~train, axis] * np.exp(-(z[~train] @ w))) ** 2
+            z = design(axis)
+            w = fit_log_sigma(z[train], errors[train, axis])
+            total += (errors[~train, axis] * np.exp(-(z[~train] @ w))) ** 2
         d2[name] = Calibration.of(total)
 
     def sd(v: np.ndarray) -> float:
         return float(1.4826 * np.median(np.abs(v)))
 
-    noise = (e - o) / np.sqrt(2.0)
     return Repeatability(
         pairs=len(x),
         correlation=tuple(float(np.corrcoef(e[:, k], o[:, k])[0, 1]) for k in (0, 1)),
         total_sd=(sd(e[:, 0]), sd(e[:, 1])), noise_sd=(sd(noise[:, 0]), sd(noise[:, 1])),
-        features=d2["features"], oracle=d2["oracle"],
+        features=d2["features"], oracle=d2["oracle"], noise_part=d2["noise_part"],
     )
 
 

@@ -82,15 +82,19 @@ def _repeats_section(r: Repeatability) -> list[str]:
         "| model | observations | mean | median | beyond 99.9 % |",
         "|---|---|---|---|---|",
         f"| the detector's features | {_calibration_cells(r.features)} |",
-        f"| the features and the oracle | {_calibration_cells(r.oracle)} |", "",
+        f"| the features and the oracle | {_calibration_cells(r.oracle)} |",
+        f"| the noise part alone, the features | {_calibration_cells(r.noise_part)} |", "",
         "With the oracle the median "
         + ("reaches" if reached[0] else "still misses") + f" its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) "
         "and the share beyond the 99.9 % point " + ("reaches" if reached[1] else "still misses")
-        + f" its ({100 * TARGET_TAIL:.1f} %): "
-        + ("a Gaussian covariance that knew each error's size would cover the errors."
-           if all(reached) else
-           "the tail is not a matter of stating a better covariance; it is the detector's errors, which a "
-           "Gaussian per detection cannot describe, whatever it knows."),
+        + f" its ({100 * TARGET_TAIL:.1f} %)"
+        + (": a Gaussian covariance that knew each error's size would cover the errors." if all(reached) else
+           f". What the oracle cannot know is the part of each error that changes with the noise, and that "
+           f"part is itself heavy-tailed ({_pct(r.noise_part.beyond_999)} beyond the 99.9 % point, median "
+           f"{_f(r.noise_part.median)}, under a model fitted to it): the detector's decisions (which pixels "
+           "the robust fit sets aside, whether a fit is kept) switch with the noise. Stating a better "
+           "covariance cannot remove that tail; a detector whose errors change smoothly with the noise, "
+           "or a heavy-tailed measurement model, can."),
     ]
 
 
