@@ -46,7 +46,7 @@ class BatchSLAM:
     def __init__(
         self,
         *,
-        max_iterations: int = 100,
+        max_iterations: int = 1000,
         relative_tolerance: float = 1e-9,
         absolute_tolerance: float = 1e-9,
         update_every: int = 50,

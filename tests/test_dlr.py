@@ -276,14 +276,24 @@ def test_writer_refuses_an_id_the_reader_would_refuse(tmp_path: Path) -> None:
 
 
 def test_real_excerpt_is_not_one_recording(excerpt: Path) -> None:
-    """Why `vslam-bench run --dataset dlr:<the excerpt>` exits 1: the excerpt stitches lines of
-    different files (its third STEP is image 2347, LANDMARK_C of a newer file), so its two
-    sightings of landmark 6 lie 1 m apart (some 20 sigma) while landmark 4's agree to 4 cm. The
-    Gaussian estimators absorb it; batch-huber's Levenberg-Marquardt needs about 160 iterations
-    there, past its cap of 100, and reports ConvergenceError: the reader is right."""
+    """The excerpt stitches lines of different files (its third STEP is image 2347, LANDMARK_C
+    of a newer file), so its two sightings of landmark 6 lie 1 m apart (some 20 sigma) while
+    landmark 4's agree to 4 cm: batch-huber's Levenberg-Marquardt needs about 160 iterations
+    there (its cap was 100: `vslam-bench run` on the excerpt exited 1; it is 1000 now)."""
     d = read_dlr(excerpt)
     assert d.meta["images"][1:] == ("largemap240803e.0001.pgm", "largemap240803e.2347")
     six = world_positions(d, 6)
     assert np.linalg.norm(six[0] - six[1]) > 0.9
     four = world_positions(d, 4)
     assert np.linalg.norm(four[0] - four[1]) < 0.06
+
+
+def test_the_readmes_run_on_the_real_excerpt_succeeds(excerpt: Path, tmp_path: Path, capsys) -> None:
+    """`vslam-bench run --dataset dlr:PATH`, as the README shows it, on the shared excerpt: every
+    estimator's row ok, exit 0."""
+    from bench.cli.main import main
+
+    assert main(["run", "--dataset", f"dlr:{excerpt}", "--no-rerun", "--out", str(tmp_path / "out")]) == 0
+    table = capsys.readouterr().out
+    rows = [line for line in table.splitlines() if line.startswith("| ") and "| status |" not in line]
+    assert len(rows) == 7 and all(line.split("|")[2].strip() == "ok" for line in rows), table
