@@ -4,6 +4,7 @@ recorded covariances; and the progress bar it draws."""
 from __future__ import annotations
 
 import io
+import re
 
 import numpy as np
 import pytest
@@ -218,10 +219,15 @@ def test_names_must_be_unique() -> None:
         run_estimators(simulated(n_steps=2), [("a", DeadReckoning), ("a", DeadReckoning)], progress=False)
 
 
+def _plain(drawn: str) -> str:
+    """What a bar drew, without its terminal control sequences (colours, cursor)."""
+    return re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", drawn)
+
+
 def test_forced_progress_draws_on_stderr(capsys) -> None:
     run_one("dr", DeadReckoning, simulated(n_steps=20), progress="always")
-    err = capsys.readouterr().err
-    assert "dr [" in err and "20/20" in err and err.endswith("\n")
+    err = _plain(capsys.readouterr().err)
+    assert err.startswith("dr ") and "20/20" in err and err.endswith("\n")
 
 
 class FakeClock:
@@ -238,13 +244,13 @@ class FakeTTY(io.StringIO):
 
 
 def test_progress_is_silent_off_a_terminal_unless_forced() -> None:
-    quiet, forced = io.StringIO(), io.StringIO()
-    for stream, mode in ((quiet, "auto"), (forced, "always")):
-        with Progress(3, "x", mode=mode, stream=stream) as bar:
+    quiet, off, forced = io.StringIO(), FakeTTY(), io.StringIO()
+    for stream, mode in ((quiet, "auto"), (off, "never"), (forced, "always")):
+        with Progress(3, "x", mode=mode, stream=stream, delay=0.0) as bar:
             for _ in range(3):
                 bar.advance()
-    assert quiet.getvalue() == ""
-    assert "3/3" in forced.getvalue()
+    assert quiet.getvalue() == "" and off.getvalue() == ""
+    assert "3/3" in _plain(forced.getvalue())
 
 
 def test_progress_waits_then_throttles() -> None:
@@ -257,10 +263,10 @@ def test_progress_waits_then_throttles() -> None:
     for _ in range(60):  # 0.6 s more in 0.01 s steps: about one drawing per 0.1 s after 0.5 s
         clock.now += 0.01
         bar.advance()
-    draws = tty.getvalue().count("\r")
+    draws = _plain(tty.getvalue()).count("/100")
     assert 4 <= draws <= 8
     bar.close()
-    assert tty.getvalue().endswith("100/100 1.0s\n")
+    assert _plain(tty.getvalue()).endswith("100/100 0:00:01\n")
 
 
 def test_progress_rejects_an_unknown_mode() -> None:

@@ -13,6 +13,7 @@ import numpy as np
 from bench.core.machine import machine_line
 from bench.core.style import WALLS, floats, mpl_colour
 from bench.experiments.navigation import GOAL_TOLERANCE, REPLAN_EVERY, REPLAN_OFFSET, NavigationResult, Tour
+from bench.reports.figures import legend_outside
 from bench.reports.files import save_figure
 from bench.frontend.scenario import Scenario
 
@@ -109,7 +110,7 @@ def figure(results: tuple[NavigationResult, ...], tour: Tour, walls: np.ndarray,
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title("Closed-loop navigation: true paths (solid), estimates (dotted)")
-    ax.legend(loc="upper right", fontsize=8)
+    legend_outside(ax, fontsize=8)
     return save_figure(fig, path)
 
 

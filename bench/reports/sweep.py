@@ -10,8 +10,8 @@ from pathlib import Path
 
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
-from bench.core.style import mpl_colour
 from bench.experiments.sweep import Cell, Sweep
+from bench.reports.figures import legend_outside, plot_estimators
 from bench.reports.files import save_figure
 from bench.reports.table2 import runs_text
 
@@ -55,25 +55,29 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
 
 
 def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
+    """RMSE against light, filter on and off side by side on one scale: each estimator in its
+    shared look (`plot_estimators`), one legend for both beside them."""
     names = [spec_name(s) for s in specs]
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for n in names:
-        colour = mpl_colour(n)
-        for use_filter, style in ((True, "-"), (False, "--")):
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
+    for ax, use_filter in zip(axes, (True, False)):
+        series = {}
+        for n in names:
             pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter
                          for r in c.rows if r.name == n and r.rmse_mean is not None)
             if pts:
-                ax.plot(*zip(*pts), style, marker="o", color=colour,
-                        label=f"{n} ({'filter' if use_filter else 'no filter'})")
-    ax.set_xlabel("light intensity (0 none, 1 strong office lighting, 2 glare)")
-    ax.set_ylabel("RMSE (m)")
-    ax.set_title("RMSE against light intensity")
-    ax.legend(fontsize=7, ncol=2)
+                series[n] = tuple(zip(*pts))
+        plot_estimators(ax, series)
+        ax.set_xlabel("light intensity (0 none, 1 strong office\nlighting, 2 glare)")
+        ax.set_title(f"light filter {'on' if use_filter else 'off'}")
+    axes[0].set_ylabel("RMSE (m)")
+    fig.suptitle("RMSE against light intensity")
+    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()}  # an estimator once
+    legend_outside(axes[-1], handles=list(handles.values()), fontsize=8)
     return save_figure(fig, path)
 
 
