@@ -250,7 +250,7 @@ def _older_layout(path: Path) -> None:  # what frontend-10's cache wrote: no che
 
 
 STREAM_DAMAGE = {
-    "empty": (lambda path: path.write_bytes(b""), "EOFError"),
+    "empty": (lambda path: path.write_bytes(b""), "an empty file"),
     "truncated": (lambda path: path.write_bytes(path.read_bytes()[:-40]), "BadZipFile"),
     "a NaN (checksum consistent)": (_nan_xy, "non-finite"),
     "another configuration's": (_other_configuration, "config_hash is 'ffff"),

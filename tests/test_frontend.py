@@ -173,14 +173,17 @@ def test_the_light_filter_runs_in_the_stream_when_asked():
     assert len(stream.observations) == 2
 
 
-def test_a_corrupt_cache_file_is_reported_with_its_path(tmp_path):
+def test_a_corrupt_cache_file_is_reported_with_its_path_and_rebuilt(tmp_path, capsys):
     poses, odo = _route(2)
     cfg = StreamConfig(use_filter=False)
     digest = config_hash(WORLD, poses, odo, cfg)
     bad = tmp_path / f"{digest[:32]}.npz"
     bad.write_bytes(b"not a zip file")
-    with pytest.raises(DataError, match=str(bad)):
-        build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True)
+    stream = build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True)
+    err = capsys.readouterr().err
+    assert f"{bad}: ValueError: not an .npz archive; removed, it is made again" in err, err
+    fresh = build_stream(WORLD, poses, odo, cfg, cache_dir=None, quiet=True)
+    assert stream.observations == fresh.observations and bad.read_bytes()[:2] == b"PK"
 
 
 def test_the_stream_becomes_a_dataset_named_by_its_hash():

@@ -6,21 +6,28 @@ exit code`; adding one is adding it to COMMANDS. The boundary, as evo's launcher
 project's own errors (`bench.core.errors.BenchError` and its children, an unknown estimator, a
 file that cannot be opened) are the user's to mend and become one line on stderr with exit 2;
 any other exception is a bug and keeps its traceback, with exit 3. Exit 1: some estimator
-failed (its row says why, the others finished).
+failed (its row says why, the others finished). SIGINT (Ctrl-C) and SIGTERM are the user's
+decision: they raise `Interrupted` where the command is, which ends its worker processes on its
+way out (the runs that finished are already in the run cache), and the command ends with one
+line and exit 128 + the signal (130, 143); a second signal meanwhile is ignored.
 """
 
 from __future__ import annotations
 
 import argparse
 import shlex
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
 
 from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_recording, perf_table2, planning, run,
                        sweep, table2)
-from bench.cli.exits import BAD_INPUT, BUG, PROG
-from bench.core.errors import BenchError
+from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
+from bench.core.errors import BenchError, Interrupted
 from estimators.registry import UnknownEstimatorError
 
 DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static environment\" measured: "
@@ -48,10 +55,42 @@ def user_error(exc: BaseException) -> str | None:
     return None
 
 
+@contextmanager
+def signals_interrupt() -> Iterator[None]:
+    """Inside, SIGINT and SIGTERM raise `Interrupted` (the first; later ones are ignored while
+    the command stops); the handlers before are restored after. Only in the main thread, the
+    one Python runs signal handlers in."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, stop) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, signal.SIG_DFL if handler is None else handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     args.command = shlex.join([PROG, *argv])
+    try:
+        with signals_interrupt():
+            return handle(args)
+    except Interrupted as stop:
+        return interrupted(stop.signum, stop.kept)
+
+
+def handle(args: argparse.Namespace) -> int:
+    """Run the command; the project's own errors as one line (exit 2), any other exception with
+    its traceback (exit 3)."""
     try:
         return args.handler(args)
     except Exception as exc:

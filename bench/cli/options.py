@@ -25,6 +25,16 @@ def positive_int(text: str) -> int:
     return value
 
 
+def seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text}")
+    return value
+
+
 def light(text: str) -> float:
     try:
         value = float(text)
@@ -55,6 +65,18 @@ def estimator_names(requested: list[str] | None) -> list[str]:
     return names
 
 
+def timeout_option(parser: argparse.ArgumentParser) -> None:
+    """--timeout SECONDS: the time limit of each estimator run, into args.timeout (None: none)."""
+    parser.add_argument(
+        "--timeout", type=seconds, metavar="SECONDS",
+        help="time limit of each estimator run: a run still going after SECONDS is killed and fails its "
+             "row (\"timed out after SECONDS s\"), the other runs go on; the runs are then made in worker "
+             "processes even with one worker (default: no limit, since a long data set may rightly take "
+             "hours; Ctrl-C stops any command at once, table2 and sweep keeping their finished runs in "
+             "the run cache)",
+    )
+
+
 def light_options(parser: argparse.ArgumentParser) -> None:
     """--light and --no-filter: the camera's lighting and whether the light filter runs."""
     parser.add_argument("--light", type=light, default=DEFAULT_LIGHT,
@@ -73,11 +95,12 @@ def stream_options(parser: argparse.ArgumentParser) -> None:
 
 def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, default_estimators: str) -> None:
     """The options table2 and sweep share: seeds (default `seeds`), estimators, output
-    directory, workers, stream cache and steps."""
+    directory, workers, time limit, stream cache and steps."""
     parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
     estimator_option(parser, default_estimators)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
     workers_option(parser, "parallel processes (default: CPU count)")
+    timeout_option(parser)
     parser.add_argument("--recompute", action="store_true",
                         help="run every estimator again instead of reading runs made earlier by the same "
                              "code on the same stream from CACHE/runs (the new runs replace them)")

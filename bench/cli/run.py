@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, estimator_option, out_of
+from bench.cli.options import estimator_names, estimator_option, out_of, timeout_option
+from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
 from bench.data import load
@@ -24,6 +25,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     estimator_option(parser, "all available")
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
+    timeout_option(parser)
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
 
 
@@ -31,7 +33,11 @@ def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
     dataset = load(args.dataset)
     out = out_of(args, Path("results") / "runs" / dataset.name)
-    benchmark = run_estimators(dataset, names, progress=args.progress)
+    if args.timeout is None:
+        benchmark = run_estimators(dataset, names, progress=args.progress)
+    else:  # one run at a time, each in a worker process that can be killed
+        (benchmark,) = run_all([Built(dataset)], names, workers=1, timeout=args.timeout, label=NAME,
+                               names=[dataset.name], progress=args.progress).benchmarks
     written = write_outputs(benchmark, out, args.command)
     if not args.no_rerun:
         written.append(record_run(benchmark, dataset, out / "run.rrd"))

@@ -23,7 +23,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
     out = out_of(args)
-    sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args))
+    sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args),
+                      timeout=args.timeout)
     written = write_sweep(sweep, names, out, args.command)
     print(markdown(sweep, names, args.command), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)

@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     names = estimator_names(args.estimators)
     out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
-                        workers=args.workers, cache=run_cache_of(args))
+                        workers=args.workers, cache=run_cache_of(args), timeout=args.timeout)
     written = write_table2(result, out, args.command)
     if result.seeds and not args.no_rerun:
         written.append(record_table2(result, out / "table2.rrd", workers=workers_of(args)))

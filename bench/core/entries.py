@@ -54,6 +54,10 @@ def write_entry(path: Path, arrays: Arrays) -> None:
 
 def _verified(f) -> dict[str, np.ndarray]:
     """Every array of the .npz open as `f`, their checksum verified (else an ENTRY_ERRORS one)."""
+    magic = f.read(4)
+    if magic != b"PK\x03\x04":  # else numpy would call it pickled data and suggest unpickling
+        raise ValueError("an empty file" if not magic else "not an .npz archive")
+    f.seek(0)
     archive = np.load(f, allow_pickle=False)
     if not isinstance(archive, np.lib.npyio.NpzFile):
         raise ValueError("not an .npz archive")

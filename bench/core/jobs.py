@@ -8,8 +8,14 @@ Carlo seed of the simulated scenario, `bench.frontend.scenario.SeedSource`; a lo
 `bench.data.SpecSource`), and built
 once in the parent (for the stream hashes the cache keys on; a data set that cannot be built
 is bad input, raised before any run) and once per worker; the observation stream of a simulated
-source travels to each worker once, in the pool's start-up arguments. A run's failure, or a
-worker's crash, becomes that run's failed result: the other runs still finish.
+source travels to each worker once, in the pool's start-up arguments. A run's failure, a
+worker's crash, or a run past the time limit (`timeout`: its worker is killed) becomes that
+run's failed result: the other runs still finish. With one worker and no time limit the runs
+are made here, in this process; otherwise each in a worker process (`bench.core.pool.WorkerPool`).
+
+Every finished run is in the run cache as soon as it finishes, so a command stopped by a signal
+(`Interrupted`) keeps them: `run_all` ends its workers and lets the `Interrupted` go on, saying
+how many it kept.
 """
 
 from __future__ import annotations
@@ -17,16 +23,15 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Sequence
-from concurrent.futures import as_completed
 from dataclasses import dataclass
-
 from typing import Protocol
 
 from bench.core.dataset import Dataset
-from bench.core.pool import parallel_pool
+from bench.core.pool import WorkerPool
 from bench.core.run_cache import RunCache
-from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of, named_spec,
-                               needs_batch, run_one)
+from bench.core.errors import Interrupted
+from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
+                               named_spec, needs_batch, run_one)
 
 EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
 
@@ -39,6 +44,16 @@ class Source(Protocol):
     """Where one data set comes from (built in the parent and in each worker: picklable)."""
 
     def dataset(self) -> Dataset: ...
+
+
+@dataclass(frozen=True, eq=False)
+class Built:
+    """A data set already built, as a `Source` (it travels to each worker pickled)."""
+
+    data: Dataset
+
+    def dataset(self) -> Dataset:
+        return self.data
 
 
 @dataclass(frozen=True)
@@ -63,25 +78,26 @@ def _start(sources: tuple[Source, ...]) -> None:
     _DATASETS.clear()
 
 
-def _run_job(index: int, spec: EstimatorSpec) -> RunResult:
+def _run_job(index: int, spec: EstimatorSpec, progress: str) -> RunResult:
     """Run `spec` on source `index` (in a worker, or inline)."""
     if index not in _DATASETS:
         _DATASETS[index] = _SOURCES[index].dataset()
     name, factory = named_spec(spec)
-    return run_one(name, factory, _DATASETS[index], progress="never")
+    return run_one(name, factory, _DATASETS[index], progress=progress)
 
 
 # -- the parent side -------------------------------------------------------------------------
-def _crashed(spec: EstimatorSpec, exc: BaseException) -> RunResult:
-    return RunResult(spec_name(spec), f"worker: {type(exc).__name__}: {exc}", None, None, None, None, 0.0, 0)
+def _crashed(spec: EstimatorSpec, reason: str) -> RunResult:
+    return RunResult(spec_name(spec), reason, None, None, None, None, 0.0, 0)
 
 
 def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache: RunCache | None = None,
-            workers: int | None = None, label: str = "runs", names: Sequence[str] | None = None
-            ) -> Outcome:
+            workers: int | None = None, timeout: float | None = None, label: str = "runs",
+            names: Sequence[str] | None = None, progress: str = "never") -> Outcome:
     """Every estimator of `specs` on every source; a source without truth also gets the batch
-    optimum it is measured against. `label` prefixes the progress lines on stderr; `names`
-    labels the sources there (default "source i")."""
+    optimum it is measured against. `timeout`: seconds a run may take (None: no limit).
+    `label` prefixes the progress lines on stderr; `names` labels the sources there (default
+    "source i"); `progress`: each run's progress bar (`bench.core.progress.MODES`)."""
     cache = cache or RunCache(None)
     names = list(names) if names is not None else [f"source {i}" for i in range(len(sources))]
     datasets = [s.dataset() for s in sources]
@@ -114,25 +130,29 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
         state = f"{result.seconds:.1f} s" if result.ok else "FAILED"
         print(f"{label}: {len(results) - cached}/{len(jobs)} {name} on {names[i]} done ({state})", file=sys.stderr)
 
+    def kept() -> str:
+        """What an interruption leaves: the finished runs stored in the cache."""
+        if cache.directory is None:
+            return ""
+        n = sum(1 for k, r in results.items() if keys.get(k) is not None and r.ok)  # as cache.put stores
+        return f"{n} finished run{'' if n == 1 else 's'} kept in the run cache {cache.directory}"
+
     workers = min(workers or os.cpu_count() or 1, len(jobs))
-    if workers <= 1:
-        _start(tuple(sources))
-        _DATASETS.update(enumerate(datasets))  # built above: not again
-        try:
-            for i, spec in jobs:
-                finish(i, spec, _run_job(i, spec))
-        finally:
-            _start(())
-    elif jobs:
-        with parallel_pool(workers, _start, (tuple(sources),)) as pool:
-            futures = {pool.submit(_run_job, i, s): (i, s) for i, s in jobs}
-            for future in as_completed(futures):
-                i, spec = futures[future]
-                try:
-                    result = future.result()
-                except Exception as exc:  # a worker died or lost its data set: this run fails, the others go on
-                    result = _crashed(spec, exc)
-                finish(i, spec, result)
+    try:
+        if workers <= 1 and timeout is None:
+            _start(tuple(sources))
+            _DATASETS.update(enumerate(datasets))  # built above: not again
+            try:
+                for i, spec in jobs:
+                    finish(i, spec, _run_job(i, spec, progress))
+            finally:
+                _start(())
+        elif jobs:
+            with WorkerPool(workers, _run_job, _start, (tuple(sources),), timeout=timeout) as pool:
+                for (i, spec, _), end in pool.run((i, s, progress) for i, s in jobs):
+                    finish(i, spec, end.value if end.failure is None else _crashed(spec, end.failure))
+    except Interrupted as stop:
+        raise Interrupted(stop.signum, kept()) from None
     benchmarks = tuple(
         benchmark_of(d, tuple(results[(i, n)] for n in spec_names), results.get((i, REFERENCE_ESTIMATOR)))
         for i, d in enumerate(datasets)

@@ -12,12 +12,18 @@ The pose covariance is recorded after every update only where it is cheap: an es
 so with a `cheap_pose_covariance` attribute (the Kalman-type filters do); without one (the
 smoothers) the NEES is n/a.
 
+Whatever an estimator raises fails its run only, BaseException included (a plug-in calling
+sys.exit() fails its row with "called sys.exit(3)", the other rows finish): only the user
+stopping the command goes through, as `Interrupted` (a signal, see `bench.cli.main`) or as a
+KeyboardInterrupt where Ctrl-C still has Python's own handler (then it may be the user's).
+
 The reference is the data set's truth, else the batch optimum (the 'batch' estimator's
 result, reused when 'batch' is among those run, otherwise run once on its own).
 """
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -26,12 +32,29 @@ import numpy as np
 
 import estimators
 from bench.core.dataset import Dataset
+from bench.core.errors import Interrupted
 from bench.core.metrics import Metrics, compute_metrics
 from bench.core.progress import Progress
 from estimators.protocol import Estimator
 
 Factory = Callable[[], Estimator]
 REFERENCE_ESTIMATOR = "batch"
+
+
+def stops_the_command(exc: BaseException) -> bool:
+    """Whether `exc` is the user stopping the command rather than an estimator failing: an
+    `Interrupted`, or a KeyboardInterrupt while SIGINT has Python's default handler (nobody
+    took Ctrl-C over, so it may be the user's; where it is taken over, as by the command line,
+    or ignored, as in a worker process, a KeyboardInterrupt is the estimator's own)."""
+    return isinstance(exc, Interrupted) or (
+        isinstance(exc, KeyboardInterrupt) and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+
+
+def failure_reason(exc: BaseException) -> str:
+    """What an estimator's exception says in its row: "Type: message", "called sys.exit(3)"."""
+    if isinstance(exc, SystemExit):
+        return f"called sys.exit({'' if exc.code is None else repr(exc.code)})"
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,8 +127,8 @@ def _finite(name: str, value: np.ndarray) -> None:
 
 
 def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "auto") -> RunResult:
-    """Run one estimator on `dataset`; any exception or non-finite output becomes a failed
-    result naming the step."""
+    """Run one estimator on `dataset`; any exception (but the user's stop, see the module
+    docstring) or non-finite output becomes a failed result naming the step."""
     n = len(dataset.steps)
     seconds = 0.0
     means: list[np.ndarray] = []
@@ -144,8 +167,10 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
             int(i): (np.array(m, float), np.array(c, float)) for i, (m, c) in estimator.landmarks().items()
         }
         seconds += time.perf_counter() - t0
-    except Exception as exc:  # one estimator must not take the benchmark down
-        return failed(f"{stage}: {type(exc).__name__}: {exc}")
+    except BaseException as exc:  # one estimator must not take the benchmark down
+        if stops_the_command(exc):
+            raise
+        return failed(f"{stage}: {failure_reason(exc)}")
     result = RunResult(name, None, trajectory, landmarks, np.array(means) if recording else None,
                        np.array(covs) if recording else None, seconds, n)
     problem = output_problem(result)

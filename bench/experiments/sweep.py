@@ -42,8 +42,9 @@ class Sweep:
 
 
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
-              workers: int | None = None, cache: RunCache | None = None) -> Sweep:
-    """Every (light, filter) cell's rows; all cells' runs share one pool (and the run cache)."""
+              workers: int | None = None, cache: RunCache | None = None, timeout: float | None = None) -> Sweep:
+    """Every (light, filter) cell's rows; all cells' runs share one pool (and the run cache), each
+    run limited to `timeout` seconds (None: no limit)."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
     streams = [sc.stream() for sc in scenarios]
@@ -51,7 +52,7 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
     sources = [src for sc, st in zip(scenarios, streams) for src in sc.sources(st, seed_list)]
     labels = [f"light {sc.light:g} filter {'on' if sc.use_filter else 'off'} seed {s}"
               for sc in scenarios for s in seed_list]
-    outcome = run_all(sources, names, cache=cache, workers=workers, label="sweep", names=labels)
+    outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="sweep", names=labels)
     cells = []
     for k, (sc, stream) in enumerate(zip(scenarios, streams)):
         benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]

@@ -142,15 +142,17 @@ class Table2Result:
 
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
-               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None) -> Table2Result:
+               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None,
+               timeout: float | None = None) -> Table2Result:
     """Table 2 and the benchmarks behind it. Every run of both sections is one job of one pool
-    (Victoria Park's first: its iSAM2 runs are long)."""
+    (Victoria Park's first: its iSAM2 runs are long), each limited to `timeout` seconds (None:
+    no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))
     sources = ([SpecSource(VICTORIA)] if victoria else []) + scenario.sources(stream, seed_list)
     labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
-    outcome = run_all(sources, names, cache=cache, workers=workers, label="table2", names=labels)
+    outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="table2", names=labels)
     vp_bench = outcome.benchmarks[0] if victoria else None
     sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
     sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
