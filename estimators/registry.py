@@ -5,8 +5,8 @@ A third-party package declares, in its pyproject.toml,
     [project.entry-points."vslam_bench.estimators"]
     my-filter = "my_package.module:MyFilter"
 
-and `available()` lists it, `create("my-filter", **params)` builds it; nothing in this project
-changes.
+and `available()` lists it (after the built-ins; `plugins()` lists the plug-ins alone),
+`create("my-filter", **params)` builds it; nothing in this project changes.
 """
 
 from __future__ import annotations
@@ -43,10 +43,15 @@ def _plugins() -> dict[str, object]:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
 
 
+def plugins() -> list[str]:
+    """The installed plug-ins, sorted by name (an entry point named like a built-in is not one:
+    the built-in wins)."""
+    return sorted(n for n in _plugins() if n not in BUILTINS)
+
+
 def available() -> list[str]:
     """Built-in names first (in a fixed order), then installed plug-ins sorted by name."""
-    builtins = list(BUILTINS)
-    return builtins + sorted(n for n in _plugins() if n not in builtins)
+    return list(BUILTINS) + plugins()
 
 
 def _load(target: str) -> Callable[..., Estimator]:

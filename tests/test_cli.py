@@ -102,11 +102,12 @@ def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_
     assert not (tmp_path / "o" / "fails-at-3.tum").exists()
 
 
-def test_run_defaults_to_every_estimator_and_results_runs(plugins, sim_file: Path, tmp_path: Path, monkeypatch, capsys) -> None:
+def test_run_with_plugins_runs_every_plugin_into_results_runs(plugins, sim_file: Path, tmp_path: Path, monkeypatch,
+                                                              capsys) -> None:
     monkeypatch.setattr(estimators.registry, "BUILTINS", {})  # keep to the two small plug-ins
     monkeypatch.chdir(tmp_path)
-    code, _, _ = run(["run", "--dataset", f"dlr:{sim_file}"], capsys)
-    assert code == 1  # fails-at-3 is among "all"
+    code, _, _ = run(["run", "--dataset", f"dlr:{sim_file}", "--plugins"], capsys)
+    assert code == 1  # fails-at-3 is among them
     metrics = json.loads((tmp_path / "results" / "runs" / "sim" / "metrics.json").read_text())
     assert set(metrics) == set(PLUGINS)
 

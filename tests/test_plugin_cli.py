@@ -1,5 +1,5 @@
 """A plug-in installed from another folder runs through `vslam-bench run` with no change to our
-code: listed, conformant, and a row of the table."""
+code: listed (saying how to run it), a row of the table when named, and no row by default."""
 
 from __future__ import annotations
 
@@ -8,14 +8,22 @@ from pathlib import Path
 
 from plugin_support import PLUGIN_NAME, run_with_plugin
 
+from bench.cli.options import PLUGINS_WHEN
+from estimators.registry import BUILTINS
+
 
 def test_installed_plugin_runs_through_the_command_line(plugin_site: Path, shared_data: Path, tmp_path: Path):
     listed = run_with_plugin(plugin_site, "-m", "bench", "list")
     assert listed.returncode == 0, listed.stderr
-    assert f"{PLUGIN_NAME}  (plug-in)" in listed.stdout
+    assert f"{PLUGIN_NAME}  (plug-in)" in listed.stdout and PLUGINS_WHEN in listed.stdout
 
     out = tmp_path / "run"
     excerpt = shared_data / "dlr" / "real_excerpt.txt"
+    default = run_with_plugin(plugin_site, "-m", "bench", "run", "--dataset", f"dlr:{excerpt}", "--out",
+                              str(tmp_path / "default"), "--progress", "never", "--no-rerun")
+    assert default.returncode == 0, default.stderr
+    assert list(json.loads((tmp_path / "default" / "metrics.json").read_text())) == list(BUILTINS)
+
     done = run_with_plugin(
         plugin_site, "-m", "bench", "run", "--dataset", f"dlr:{excerpt}",
         "--estimator", PLUGIN_NAME, "--estimator", "ekf", "--out", str(out), "--progress", "never",

@@ -8,7 +8,7 @@ from collections.abc import Iterable
 
 PROG = "vslam-bench"
 OK = 0  # everything ran
-FAILED = 1  # some estimator failed: its row says why, the others finished
+FAILED = 1  # some estimator failed (its row says why, the others finished), or the reference did
 BAD_INPUT = 2  # bad input or options: one line on stderr, no traceback
 BUG = 3  # an exception that is not the project's own: a bug, with its traceback
 SIGNALLED = 128  # + the signal's number, as a shell reports it: 130 SIGINT (Ctrl-C), 143 SIGTERM

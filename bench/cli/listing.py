@@ -1,12 +1,12 @@
-"""`vslam-bench list`: the estimators (plug-ins marked) and the data sets."""
+"""`vslam-bench list`: the estimators (plug-ins marked, with how to run them) and the data sets."""
 
 from __future__ import annotations
 
 import argparse
 
-import estimators
+from bench.cli.options import PLUGINS_WHEN
 from bench.data import DATASETS
-from estimators.registry import BUILTINS
+from estimators import registry
 
 NAME = "list"
 HELP = "list estimators (plug-ins included) and data sets"
@@ -17,9 +17,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    plugins = registry.plugins()
     print("estimators:")
-    for name in estimators.available():
-        print(f"  {name}" + ("" if name in BUILTINS else "  (plug-in)"))
+    for name in registry.available():
+        print(f"  {name}" + ("  (plug-in)" if name in plugins else ""))
+    if plugins:
+        print(f"  {PLUGINS_WHEN}")
     print("data sets:")
     width = max(map(len, DATASETS))
     for spec, description in DATASETS.items():

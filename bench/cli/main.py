@@ -6,10 +6,11 @@ exit code`; adding one is adding it to COMMANDS. The boundary, as evo's launcher
 project's own errors (`bench.core.errors.BenchError` and its children, an unknown estimator, a
 file that cannot be opened) are the user's to mend and become one line on stderr with exit 2;
 any other exception is a bug and keeps its traceback, with exit 3. Exit 1: some estimator
-failed (its row says why, the others finished). SIGINT (Ctrl-C) and SIGTERM are the user's
-decision: they raise `Interrupted` where the command is, which ends its worker processes on its
-way out (the runs that finished are already in the run cache), and the command ends with one
-line and exit 128 + the signal (130, 143); a second signal meanwhile is ignored.
+failed (its row says why, the others finished), or the reference the metrics need did. SIGINT
+(Ctrl-C) and SIGTERM are the user's decision: they raise `Interrupted` where the command is,
+which ends its worker processes on its way out (the runs that finished are already in the run
+cache), and the command ends with one line and exit 128 + the signal (130, 143); a second
+signal meanwhile is ignored. `--version` prints the installed package's version.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from types import FrameType
 from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_recording, perf_table2, planning, run,
                        sweep, table2)
 from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
+from bench.cli.options import version_option
 from bench.core.errors import BenchError, Interrupted
 from estimators.registry import UnknownEstimatorError
 
@@ -38,6 +40,7 @@ COMMANDS = (listing, run, table2, sweep, export, navigate, calibrate, filters, p
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
+    version_option(parser)
     sub = parser.add_subparsers(dest="subcommand", required=True, metavar="COMMAND")
     for command in COMMANDS:
         p = sub.add_parser(command.NAME, help=command.HELP, description=command.HELP)

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, light_options, out_of, positive_int, workers_of, workers_option
+from bench.cli.options import (estimator_names, estimator_option, light_options, out_of, positive_int, workers_of,
+                               workers_option)
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
@@ -31,12 +32,8 @@ def goal(text: str) -> tuple[float, float]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--estimator", action="append", dest="estimators", metavar="NAME",
-        help="an estimator to drive with (repeatable; default: all available except "
-             f"{' and '.join(repr(n) for n in EXCLUDED_BY_DEFAULT)}, whose pose() re-optimises the whole "
-             "problem every step; ask for them explicitly)",
-    )
+    estimator_option(parser, f"every built-in except {' and '.join(repr(n) for n in EXCLUDED_BY_DEFAULT)}, whose "
+                             "pose() re-optimises the whole problem every step; ask for them explicitly")
     parser.add_argument("--goals", nargs="+", type=goal, metavar="X,Y",
                         help="goals in metres, visited in order (default: the east loop, ~140 m)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
@@ -51,7 +48,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    names = estimator_names(args.estimators)
+    names = estimator_names(args)
     if not args.estimators:
         names = [n for n in names if n not in EXCLUDED_BY_DEFAULT]
     if not names:

@@ -1,18 +1,40 @@
 """The options several commands share, and what they describe (estimators, the simulated
 scenario, the run cache, the output), the places a command writes checked writable before it
-computes anything (`writable`)."""
+computes anything (`writable`); and the command's own --version."""
 
 from __future__ import annotations
 
 import argparse
 import os
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
-import estimators
 from bench.core.errors import ConfigError
 from bench.core.run_cache import RunCache
 from bench.frontend.scenario import DEFAULT_LIGHT, Scenario
+from estimators import registry
+
+
+DISTRIBUTION = "vslam-bench"  # the installed package whose version --version prints
+
+
+class _Version(argparse.Action):
+    """Prints the installed package's version (importlib.metadata) and exits 0; read only when
+    asked for, so that a checkout run without being installed still runs every command."""
+
+    def __init__(self, option_strings: list[str], dest: str, help: str | None = None) -> None:
+        super().__init__(option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, nargs=0, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: object,
+                 option_string: str | None = None) -> None:
+        print(f"{parser.prog} {metadata.version(DISTRIBUTION)}")
+        parser.exit()
+
+
+def version_option(parser: argparse.ArgumentParser) -> None:
+    """--version: the command's version, that of the installed package."""
+    parser.add_argument("--version", action=_Version, help="print the version of vslam-bench and exit")
 
 
 def positive_int(text: str) -> int:
@@ -45,18 +67,30 @@ def light(text: str) -> float:
     return value
 
 
-def estimator_option(parser: argparse.ArgumentParser, default: str) -> None:
-    """--estimator NAME, repeatable, into args.estimators; `default` says what runs without it."""
+PLUGINS_WHEN = "plug-ins run only when asked for: --estimator NAME runs one, --plugins adds them all"
+
+
+def estimator_option(parser: argparse.ArgumentParser, default: str = "every built-in") -> None:
+    """--estimator NAME, repeatable, into args.estimators, and --plugins into args.plugins; `default`
+    says what runs without --estimator. Plug-ins join only when asked for (PLUGINS_WHEN), so what
+    a command runs by default does not depend on whatever else is installed."""
     parser.add_argument(
         "--estimator", action="append", dest="estimators", metavar="NAME",
-        help=f"an estimator to run (repeatable; default: {default})",
+        help=f"an estimator to run, built in or an installed plug-in (repeatable; default: {default})",
+    )
+    parser.add_argument(
+        "--plugins", action="store_true",
+        help="run every installed plug-in as well (`vslam-bench list` shows them); without it a plug-in "
+             "runs only when named with --estimator",
     )
 
 
-def estimator_names(requested: list[str] | None) -> list[str]:
-    """The requested estimators (default: every available one), checked against the registry."""
-    known = estimators.available()
-    names = list(dict.fromkeys(requested or known))
+def estimator_names(args: argparse.Namespace) -> list[str]:
+    """The estimators the options ask for: those named by --estimator, else every built-in, and
+    with --plugins every installed plug-in besides; checked against the registry."""
+    plugins = registry.plugins() if args.plugins else []
+    names = list(dict.fromkeys([*(args.estimators or registry.BUILTINS), *plugins]))
+    known = registry.available()
     unknown = [n for n in names if n not in known]
     if unknown:
         raise ConfigError(f"unknown estimator {unknown[0]!r}; known: {', '.join(known) or '(none)'}")
@@ -93,11 +127,11 @@ def stream_options(parser: argparse.ArgumentParser) -> None:
                         help="drive only the first STEPS steps of the route (a quick look; default all)")
 
 
-def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str, default_estimators: str) -> None:
+def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str) -> None:
     """The options table2 and sweep share: seeds (default `seeds`), estimators, output
     directory, workers, time limit, stream cache and steps."""
     parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
-    estimator_option(parser, default_estimators)
+    estimator_option(parser)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
     workers_option(parser, "parallel processes (default: CPU count)")
     timeout_option(parser)

@@ -22,7 +22,7 @@ HELP = "run estimators on one data set and write trajectories, metrics and a tab
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
-    estimator_option(parser, "all available")
+    estimator_option(parser)
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
@@ -30,7 +30,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    names = estimator_names(args.estimators)
+    names = estimator_names(args)
     dataset = load(args.dataset)
     out = out_of(args, Path("results") / "runs" / dataset.name)
     if args.timeout is None:
@@ -43,4 +43,4 @@ def run(args: argparse.Namespace) -> int:
         written.append(record_run(benchmark, dataset, out / "run.rrd"))
     print(markdown(benchmark, args.command), end="")
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)
-    return failures((r.name, r.error) for r in benchmark.failed)
+    return failures(benchmark.failures)

@@ -17,11 +17,11 @@ HELP = "the light ablation: RMSE against light intensity with the filter on and 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lights", type=light, nargs="+", default=list(DEFAULT_LIGHTS),
                         help=f"light intensities (default {' '.join(f'{v:g}' for v in DEFAULT_LIGHTS)})")
-    simulation_options(parser, 2, "Monte Carlo seeds per cell (default 2)", "all available")
+    simulation_options(parser, 2, "Monte Carlo seeds per cell (default 2)")
 
 
 def run(args: argparse.Namespace) -> int:
-    names = estimator_names(args.estimators)
+    names = estimator_names(args)
     out = out_of(args)
     sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args),
                       timeout=args.timeout)

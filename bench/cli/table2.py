@@ -18,15 +18,14 @@ HELP = ("the paper's Table 2 on the simulated building (Monte Carlo) and Victori
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    simulation_options(parser, DEFAULT_SEEDS, f"Monte Carlo seeds (default {DEFAULT_SEEDS})",
-                       "all available, plug-ins included")
+    simulation_options(parser, DEFAULT_SEEDS, f"Monte Carlo seeds (default {DEFAULT_SEEDS})")
     light_options(parser)
     parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
 
 
 def run(args: argparse.Namespace) -> int:
-    names = estimator_names(args.estimators)
+    names = estimator_names(args)
     out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
                         workers=args.workers, cache=run_cache_of(args), timeout=args.timeout)
@@ -35,5 +34,6 @@ def run(args: argparse.Namespace) -> int:
         written.append(record_table2(result, out / "table2.rrd", workers=workers_of(args)))
     print(markdown(result.table, args.command), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)
-    code = failures(result.failures)
+    benchmarks = [b for _, b in result.seeds] + ([result.victoria_park] if result.victoria_park else [])
+    code = failures([*result.failures, *filter(None, (b.reference_failure for b in benchmarks))])
     return code if result.seeds else FAILED

@@ -18,7 +18,9 @@ stopping the command goes through, as `Interrupted` (a signal, see `bench.cli.ma
 KeyboardInterrupt where Ctrl-C still has Python's own handler (then it may be the user's).
 
 The reference is the data set's truth, else the batch optimum (the 'batch' estimator's
-result, reused when 'batch' is among those run, otherwise run once on its own).
+result, reused when 'batch' is among those run, otherwise run once on its own). A batch
+optimum that fails leaves no reference: every metric is n/a, and the benchmark counts it as a
+failure of its own (`Benchmark.failures`), saying why.
 """
 
 from __future__ import annotations
@@ -94,18 +96,36 @@ class Reference:
 
 @dataclass(frozen=True, eq=False)
 class Benchmark:
-    """Every estimator's result on one stream, the reference and, if there is none, why."""
+    """Every estimator's result on one stream and the reference they are measured against.
+    reference None: it failed (reference_error says why, e.g. "the batch optimum failed (step 3:
+    ConvergenceError: ...)"), so no row has a metric; that is a failure of its own (`failures`)."""
 
     dataset: str
     stream_hash: str
     n_steps: int
     results: tuple[RunResult, ...]
     reference: Reference | None
-    reference_note: str
+    reference_error: str  # "" when there is a reference
 
     @property
     def failed(self) -> tuple[RunResult, ...]:
         return tuple(r for r in self.results if not r.ok)
+
+    @property
+    def reference_note(self) -> str:
+        """The reference line of a table without one: that it failed, why, and what that leaves."""
+        return f"FAILED: {self.reference_error}, so every metric is n/a"
+
+    @property
+    def reference_failure(self) -> tuple[str, str] | None:
+        """("the reference of <data set>", why) if the reference failed, else None."""
+        return None if self.reference is not None else (f"the reference of {self.dataset}", self.reference_error)
+
+    @property
+    def failures(self) -> tuple[tuple[str, str], ...]:
+        """(what, why) of each failure: every failed run, then the reference if it failed."""
+        runs = tuple((r.name, r.error) for r in self.failed)
+        return runs if self.reference_failure is None else (*runs, self.reference_failure)
 
 
 def cheap_covariance(estimator: Estimator) -> bool:
@@ -241,7 +261,7 @@ def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunRes
                  reference: Reference | None = None) -> Benchmark:
     """The benchmark of `results` on `dataset`, measured against `reference` if given, else the
     truth, else the batch optimum (`batch`, or the 'batch' estimator among the results)."""
-    note = ""
+    error = ""
     if reference is None:
         reference = truth_reference(dataset)
     if reference is None:
@@ -249,8 +269,8 @@ def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunRes
         if batch is not None and batch.ok:
             reference = Reference("batch optimum", batch.trajectory, batch.landmark_means(), False)
         else:
-            note = f"none, the batch optimum failed ({batch.error if batch else 'not run'})"
-    return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, note)
+            error = f"the batch optimum failed ({batch.error})" if batch else "the batch optimum was not run"
+    return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, error)
 
 
 def evaluate(result: RunResult, reference: Reference | None) -> Metrics:

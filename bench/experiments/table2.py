@@ -89,6 +89,9 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         if not result.ok:
             failures.append(f"seed {seed}: {result.error}")
             continue
+        if bench.reference is None:
+            failures.append(f"seed {seed}: no metrics, {bench.reference_error}")
+            continue
         metrics.append(evaluate(result, bench.reference))
         n_poses += bench.n_steps + 1
     rmse = [m.rmse for m in metrics if m.rmse is not None]

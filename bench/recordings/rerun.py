@@ -344,7 +344,7 @@ def write_recording(
     path_every: int = 10,
     ellipse_budget: int = ELLIPSE_BUDGET,
 ) -> Path:
-    """Write one run as a Rerun recording at path (an .rrd with the default blueprint inside).
+    """Write one run as a Rerun recording at path (an .rrd: the data, then the default blueprint).
 
     truth (T+1, 3) or None; landmarks_truth {id: (2,)} or None; walls (M, 2, 2) segments or
     None; frames is consumed lazily and only frames whose step is a multiple of frame_every are
@@ -363,7 +363,7 @@ def write_recording(
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream(APPLICATION_ID)
-    rec.save(out, default_blueprint=blueprint(top_down_eye(np.concatenate([*tracks_xy, *layers.xy()]))))
+    rec.save(out)
     try:
         rec.send_recording_name(name)
         _log_static(rec, layers)
@@ -375,6 +375,13 @@ def write_recording(
         for frame in frames:
             if frame.step % frame_every == 0:
                 _log_frame(rec, frame, jpeg_quality)
+        # The layout goes last, so that the head of the file (`rerun rrd print ... | head`) is
+        # data; flushed first, since the logged data waits in Rerun's batcher while the
+        # blueprint goes straight to the file. As save(default_blueprint=...) would: the
+        # default layout, active until the user edits it.
+        rec.flush()
+        rec.send_blueprint(blueprint(top_down_eye(np.concatenate([*tracks_xy, *layers.xy()]))),
+                           make_active=False, make_default=True)
     except BaseException:
         rec.disconnect()
         out.unlink(missing_ok=True)  # no half-written recording is left behind

@@ -36,13 +36,17 @@ class Column:
     fmt: str = ".3f"
 
 
-def _status(result: RunResult, _: Metrics) -> str:
-    return "ok" if result.ok else f"failed: {result.error}"
+def status(result: RunResult, benchmark: Benchmark) -> str:
+    """A row's status: ok, its failure, or that its run is fine but has nothing to be measured
+    against (the reference failed)."""
+    if not result.ok:
+        return f"failed: {result.error}"
+    return "ok" if benchmark.reference is not None else f"no metrics: {benchmark.reference_error}"
 
 
 COLUMNS = (
     Column("name", "name", lambda r, m: r.name, ""),
-    Column("status", "status", _status, ""),
+    Column("status", "status", lambda r, m: None, ""),  # filled by `status`, which needs the benchmark
     Column("RMSE m", "rmse", lambda r, m: m.rmse),
     Column("max \\|e_x\\| m", "max_error_x", lambda r, m: m.max_error_x),
     Column("max \\|e_y\\| m", "max_error_y", lambda r, m: m.max_error_y),
@@ -59,6 +63,11 @@ def evaluated(benchmark: Benchmark) -> list[tuple[RunResult, Metrics]]:
 
 def metrics_json(benchmark: Benchmark) -> dict[str, dict[str, float | None]]:
     return {r.name: {f: getattr(m, f) for f in JSON_FIELDS} for r, m in evaluated(benchmark)}
+
+
+def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics) -> list:
+    """One row's cells, in the order of COLUMNS."""
+    return [status(result, benchmark) if c.csv_name == "status" else c.value(result, metrics) for c in COLUMNS]
 
 
 def _cell(value, fmt: str) -> str:
@@ -94,7 +103,8 @@ def markdown(benchmark: Benchmark, command: str) -> str:
         "| " + " | ".join(c.heading for c in COLUMNS) + " |",
         "|" + "|".join("---" for _ in COLUMNS) + "|",
     ]
-    lines += ["| " + " | ".join(_cell(c.value(r, m), c.fmt) for c in COLUMNS) + " |" for r, m in rows]
+    lines += ["| " + " | ".join(_cell(v, c.fmt) for c, v in zip(COLUMNS, _values(benchmark, r, m))) + " |"
+              for r, m in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -103,7 +113,7 @@ def csv_text(benchmark: Benchmark) -> str:
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow([c.csv_name for c in COLUMNS] + ["stream_hash", "reference"])
     for r, m in evaluated(benchmark):
-        values = [c.value(r, m) for c in COLUMNS]
+        values = _values(benchmark, r, m)
         writer.writerow(["" if v is None else v for v in values] + [benchmark.stream_hash, reference_text(benchmark)])
     return out.getvalue()
 
