@@ -21,7 +21,7 @@ from plugin_support import REPO, gone, install_misbehaving, worker_processes
 from bench.cli import run as run_command
 from bench.cli.main import main
 from bench.core.pool import parallel_pool
-from bench.core.run_cache import RunCache
+from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_one
 from bench.data.dlr import write_dlr
 from bench.frontend.scenario import Scenario
@@ -85,6 +85,7 @@ def test_a_signal_stops_table2_keeps_the_finished_runs_and_leaves_no_process(
     assert "Traceback" not in err
     assert all(line.startswith(("observation stream", "table2: ")) for line in lines[:-1]), err  # progress only
     assert not out.exists()  # no table of half the runs
+    code_fingerprint.cache_clear()  # the code as the command saw it, not as this process first hashed it
     reader = RunCache(cache / "runs")
     stream = scenario.stream(quiet=True)
     keys = [reader.key("ekf", source.dataset().stream_hash()) for source in scenario.sources(stream, (0, 1))]
