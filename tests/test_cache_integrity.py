@@ -438,3 +438,17 @@ def test_an_entry_is_readable_as_the_umask_allows(tmp_path):
     finally:
         os.umask(old)
     assert (tmp_path / "e.npz").stat().st_mode & 0o777 == 0o644
+
+
+def test_table2_names_a_damaged_run_entry_on_stderr(tmp_path, capsys):
+    """The command line says which entry it found damaged, removed and ran again (not only
+    table2.md)."""
+    argv = ["table2", "--steps", "5", "--seeds", "1", "--estimator", "ekf", "--no-victoria", "--no-rerun",
+            "--workers", "1", "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")]
+    assert main(argv) == 0
+    (entry,) = (tmp_path / "cache" / "runs").glob("*.npz")
+    entry.write_bytes(b"")
+    capsys.readouterr()
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert f"run cache: {entry}: ValueError: an empty file; removed, it is made again" in err, err

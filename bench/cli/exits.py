@@ -28,3 +28,10 @@ def failures(failed: Iterable[tuple[str, str]]) -> int:
         print(f"{PROG}: {name} failed: {reason}", file=sys.stderr)
         code = FAILED
     return code
+
+
+def damaged(notes: Iterable[str]) -> None:
+    """Print each run-cache entry found damaged or wrong (and so removed and made again) on
+    stderr, as the stream cache prints its own."""
+    for note in notes:
+        print(f"run cache: {note}", file=sys.stderr)

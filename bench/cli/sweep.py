@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli.exits import failures
+from bench.cli.exits import damaged, failures
 from bench.cli.options import estimator_names, light, out_of, run_cache_of, scenario_of, simulation_options
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
 from bench.reports.sweep import markdown, write_sweep
@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_of(args)
     sweep = run_sweep(names, args.lights, args.seeds, scenario_of(args), args.workers, run_cache_of(args),
                       timeout=args.timeout)
+    damaged(sweep.cache_notes)
     written = write_sweep(sweep, names, out, args.command)
     print(markdown(sweep, names, args.command), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli.exits import FAILED, failures
+from bench.cli.exits import FAILED, damaged, failures
 from bench.cli.options import (estimator_names, light_options, out_of, run_cache_of, scenario_of, simulation_options,
                                workers_of)
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
@@ -29,6 +29,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
                         workers=args.workers, cache=run_cache_of(args), timeout=args.timeout)
+    damaged(result.table.cache_notes)
     written = write_table2(result, out, args.command)
     if result.seeds and not args.no_rerun:
         written.append(record_table2(result, out / "table2.rrd", workers=workers_of(args)))
