@@ -1,13 +1,12 @@
 """Every case of the bad-input corpus (tests/data/bad_inputs, MANIFEST.csv) through the command
 line, as a user would meet it: exit 2 and one short line on stderr naming the file and line,
 saying what is wrong, without a traceback. TUM files have no command that reads them, so their
-cases go through `read_tum` and the command line's own formatting of an error."""
+cases go through `read_tum` and the command line's own formatting of an error. The corpus's
+reading and the judge are `bench.experiments.reliability`'s, which `vslam-bench reliability`
+runs in fresh processes."""
 
 from __future__ import annotations
 
-import csv
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,30 +16,17 @@ from bench.cli.exits import BAD_INPUT, PROG
 from bench.core.errors import DataError
 from bench.data.parsing import LANDMARK_ID, Record, quote, read_lines
 from bench.data.tum import read_tum
+from bench.experiments import reliability
+from bench.experiments.reliability import CORPUS, ERROR, CorpusCase, bad_input_problems, corpus_cases, corpus_script
 
-CORPUS = Path(__file__).resolve().parent / "data" / "bad_inputs"
-ERROR = f"{PROG}: error: "
-MAX_MESSAGE = 300  # characters of the stderr line, with a path of PATH_ALLOWANCE characters
-PATH_ALLOWANCE = 100
-
-
-def _corpus_script():
-    """tests/data/bad_inputs/make_corpus.py, imported from its path (it is no package)."""
-    spec = importlib.util.spec_from_file_location("make_corpus", CORPUS / "make_corpus.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
-
-
-corpus = _corpus_script()
-ROWS = list(csv.DictReader((CORPUS / "MANIFEST.csv").read_text(encoding="utf-8").splitlines()))
+corpus = corpus_script(CORPUS)
+CASES = corpus_cases(CORPUS)
 
 
 def test_the_corpus_is_what_its_script_writes() -> None:
     """MANIFEST.csv and the files are make_corpus.py's output (re-run it after editing a case),
     and every file of the directory belongs to a case."""
-    assert ROWS == [c.row() for c in corpus.CASES]
+    assert CASES == [CorpusCase(**c.row()) for c in corpus.CASES]
     written = {name: data for c in corpus.CASES for name, data in c.files.items()}
     for name, data in written.items():
         assert (CORPUS / name).read_bytes() == data, name
@@ -50,48 +36,46 @@ def test_the_corpus_is_what_its_script_writes() -> None:
     assert {c.format for c in corpus.CASES} == {"dlr", "g2d", "tum"}
 
 
-def stderr_of(fmt: str, path: Path, out: Path, capsys: pytest.CaptureFixture[str]) -> str:
-    """What the user sees on stderr when the file `path` of format `fmt` is read."""
-    if fmt == "tum":
+def test_the_judges_promise_is_the_command_lines() -> None:
+    """The reliability experiment states the promise on its own (it may not import the command
+    line): it must be the command line's."""
+    assert ERROR == f"{PROG}: error: " and reliability.BAD_INPUT == BAD_INPUT
+
+
+def check(case: CorpusCase, directory: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The case read as the user meets it (TUM: `read_tum` and the boundary's formatting), judged."""
+    path, named = case.paths(directory)
+    out = tmp_path / "out"
+    if case.format == "tum":
         with pytest.raises(DataError) as info:
             read_tum(path)
         message = cli.user_error(info.value)
         assert message is not None  # the boundary takes it for bad input, not a bug
-        return f"{ERROR}{message}\n"
-    code = cli.main(["run", "--dataset", f"{fmt}:{path}", "--estimator", "ekf", "--no-rerun",
-                     "--progress", "never", "--out", str(out)])
-    captured = capsys.readouterr()
-    assert code == BAD_INPUT, captured.err
-    assert captured.out == "" and not out.exists()  # failed while loading: nothing ran, nothing written
-    return captured.err
+        err = f"{ERROR}{message}\n"
+        problems = bad_input_problems(case, named, err, exit_code=None)
+    else:
+        code = cli.main(["run", "--dataset", f"{case.format}:{path}", "--estimator", "ekf", "--no-rerun",
+                         "--progress", "never", "--out", str(out)])
+        captured = capsys.readouterr()
+        err = captured.err
+        problems = bad_input_problems(case, named, err, exit_code=code, stdout=captured.out, wrote=out.exists())
+    assert not problems, f"{problems}: {err[:500]}"
 
 
-def check(row: dict[str, str], directory: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = directory / row["case"].removeprefix("generated:")
-    named = directory / (row["names"] or path.name)
-    err = stderr_of(row["format"], path, tmp_path / "out", capsys)
-    assert err.count("\n") == 1 and err.endswith("\n"), err[:500]
-    assert "Traceback" not in err
-    where = f"{named}:{row['line']}: " if row["line"] else f"{named}: "
-    assert err.startswith(ERROR + where), err[:500]
-    assert row["fragment"] in err, err[:500]
-    assert len(err) - len(str(named)) + PATH_ALLOWANCE < MAX_MESSAGE, err
+SMALL = [c for c in CASES if not c.generated]
+LARGE = [c for c in CASES if c.generated]
 
 
-SMALL = [r for r in ROWS if not r["case"].startswith("generated:")]
-LARGE = [r for r in ROWS if r["case"].startswith("generated:")]
+@pytest.mark.parametrize("case", SMALL, ids=[c.case for c in SMALL])
+def test_small_case(case: CorpusCase, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    check(case, CORPUS, tmp_path, capsys)
 
 
-@pytest.mark.parametrize("row", SMALL, ids=[r["case"] for r in SMALL])
-def test_small_case(row: dict[str, str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    check(row, CORPUS, tmp_path, capsys)
-
-
-@pytest.mark.parametrize("row", LARGE, ids=[r["case"] for r in LARGE])
-def test_large_case(row: dict[str, str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("case", LARGE, ids=[c.case for c in LARGE])
+def test_large_case(case: CorpusCase, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """A 1 MB line, built here rather than committed: the message quotes 60 characters of it."""
-    corpus.build(row["case"].removeprefix("generated:"), tmp_path)
-    check(row, tmp_path, tmp_path, capsys)
+    corpus.build(case.file, tmp_path)
+    check(case, tmp_path, tmp_path, capsys)
 
 
 # --- the one grammar, token by token ---------------------------------------------------------------

@@ -25,8 +25,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from types import FrameType
 
-from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_recording, perf_table2, planning, run,
-                       sweep, table2)
+from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_memory, perf_recording, perf_table2,
+                       planning, reliability, run, sweep, table2)
 from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
 from bench.cli.options import version_option
 from bench.core.errors import BenchError, Interrupted
@@ -35,7 +35,7 @@ from estimators.registry import UnknownEstimatorError
 DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static environment\" measured: "
                "EKF, CKF, SRCKF, iSAM2 and a batch optimum on one observation stream")
 COMMANDS = (listing, run, table2, sweep, export, navigate, calibrate, filters, planning, perf, perf_table2,
-            perf_recording)
+            perf_recording, perf_memory, reliability)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -151,30 +151,34 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
     docstring) or non-finite output becomes a failed result naming the step."""
     n = len(dataset.steps)
     seconds = 0.0
-    means: list[np.ndarray] = []
-    covs: list[np.ndarray] = []
+    # pose() after each step, where it is cheap: (n + 1, 3) and (n + 1, 3, 3), filled in place (an array
+    # per pose took 330 bytes a step)
+    means: np.ndarray | None = None
+    covs: np.ndarray | None = None
     stage = "create"
 
     def failed(reason: str) -> RunResult:
         return RunResult(name, reason, None, None, None, None, seconds, n)
 
-    def record(estimator: Estimator) -> None:
+    def record(k: int, estimator: Estimator) -> None:
         mean, cov = estimator.pose()
-        _finite("pose() mean", mean)
-        _finite("pose() covariance", cov)
-        means.append(np.array(mean, float))
-        covs.append(np.array(cov, float))
+        for label, value, into in (("pose() mean", mean, means), ("pose() covariance", cov, covs)):
+            _finite(label, value)
+            if np.shape(value) != into.shape[1:]:
+                raise ValueError(f"{label} has shape {np.shape(value)}, expected {into.shape[1:]}")
+            into[k] = value
 
     try:
         estimator = factory()
         stage = "step 0"
-        recording = cheap_covariance(estimator)
+        if cheap_covariance(estimator):
+            means, covs = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
         with Progress(n, name, mode=progress) as bar:
             t0 = time.perf_counter()
             for k in dataset.feed(estimator):
                 seconds += time.perf_counter() - t0
-                if recording:
-                    record(estimator)
+                if means is not None:
+                    record(k, estimator)
                 if k:
                     bar.advance()
                 stage = f"step {k + 1}"
@@ -191,8 +195,7 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
         if stops_the_command(exc):
             raise
         return failed(f"{stage}: {failure_reason(exc)}")
-    result = RunResult(name, None, trajectory, landmarks, np.array(means) if recording else None,
-                       np.array(covs) if recording else None, seconds, n)
+    result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n)
     problem = output_problem(result)
     return result if problem is None else failed(problem)
 

@@ -44,12 +44,13 @@ prior is not written), `read_dlr` reads it when it exists.
 
 from __future__ import annotations
 
+from array import array
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from bench.core.dataset import Dataset, Step
+from bench.core.dataset import Dataset, RaggedRows, StepsBuilder
 from bench.core.errors import DataError
 from bench.data.parsing import LANDMARK_ID, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
@@ -105,10 +106,11 @@ def truth_path(path: str | Path) -> Path:
 def read_dlr(path: str | Path) -> Dataset:
     """A DLR file (and its companion truth file, if any) as a Dataset in our frame."""
     path = str(path)
-    odometry: list[Odometry] = []
+    steps = StepsBuilder()  # the steps' numbers in arrays, not a message object each
     images: list[str] = []
-    observations: list[list[Observation]] = [[]]  # [0]: before the first STEP
-    quality: list[list[float]] = [[]]
+    initial: list[Observation] = []  # before the first STEP
+    initial_quality: list[float] = []
+    quality = array("d")  # of every observation after the first STEP, in order
     skipped: Counter[str] = Counter()
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
@@ -116,10 +118,8 @@ def read_dlr(path: str | Path) -> Dataset:
             r = record(tokens, STEP_FIELDS, path=path, line=lineno)
             v = r.numbers(STEP_FIELDS[1:])
             delta, cov = mirror(np.array([v["dX"], v["dY"], v["dPhi"]]), _matrix(v, STEP_COV, 3))
-            odometry.append(r.build(lambda: Odometry(delta, cov), _covariance_name(STEP_COV)))
+            steps.step(r.build(lambda: Odometry(delta, cov), _covariance_name(STEP_COV)))
             images.append(r.fields["image"])
-            observations.append([])
-            quality.append([])
         elif tag in LANDMARK_TAGS:
             r = record(tokens, LANDMARK_FIELDS, path=path, line=lineno)
             v = r.numbers(LANDMARK_FIELDS[:-1])
@@ -127,23 +127,29 @@ def read_dlr(path: str | Path) -> Dataset:
             if not 0.0 <= v["quality"] <= 1.0:
                 raise r.error(f"field quality is {v['quality']}, outside 0..1")
             xy, cov = mirror(np.array([v["pX"], v["pY"]]), _matrix(v, LANDMARK_COV, 2))
-            observations[-1].append(r.build(lambda: Observation(lid, xy, cov), _covariance_name(LANDMARK_COV)))
-            quality[-1].append(v["quality"])
+            observation = r.build(lambda: Observation(lid, xy, cov), _covariance_name(LANDMARK_COV))
+            if len(steps):
+                steps.observe(observation)
+                quality.append(v["quality"])
+            else:
+                initial.append(observation)
+                initial_quality.append(v["quality"])
         elif tag in SKIPPED_TAGS:
             skipped[tag] += 1
         else:
             raise unknown_tag(tag, ("STEP", *LANDMARK_TAGS, *SKIPPED_TAGS), path=path, line=lineno)
-    if not odometry:
+    if not len(steps):
         raise DataError("no STEP line", path=path)
-    companion = _read_truth(truth_path(path), len(odometry)) if truth_path(path).is_file() else {}
+    companion = _read_truth(truth_path(path), len(steps)) if truth_path(path).is_file() else {}
+    built = steps.build()
     return Dataset(
         name=Path(path).stem,
-        steps=tuple(Step(o, tuple(obs)) for o, obs in zip(odometry, observations[1:])),
-        initial_observations=tuple(observations[0]),
+        steps=built,
+        initial_observations=tuple(initial),
         meta={
             "images": tuple(images),
-            "quality": tuple(tuple(q) for q in quality[1:]),
-            "initial_quality": tuple(quality[0]),
+            "quality": RaggedRows(np.frombuffer(quality, float), built.starts),
+            "initial_quality": tuple(initial_quality),
             "skipped_lines": dict(skipped),
         },
         **companion,
@@ -160,7 +166,7 @@ def _read_truth(path: Path, n_steps: int) -> dict:
     landmarks_truth)."""
     path_s = str(path)
     out: dict = {}
-    poses: list[list[float]] = []
+    poses = array("d")  # x, y, theta of each pose in turn: 8 bytes a number, no list per pose
     landmarks: dict[int, np.ndarray] = {}
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
@@ -174,7 +180,7 @@ def _read_truth(path: Path, n_steps: int) -> dict:
             out["prior_cov"] = cov
         elif tag == "TRUTH":
             v = record(tokens, TRUTH_FIELDS, path=path_s, line=lineno).numbers(TRUTH_FIELDS)
-            poses.append([v["x"], v["y"], v["theta"]])
+            poses.extend((v["x"], v["y"], v["theta"]))
         elif tag == "LANDMARK_TRUTH":
             r = record(tokens, LANDMARK_TRUTH_FIELDS, path=path_s, line=lineno)
             lid = r.identifier("id", LANDMARK_ID)
@@ -185,12 +191,12 @@ def _read_truth(path: Path, n_steps: int) -> dict:
         else:
             raise unknown_tag(tag, ("PRIOR", "TRUTH", "LANDMARK_TRUTH"), path=path_s, line=lineno)
     if poses:
-        if len(poses) != n_steps + 1:
+        if len(poses) != 3 * (n_steps + 1):
             raise DataError(
-                f"{len(poses)} TRUTH lines for {n_steps} STEPs (expected {n_steps + 1}, one per pose)",
+                f"{len(poses) // 3} TRUTH lines for {n_steps} STEPs (expected {n_steps + 1}, one per pose)",
                 path=path_s,
             )
-        out["truth"] = np.array(poses)
+        out["truth"] = np.frombuffer(poses, float).reshape(-1, 3)
     if landmarks:
         out["landmarks_truth"] = landmarks
     return out

@@ -64,37 +64,40 @@ def quote(text: str) -> str:
     return f"{shown[:QUOTE_LIMIT + 1]}{shown[0]}... ({len(text)} characters)"
 
 
-def decode(data: bytes, path: str) -> str:
-    """`data` as UTF-8 text (a leading byte-order mark dropped); the first byte that is not
-    UTF-8 is a DataError at its line and column (counted in characters), not at a byte offset."""
-    body = data[len(codecs.BOM_UTF8):] if data.startswith(codecs.BOM_UTF8) else data
+def decode(line: bytes, path: str, lineno: int) -> str:
+    """Line `lineno` of a file as UTF-8 text; its first byte that is not UTF-8 is a DataError at
+    its line and column (counted in characters), not at a byte offset."""
     try:
-        return body.decode("utf-8")
+        return line.decode("utf-8")
     except UnicodeDecodeError as exc:
-        start = body.rfind(b"\n", 0, exc.start) + 1
-        line = body.count(b"\n", 0, exc.start) + 1
-        column = len(body[start:exc.start].decode("utf-8")) + 1
-        raise DataError(f"not UTF-8 text (byte 0x{body[exc.start]:02x} at column {column})",
-                        path=path, line=line) from None
+        column = len(line[:exc.start].decode("utf-8")) + 1
+        raise DataError(f"not UTF-8 text (byte 0x{line[exc.start]:02x} at column {column})",
+                        path=path, line=lineno) from None
 
 
 def read_lines(path: str | Path) -> Iterator[tuple[int, list[str]]]:
     """(line number, fields) of each line that is neither blank nor a `#` comment; a missing,
-    unreadable, undecodable or empty file is a DataError naming it."""
+    unreadable, undecodable or empty file is a DataError naming it (a bad byte where its line
+    is read). One line at a time: a file never lies in memory whole (a DLR file of 200,000
+    steps, 65 MiB, took 245 MiB as text split into lines)."""
     p = Path(path)
     if not p.is_file():
         raise DataError("no such file", path=str(p))
     try:
-        data = p.read_bytes()
+        with p.open("rb") as f:
+            blank = True  # only " \t\r\n" so far
+            for lineno, raw in enumerate(f, start=1):
+                if lineno == 1:
+                    raw = raw.removeprefix(codecs.BOM_UTF8)
+                text = decode(raw.removesuffix(b"\n"), str(p), lineno)
+                blank = blank and not text.strip(" \t\r")
+                line = text.removesuffix("\r").strip(" \t")
+                if line and not line.startswith("#"):
+                    yield lineno, SEPARATOR.split(line)
     except OSError as exc:
         raise DataError(f"cannot read: {exc.strerror or exc}", path=str(p)) from None
-    text = decode(data, str(p))
-    if not text.strip(" \t\r\n"):
+    if blank:
         raise DataError("the file is empty", path=str(p))
-    for lineno, raw in enumerate(text.split("\n"), start=1):
-        line = raw.removesuffix("\r").strip(" \t")
-        if line and not line.startswith("#"):
-            yield lineno, SEPARATOR.split(line)
 
 
 @dataclass(frozen=True)
