@@ -166,14 +166,15 @@ def test_any_base_exception_of_an_estimator_is_its_failure(exception, reason, mo
 
 def test_a_keyboard_interrupt_is_the_users_while_nobody_took_ctrl_c_over(monkeypatch):
     monkeypatch.setattr(ExitsWith, "exception", KeyboardInterrupt())
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # as Python starts
-    with pytest.raises(KeyboardInterrupt):  # may be the user's Ctrl-C: it stops whatever runs
-        run_one("x", ExitsWith, simulated(n_steps=3), progress="never")
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a worker process (or taken over, as by main)
+    # as Python starts in a terminal (a shell's background job starts with SIGINT ignored)
+    session = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
+        with pytest.raises(KeyboardInterrupt):  # may be the user's Ctrl-C: it stops whatever runs
+            run_one("x", ExitsWith, simulated(n_steps=3), progress="never")
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # as in a worker process (or taken over, as by main)
         assert run_one("x", ExitsWith, simulated(n_steps=3), progress="never").error == "step 0: KeyboardInterrupt"
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGINT, session)
 
 
 @pytest.fixture
