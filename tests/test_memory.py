@@ -153,14 +153,14 @@ def test_the_long_run_is_laps_of_one_loop_with_its_truth():
 
 
 def test_the_memory_report_states_the_floor_the_growth_and_the_target():
-    runs = tuple(MemoryRun(name, n, False, peak, 1.0, 0) for name, peaks in (("ekf", (220, 240, 280)),
-                                                                             ("isam2", (225, 400, 2000)))
+    runs = tuple(MemoryRun(name, n, False, peak, 1.0, None if peak == 2000 else 0)
+                 for name, peaks in (("ekf", (220, 240, 280)), ("isam2", (225, 400, 2000)))
                  for n, peak in zip((FLOOR_STEPS, 20_000, 200_000), peaks))
-    result = PerfMemoryResult((20_000, 200_000), ("ekf", "isam2"), 215.0,
+    result = PerfMemoryResult((20_000, 200_000), ("ekf", "isam2"), 600.0, 215.0,
                               runs + (MemoryRun("ekf", 20_000, True, 1500.0, 9.0, 0),))
-    assert result.bytes_per_step("ekf") == pytest.approx(40 * 2**20 / 180_000)
+    assert result.bytes_per_step("ekf") == pytest.approx(40 * 2**20 / 180_000) and result.bytes_per_step("isam2") is None
     text = markdown(result, "vslam-bench perf-memory")
     assert "Command: `vslam-bench perf-memory`" in text and "Machine: " in text
     assert f"| ekf | 220 | 240 | 280 | {40 * 2**20 / 180_000:.0f} | 1 / 1 / 1 | <= 286 MiB at 200,000 steps: met |" in text
-    assert "| isam2 | 225 | 400 | 2000 |" in text and "none (a smoother)" in text
+    assert "| isam2 | 225 | 400 | >= 2000 (killed after 600 s) | n/a |" in text and "none (a smoother)" in text
     assert "peak at 215 MiB" in text and "ekf on 20,000 steps peaks at 1500 MiB (9 s), against 240 MiB" in text

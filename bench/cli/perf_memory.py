@@ -7,9 +7,9 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import FAILED, OK
-from bench.cli.options import estimator_names, estimator_option, out_of, positive_int
+from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, seconds
 from bench.core.errors import ConfigError
-from bench.experiments.perf_memory import ESTIMATORS, FLOOR_STEPS, SIZES, MemoryRun, run_perf_memory
+from bench.experiments.perf_memory import ESTIMATORS, FLOOR_STEPS, LIMIT, SIZES, MemoryRun, run_perf_memory
 from bench.reports.files import write_report
 from bench.reports.perf_memory import markdown
 
@@ -24,12 +24,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=positive_int, action="append", metavar="N",
                         help=f"a file length to measure (repeatable; default {' and '.join(map(str, SIZES))})")
     estimator_option(parser, " ".join(ESTIMATORS))
+    parser.add_argument("--limit", type=seconds, default=LIMIT, metavar="SECONDS",
+                        help=f"seconds a run may take before it is killed, its peak so far reported (default {LIMIT:g})")
 
 
 def _said(run: MemoryRun) -> None:
     what = " with the recording" if run.recording else ""
+    ended = "" if run.exit_code == 0 else ", killed" if run.exit_code is None else f", exit {run.exit_code}"
     print(f"perf-memory: {run.estimator} on {run.steps} steps{what}: {run.seconds:.0f} s, peak {run.peak_mib:.0f} MiB"
-          + ("" if run.exit_code == 0 else f", exit {run.exit_code}"), file=sys.stderr, flush=True)
+          + ended, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,6 +40,6 @@ def run(args: argparse.Namespace) -> int:
     if any(n <= FLOOR_STEPS for n in args.steps or ()):
         raise ConfigError(f"--steps must be more than {FLOOR_STEPS}, the length of the floor's file")
     names = estimator_names(args) if args.estimators or args.plugins else list(ESTIMATORS)
-    result = run_perf_memory(args.steps or SIZES, names, on_run=_said)
+    result = run_perf_memory(args.steps or SIZES, names, args.limit, on_run=_said)
     write_report(out, markdown(result, args.command))
-    return FAILED if any(r.exit_code != 0 for r in result.runs) else OK
+    return FAILED if any(r.exit_code not in (0, None) for r in result.runs) else OK  # None: past --limit, by design

@@ -4,7 +4,7 @@ NAME --no-rerun`, each run in a fresh process, on simulated DLR files of a few l
 steps grows). A file of FLOOR_STEPS steps gives each estimator's floor (the imports, the
 interpreter, the estimator's start-up); the bytes a step costs are the slope between the two
 longest files. One more run keeps the Rerun recording (`run` without --no-rerun), to show what
-it adds.
+it adds. A run still going after LIMIT seconds is killed, its peak so far reported.
 
 `run_perf_memory` returns a `PerfMemoryResult`; `bench.reports.perf_memory` writes it to
 results/memory.md (`vslam-bench perf-memory`), against the issue's target.
@@ -12,10 +12,9 @@ results/memory.md (`vslam-bench perf-memory`), against the issue's target.
 
 from __future__ import annotations
 
-import subprocess
+import math
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,12 +23,13 @@ import numpy as np
 
 from bench.core.dataset import Dataset, StepArrays
 from bench.data.dlr import write_dlr
-from bench.experiments.perf_table2 import PEAK_OF
+from bench.experiments.peak import measured
 from estimators import Observation
 from estimators.models import compose, observe_many
 
 SIZES = (20_000, 200_000)
 FLOOR_STEPS = 100
+LIMIT = 300.0  # seconds a run may take before it is killed (iSAM2 on 200,000 steps takes longer)
 ESTIMATORS = ("ekf", "ckf", "srckf", "isam2", "batch")
 IMPORTS = "import bench.cli.main"  # what every command imports before it starts
 
@@ -73,24 +73,26 @@ def long_run(n_steps: int, seed: int = 0) -> Dataset:
 @dataclass(frozen=True)
 class MemoryRun:
     """One `vslam-bench run` of one estimator on the file of `steps` steps: peak RSS (MiB) of
-    its process, wall seconds, exit code (0; 1: the estimator failed; else the process died, e.g.
-    out of memory); `recording`: with the Rerun recording."""
+    its process, wall seconds, exit code (0; 1: the estimator failed; None: killed past the time
+    limit, its peak so far; else the process died, e.g. out of memory); `recording`: with the
+    Rerun recording."""
 
     estimator: str
     steps: int
     recording: bool
     peak_mib: float
     seconds: float
-    exit_code: int
+    exit_code: int | None
 
 
 @dataclass(frozen=True)
 class PerfMemoryResult:
-    """Every run (FLOOR_STEPS and each of `sizes` per estimator, then the recording run) and the
-    peak of the imports alone."""
+    """Every run (FLOOR_STEPS and each of `sizes` per estimator, then the recording run), each
+    killed past `limit` seconds, and the peak of the imports alone."""
 
     sizes: tuple[int, ...]
     estimators: tuple[str, ...]
+    limit: float
     imports_mib: float
     runs: tuple[MemoryRun, ...]
 
@@ -99,19 +101,14 @@ class PerfMemoryResult:
         return next((r for r in self.runs if (r.estimator, r.steps, r.recording) == wanted), None)
 
     def bytes_per_step(self, estimator: str) -> float | None:
-        """The peak's growth per step between the two longest files (None with fewer than two)."""
+        """The peak's growth per step between the two longest files (None with fewer than two, or
+        where one was killed or has no peak)."""
         if len(self.sizes) < 2:
             return None
         short, long = (self.run(estimator, n) for n in self.sizes[-2:])
+        if any(r.exit_code is None or math.isnan(r.peak_mib) for r in (short, long)):
+            return None
         return (long.peak_mib - short.peak_mib) * 2**20 / (long.steps - short.steps)
-
-
-def measured(argv: list[str]) -> tuple[float, float, int]:
-    """Wall seconds, peak RSS in MiB and exit code of `argv` run in a fresh process (through
-    perf_table2's PEAK_OF): a run that fails or is killed (out of memory) is a result too."""
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", PEAK_OF, *argv], capture_output=True, text=True)
-    return time.perf_counter() - start, int(done.stdout.split()[-1]) / 1024.0, done.returncode
 
 
 def run_command(path: Path, estimator: str, out: Path, recording: bool = False) -> list[str]:
@@ -120,18 +117,19 @@ def run_command(path: Path, estimator: str, out: Path, recording: bool = False) 
             "--progress", "never", "--out", str(out), *(() if recording else ("--no-rerun",))]
 
 
-def run_perf_memory(sizes: Sequence[int] = SIZES, estimators: Sequence[str] = ESTIMATORS,
+def run_perf_memory(sizes: Sequence[int] = SIZES, estimators: Sequence[str] = ESTIMATORS, limit: float = LIMIT,
                     on_run: Callable[[MemoryRun], None] | None = None) -> PerfMemoryResult:
     """Every estimator on long runs of FLOOR_STEPS and each of `sizes` steps, written as DLR
     files (with their truth, so no batch reference is run) into a temporary folder, then the
-    first estimator with the recording on the shortest of `sizes` (`on_run` is told each)."""
+    first estimator with the recording on the shortest of `sizes`; each run killed past `limit`
+    seconds (`on_run` is told each)."""
     sizes = tuple(sorted(set(sizes)))
     runs: list[MemoryRun] = []
-    imports_mib = measured([sys.executable, "-c", IMPORTS])[1]
+    imports_mib = measured([sys.executable, "-c", IMPORTS], limit)[1]
     with tempfile.TemporaryDirectory() as tmp:
 
         def measure(estimator: str, n: int, path: Path, recording: bool = False) -> None:
-            seconds, peak, code = measured(run_command(path, estimator, Path(tmp) / "out", recording))
+            seconds, peak, code, _ = measured(run_command(path, estimator, Path(tmp) / "out", recording), limit)
             runs.append(MemoryRun(estimator, n, recording, peak, seconds, code))
             if on_run is not None:
                 on_run(runs[-1])
@@ -143,4 +141,4 @@ def run_perf_memory(sizes: Sequence[int] = SIZES, estimators: Sequence[str] = ES
             for estimator in estimators:
                 measure(estimator, n, paths[n])
         measure(estimators[0], sizes[0], paths[sizes[0]], recording=True)
-    return PerfMemoryResult(sizes, tuple(estimators), imports_mib, tuple(runs))
+    return PerfMemoryResult(sizes, tuple(estimators), limit, imports_mib, tuple(runs))

@@ -9,30 +9,23 @@ results/perf_table2.md (`vslam-bench perf-table2`), against the targets.
 
 from __future__ import annotations
 
-import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+from bench.experiments.peak import measured
 
 RUNS = (("cold", ()), ("warm", ()), ("warm, --recompute", ("--recompute",)))
 
 
-# Runs argv in a fresh process and prints its children's peak RSS, so that each run's peak is
-# its own (getrusage(RUSAGE_CHILDREN) of one process keeps the maximum over all its runs).
-PEAK_OF = ("import resource, subprocess, sys; done = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL); "
-           "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); sys.exit(done.returncode)")
-
-
 def timed(argv: list[str]) -> tuple[float, float, int]:
-    """Wall seconds, peak RSS in MiB of the run's process tree, exit code of one run of `argv`."""
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", PEAK_OF, *argv], capture_output=True, text=True)
-    seconds = time.perf_counter() - start
-    if done.returncode not in (0, 1):
-        raise RuntimeError(f"{' '.join(argv)} exited {done.returncode}:\n{done.stderr[-2000:]}")
-    return seconds, int(done.stdout.split()[-1]) / 1024.0, done.returncode
+    """Wall seconds, peak RSS in MiB and exit code (0, or 1: some estimator failed) of one run of
+    `argv`; any other exit is the benchmark's failure."""
+    seconds, peak, code, err = measured(argv)
+    if code not in (0, 1):
+        raise RuntimeError(f"{' '.join(argv)} exited {code}:\n{err[-2000:]}")
+    return seconds, peak, code
 
 
 @dataclass(frozen=True)

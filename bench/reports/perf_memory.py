@@ -4,20 +4,29 @@ GTSAM graphs have none). Presentation only: the numbers come from `bench.experim
 
 from __future__ import annotations
 
+import math
+
 from bench.core.machine import machine_line
-from bench.experiments.perf_memory import FLOOR_STEPS, IMPORTS, PerfMemoryResult, run_command
+from bench.experiments.perf_memory import FLOOR_STEPS, IMPORTS, MemoryRun, PerfMemoryResult, run_command
 
 TARGET_STEPS = 200_000
 TARGET_MIB = 300e6 / 2**20  # 300 MB
 TARGETED = ("ekf", "ckf", "srckf")  # the filters; a smoother's graph grows with its steps by design
 
 
+def _peak(run: MemoryRun, limit: float) -> str:
+    if run.exit_code is None:
+        return f">= {run.peak_mib:.0f} (killed after {limit:.0f} s)"
+    peak = "n/a" if math.isnan(run.peak_mib) else f"{run.peak_mib:.0f}"
+    return peak + ("" if run.exit_code == 0 else f" (exit {run.exit_code})")
+
+
 def _target(result: PerfMemoryResult, estimator: str) -> str:
     run = result.run(estimator, TARGET_STEPS)
     if estimator not in TARGETED:
         return "none (a smoother)"
-    if run is None:
-        return f"not measured ({TARGET_STEPS:,} steps not run)"
+    if run is None or run.exit_code is None:
+        return f"not measured ({TARGET_STEPS:,} steps {'not run' if run is None else 'killed'})"
     verdict = "met" if run.peak_mib <= TARGET_MIB else f"missed by {run.peak_mib - TARGET_MIB:.0f} MiB"
     return f"<= {TARGET_MIB:.0f} MiB at {TARGET_STEPS:,} steps: {verdict}"
 
@@ -40,7 +49,7 @@ def markdown(result: PerfMemoryResult, command: str) -> str:
     ]
     for estimator in result.estimators:
         runs = [result.run(estimator, n) for n in sizes]
-        peaks = [f"{r.peak_mib:.0f}" + ("" if r.exit_code == 0 else f" (exit {r.exit_code})") for r in runs]
+        peaks = [_peak(r, result.limit) for r in runs]
         per_step = result.bytes_per_step(estimator)
         seconds = " / ".join(f"{r.seconds:.0f}" for r in runs)
         lines.append(f"| {estimator} | {' | '.join(peaks)} | {'n/a' if per_step is None else f'{per_step:.0f}'} | "
@@ -52,7 +61,8 @@ def markdown(result: PerfMemoryResult, command: str) -> str:
         f"The imports alone (`python -c \"{IMPORTS}\"`, what every command loads first) peak at "
         f"{result.imports_mib:.0f} MiB. Bytes per step: the peak's growth per step between the two longest "
         "files, what a step costs from the file's line to the written results (the data set's arrays, the "
-        "estimator's own history, the recorded pose covariances, the trajectory files being formatted).",
+        "estimator's own history, the recorded pose covariances, the trajectory files being formatted). "
+        f"A run still going after {result.limit:.0f} s is killed: its peak is the peak so far.",
     ]
     if recorded is not None:
         without = result.run(recorded.estimator, recorded.steps)
