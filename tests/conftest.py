@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 from plugin_support import REPO, install_plugin
 
+from bench.frontend.scenario import Scenario
+
 SHARED = REPO.parent / "shared"
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -28,3 +30,11 @@ def shared_data() -> Path:
 def plugin_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A directory holding the installed plug-in package (put it on PYTHONPATH)."""
     return install_plugin(tmp_path_factory.mktemp("plugin"))
+
+
+def stream_cache(directory: Path, steps: int) -> Path:
+    """`directory` made a --cache holding the simulated building's first `steps` steps as observation
+    streams, filter on and off, so that table2 and sweep on `--steps steps` start from them."""
+    for use_filter in (True, False):
+        Scenario(max_steps=steps, use_filter=use_filter, cache_dir=directory / "streams").stream(quiet=True)
+    return directory

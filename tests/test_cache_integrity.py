@@ -26,7 +26,7 @@ from bench.frontend.scenario import Scenario, true_odometry
 from bench.frontend.stream import CODE_VERSION, build_stream
 from bench.frontend.stream_cache import load_stream, save_stream
 from estimators import Observation
-from test_runner import simulated
+from test_runner import assert_same_run, simulated
 
 NAME = "ekf"
 STREAM = "a" * 16
@@ -42,16 +42,9 @@ def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True) ->
 
 
 def assert_same(a: RunResult, b: RunResult) -> None:
-    assert (a.name, a.ok, a.seconds, a.n_steps) == (b.name, b.ok, b.seconds, b.n_steps)
-    np.testing.assert_array_equal(a.trajectory, b.trajectory)
-    assert sorted(a.landmarks) == sorted(b.landmarks)
-    for i in a.landmarks:
-        np.testing.assert_array_equal(a.landmarks[i][0], b.landmarks[i][0])
-        np.testing.assert_array_equal(a.landmarks[i][1], b.landmarks[i][1])
-    for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances)):
-        assert (x is None) == (y is None)
-        if x is not None:
-            np.testing.assert_array_equal(x, y)
+    """The same run, its seconds and steps too (what the cache stores)."""
+    assert_same_run(a, b)
+    assert (a.seconds, a.n_steps) == (b.seconds, b.n_steps)
 
 
 def stored(cache: RunCache, stream_hash: str = STREAM, result: RunResult | None = None) -> tuple[str, Path]:
@@ -173,19 +166,14 @@ def test_another_seeds_or_estimators_entry_under_this_key_is_refused(tmp_path):
     _, other_seed = stored(cache, "b" * 16, run_result(seconds=2.0))
     shutil.copy(other_seed, path)
     assert_refused(cache, key, path, "key is")
-    # ... even with its key field forged to this one: its stream hash is not the one asked for
-    cache.unreadable.clear()
-    key, path = stored(cache, STREAM)
-    _rewritten(path, stream_hash=np.array("b" * 16))
-    assert_refused(cache, key, path, "stream_hash is 'bbbb")
-    cache.unreadable.clear()
-    key, path = stored(cache, STREAM)
-    _rewritten(path, name=np.array("ckf"))
-    assert_refused(cache, key, path, "name is 'ckf'")
-    cache.unreadable.clear()
-    key, path = stored(cache, STREAM)
-    _rewritten(path, fingerprint=np.array("0" * 64))
-    assert_refused(cache, key, path, "fingerprint is")
+    # ... even with its key field forged to this one: its stream hash is not the one asked for;
+    # nor is its estimator's name, nor the code's fingerprint
+    for field, value, said in (("stream_hash", "b" * 16, "stream_hash is 'bbbb"), ("name", "ckf", "name is 'ckf'"),
+                               ("fingerprint", "0" * 64, "fingerprint is")):
+        cache.unreadable.clear()
+        key, path = stored(cache, STREAM)
+        _rewritten(path, **{field: np.array(value)})
+        assert_refused(cache, key, path, said)
     cache.unreadable.clear()
     key, path = stored(cache, STREAM)
     arrays = arrays_of(path)

@@ -10,12 +10,12 @@ from importlib.metadata import EntryPoint
 from pathlib import Path
 
 import pytest
+from conftest import stream_cache
 
 import estimators
 from bench.cli.main import build_parser, main
 from bench.cli.options import PLUGINS_WHEN, estimator_names
 from bench.data.dlr import write_dlr
-from bench.frontend.scenario import Scenario
 from estimators import registry
 from test_runner import simulated
 
@@ -43,10 +43,7 @@ def sim_file(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory) -> Path:
     """A --cache holding the building's first STEPS steps as streams, filter on and off."""
-    directory = tmp_path_factory.mktemp("cache")
-    for use_filter in (True, False):
-        Scenario(max_steps=STEPS, use_filter=use_filter, cache_dir=directory / "streams").stream(quiet=True)
-    return directory
+    return stream_cache(tmp_path_factory.mktemp("cache"), STEPS)
 
 
 def run_rows(argv: list[str], sim_file: Path, out: Path, capsys) -> tuple[int, list[str], str]:

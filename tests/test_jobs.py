@@ -17,6 +17,7 @@ from bench.data import SpecSource
 from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_estimators
 from bench.frontend.scenario import Scenario
+from test_runner import assert_same_run
 
 STEPS = 30
 DLR_EXCERPT = "dlr:" + str(Path(__file__).resolve().parents[2] / "shared" / "data" / "dlr" / "real_excerpt.txt")
@@ -40,19 +41,6 @@ def sources(scenario) -> list:
     return scenario.sources(stream, (0, 1))
 
 
-def _same(a, b) -> None:
-    assert a.name == b.name and a.ok == b.ok
-    np.testing.assert_array_equal(a.trajectory, b.trajectory)
-    assert sorted(a.landmarks) == sorted(b.landmarks)
-    for i in a.landmarks:
-        np.testing.assert_array_equal(a.landmarks[i][0], b.landmarks[i][0])
-        np.testing.assert_array_equal(a.landmarks[i][1], b.landmarks[i][1])
-    for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances)):
-        assert (x is None) == (y is None)
-        if x is not None:
-            np.testing.assert_array_equal(x, y)
-
-
 def test_parallel_runs_equal_the_runner_on_each_data_set(sources):
     specs = ["ekf", "isam2"]
     parallel = run_all(sources, specs, workers=2)
@@ -61,7 +49,7 @@ def test_parallel_runs_equal_the_runner_on_each_data_set(sources):
         direct = run_estimators(source.dataset(), specs, progress=False)
         assert bench.stream_hash == direct.stream_hash and bench.reference.is_truth
         for a, b in zip(bench.results, direct.results):
-            _same(a, b)
+            assert_same_run(a, b)
 
 
 def test_a_source_without_truth_gets_the_batch_optimum_as_reference():
@@ -88,7 +76,7 @@ def test_the_run_cache_returns_identical_runs_and_misses_on_another_stream(sourc
     again = run_all(sources[:1], ["ekf", "batch"], cache=RunCache(cache_dir), workers=1)
     assert (again.computed, again.cached) == (0, 2)
     for a, b in zip(first.benchmarks[0].results, again.benchmarks[0].results):
-        _same(a, b)
+        assert_same_run(a, b)
         assert a.seconds == b.seconds  # the seconds measured when it was computed
     other_seed = run_all(sources[1:], ["ekf"], cache=RunCache(cache_dir), workers=1)
     assert (other_seed.computed, other_seed.cached) == (1, 0)

@@ -13,9 +13,23 @@ import estimators
 from bench.data import Dataset, Step
 from bench.core.metrics import position_rmse
 from bench.core.progress import Progress
-from bench.core.runner import Reference, cheap_covariance, evaluate, run_estimators, run_one
+from bench.core.runner import Reference, RunResult, cheap_covariance, evaluate, run_estimators, run_one
 from estimators import Observation, Odometry
 from estimators.models import compose, compose_jacobians, inverse_observe, observe
+
+
+def assert_same_run(a: RunResult, b: RunResult) -> None:
+    """Two results of one run: the same name, outcome, trajectory, map and recorded poses, exactly."""
+    assert a.name == b.name and a.ok == b.ok
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    assert sorted(a.landmarks) == sorted(b.landmarks)
+    for i in a.landmarks:
+        np.testing.assert_array_equal(a.landmarks[i][0], b.landmarks[i][0])
+        np.testing.assert_array_equal(a.landmarks[i][1], b.landmarks[i][1])
+    for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances)):
+        assert (x is None) == (y is None)
+        if x is not None:
+            np.testing.assert_array_equal(x, y)
 
 
 def simulated(seed: int = 0, n_steps: int = 60, truth: bool = True) -> Dataset:

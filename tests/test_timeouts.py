@@ -12,12 +12,12 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import stream_cache
 from plugin_support import install_misbehaving, worker_processes
 
 from bench.cli.main import main
 from bench.core.jobs import Built, run_all
 from bench.data.dlr import write_dlr
-from bench.frontend.scenario import Scenario
 from test_runner import DeadReckoning, simulated
 
 LIMIT = 2.0
@@ -71,10 +71,7 @@ def plugged(misbehaving_site, monkeypatch) -> None:
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory) -> Path:
     """A --cache holding the tiny scenario's observation streams, filter on and off (built once here)."""
-    directory = tmp_path_factory.mktemp("cache")
-    for use_filter in (True, False):
-        Scenario(max_steps=STEPS, use_filter=use_filter, cache_dir=directory / "streams").stream(quiet=True)
-    return directory
+    return stream_cache(tmp_path_factory.mktemp("cache"), STEPS)
 
 
 def timed(argv: list[str], capsys) -> tuple[int, float, str, str]:

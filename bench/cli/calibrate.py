@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-from bench.cli.options import out_of, positive_int, workers_of, workers_option
+from bench.cli.options import out_of, positive_int, report_option, workers_of, workers_option
 from bench.experiments.calibration import calibrate
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
@@ -18,9 +17,7 @@ HELP = ("score every detection on the building's frames against the truth, fit t
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results") / "calibration.md",
-                        help="the report to write (its QQ plot goes to figures/ beside it; default "
-                             "results/calibration.md)")
+    report_option(parser, "calibration.md", "; its QQ plot goes to figures/ beside it")
     parser.add_argument("--every", type=positive_int, default=1,
                         help="score every EVERY-th frame of the route (default 1: all; the stream's own "
                              "calibration is only complete with 1)")

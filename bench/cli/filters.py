@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-from bench.cli.options import out_of, workers_of, workers_option
+from bench.cli.options import out_of, report_option, workers_of, workers_option
 from bench.experiments.frontend_eval import evaluate_rendered
 from bench.experiments.light_filter import evaluate_highlights
 from bench.reports.filters import write_filters
@@ -16,9 +15,7 @@ HELP = "the light filter and detector evaluation (results/filters.md)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results") / "filters.md",
-                        help="the report (default results/filters.md); its figures go to the folder "
-                             "figures/ beside it")
+    report_option(parser, "filters.md", "; its figures go to figures/ beside it")
     workers_option(parser, "processes for the building's frames (default: CPU count)")
 
 

@@ -127,6 +127,13 @@ def stream_options(parser: argparse.ArgumentParser) -> None:
                         help="drive only the first STEPS steps of the route (a quick look; default all)")
 
 
+def report_option(parser: argparse.ArgumentParser, name: str, beside: str = "") -> None:
+    """--out: the markdown report a benchmark writes (default results/`name`); `beside` says
+    what else goes next to it."""
+    parser.add_argument("--out", type=Path, default=Path("results") / name,
+                        help=f"the markdown report (default results/{name}){beside}")
+
+
 def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str) -> None:
     """The options table2 and sweep share: seeds (default `seeds`), estimators, output
     directory, workers, time limit, stream cache and steps."""

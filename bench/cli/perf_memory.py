@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from bench.cli.exits import FAILED, OK
-from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, seconds
+from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, report_option, seconds
 from bench.core.errors import ConfigError
 from bench.experiments.perf_memory import ESTIMATORS, FLOOR_STEPS, LIMIT, SIZES, MemoryRun, run_perf_memory
 from bench.reports.files import write_report
@@ -19,8 +18,7 @@ HELP = ("peak memory of `run` per estimator, each in a fresh process, on simulat
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results") / "memory.md",
-                        help="the markdown file (default results/memory.md)")
+    report_option(parser, "memory.md")
     parser.add_argument("--steps", type=positive_int, action="append", metavar="N",
                         help=f"a file length to measure (repeatable; default {' and '.join(map(str, SIZES))})")
     estimator_option(parser, " ".join(ESTIMATORS))

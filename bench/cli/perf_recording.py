@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from bench.cli.exits import OK
-from bench.cli.options import out_of, positive_int
+from bench.cli.options import out_of, positive_int, report_option
 from bench.recordings.size_benchmark import DEFAULT_REPEATS, DEFAULT_STEPS, markdown, measure_recording
 from bench.reports.files import write_report
 
@@ -20,8 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"poses along the building's route (default {DEFAULT_STEPS})")
     parser.add_argument("--repeats", type=positive_int, default=DEFAULT_REPEATS,
                         help=f"recordings written, the median time reported (default {DEFAULT_REPEATS})")
-    parser.add_argument("--out", type=Path, default=Path("results") / "recording_size.md",
-                        help="the markdown file (default results/recording_size.md)")
+    report_option(parser, "recording_size.md")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from bench.cli.exits import FAILED, OK
-from bench.cli.options import out_of
+from bench.cli.options import out_of, report_option
 from bench.experiments.perf_table2 import Table2Run, run_perf_table2
 from bench.reports.files import write_report
 from bench.reports.perf_table2 import markdown
@@ -17,8 +16,7 @@ HELP = "wall time and peak memory of the main job, cold, warm and with --recompu
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results") / "perf_table2.md",
-                        help="the markdown file (default results/perf_table2.md)")
+    report_option(parser, "perf_table2.md")
     parser.add_argument("table2_args", nargs="*", metavar="TABLE2_OPTION",
                         help="options passed on to each `vslam-bench table2` run, after -- "
                              "(e.g. `-- --seeds 2 --no-victoria`)")

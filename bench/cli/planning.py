@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from bench.cli.options import out_of, positive_int
+from bench.cli.options import out_of, positive_int, report_option
 from bench.experiments.planning import run_planning
 from bench.reports.files import write_report
 from bench.reports.planning import markdown
@@ -21,8 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="random 100 x 100 grids, 30 %% occupied (default 10)")
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the pairs, the office floor plan and the random grids (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("results") / "planning.md",
-                        help="the report (default results/planning.md)")
+    report_option(parser, "planning.md")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import FAILED, OK
-from bench.cli.options import out_of, workers_of, workers_option
+from bench.cli.options import out_of, report_option, workers_of, workers_option
 from bench.core.errors import ConfigError
 from bench.experiments.reliability import CORPUS, CaseResult, run_reliability
 from bench.reports.files import write_report
@@ -19,8 +19,7 @@ HELP = ("every bad input of the corpus and the faults of issue 11 (damaged cache
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("results") / "reliability.md",
-                        help="the markdown file (default results/reliability.md)")
+    report_option(parser, "reliability.md")
     parser.add_argument("--corpus", type=Path, default=CORPUS,
                         help="the bad-input corpus: MANIFEST.csv, its files, make_corpus.py (default: the checkout's "
                              "tests/data/bad_inputs)")
