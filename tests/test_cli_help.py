@@ -19,7 +19,7 @@ def _subparsers() -> dict[str, argparse.ArgumentParser]:
     return dict(sub.choices)
 
 
-@pytest.mark.parametrize("command", [c.NAME for c in COMMANDS])
+@pytest.mark.parametrize("command", list(COMMANDS))
 def test_help_lists_every_option_the_command_takes(command, capsys):
     parser = _subparsers()[command]
     assert not [a.dest for a in parser._actions if a.nargs in (argparse.REMAINDER, argparse.PARSER)], \

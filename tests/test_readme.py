@@ -43,7 +43,7 @@ def test_every_floor_and_module_of_bench_is_in_the_tree():
 
 def test_the_commands_table_lists_every_command_and_only_real_ones():
     named = set(re.findall(r"`vslam-bench ([a-z0-9-]+)", README))
-    real = {c.NAME for c in COMMANDS}
+    real = set(COMMANDS)
     assert real <= named, f"commands missing from the README: {sorted(real - named)}"
     assert named <= real, f"the README names commands that do not exist: {sorted(named - real)}"
     assert "python -m bench." not in README

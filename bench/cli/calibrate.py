@@ -11,10 +11,6 @@ from bench.experiments.calibration import calibrate
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
 
-NAME = "calibrate"
-HELP = ("score every detection on the building's frames against the truth, fit the front-end's noise model "
-        "on some frames and check it on others (results/calibration.md)")
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     report_option(parser, "calibration.md", "; its QQ plot goes to figures/ beside it")

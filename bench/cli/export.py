@@ -6,12 +6,10 @@ import argparse
 from dataclasses import replace
 from pathlib import Path
 
-from bench.cli.options import light_options, out_of, scenario_of, stream_options
+from bench.cli.building import light_options, scenario_of, stream_options
+from bench.cli.options import out_of
 from bench.data.dlr import write_dlr
 from bench.frontend.scenario import DATASET_NAME
-
-NAME = "export-dlr"
-HELP = "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

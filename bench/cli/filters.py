@@ -10,9 +10,6 @@ from bench.experiments.frontend_eval import evaluate_rendered
 from bench.experiments.light_filter import evaluate_highlights
 from bench.reports.filters import write_filters
 
-NAME = "filters"
-HELP = "the light filter and detector evaluation (results/filters.md)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     report_option(parser, "filters.md", "; its figures go to figures/ beside it")

@@ -8,9 +8,6 @@ from bench.cli.options import PLUGINS_WHEN
 from bench.data import DATASETS
 from estimators import registry
 
-NAME = "list"
-HELP = "list estimators (plug-ins included) and data sets"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     pass

@@ -1,8 +1,8 @@
 """The `vslam-bench` command (also `python -m bench`): the parser of every command and the one
 error boundary.
 
-Each command is a module of `bench.cli` with NAME, HELP, `configure(parser)` and `run(args) ->
-exit code`; adding one is adding it to COMMANDS. The boundary, as evo's launcher has it: the
+Each command is a module of `bench.cli` with `configure(parser)` and `run(args) -> exit code`;
+adding one is adding it to COMMANDS, with its help. The boundary, as evo's launcher has it: the
 project's own errors (`bench.core.errors.BenchError` and its children, an unknown estimator, a
 file that cannot be opened) are the user's to mend and become one line on stderr with exit 2;
 any other exception is a bug and keeps its traceback, with exit 3. Exit 1: some estimator
@@ -16,17 +16,16 @@ signal meanwhile is ignored. `--version` prints the installed package's version.
 from __future__ import annotations
 
 import argparse
+import importlib
 import shlex
 import signal
 import sys
 import threading
 import traceback
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from types import FrameType
 
-from bench.cli import (calibrate, export, filters, listing, navigate, perf, perf_memory, perf_recording, perf_table2,
-                       planning, reliability, run, sweep, table2)
 from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
 from bench.cli.options import version_option
 from bench.core.errors import BenchError, Interrupted
@@ -34,19 +33,59 @@ from estimators.registry import UnknownEstimatorError
 
 DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static environment\" measured: "
                "EKF, CKF, SRCKF, iSAM2 and a batch optimum on one observation stream")
-COMMANDS = (listing, run, table2, sweep, export, navigate, calibrate, filters, planning, perf, perf_table2,
-            perf_recording, perf_memory, reliability)
+
+# Each command: the module that configures and runs it, and its one-line help. A module is
+# imported only when its command is run (or every one, for a parser of them all), so that a
+# command loads what it uses and no more: `run` on an EKF never loads GTSAM, Rerun or OpenCV.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "list": ("bench.cli.listing", "list estimators (plug-ins included) and data sets"),
+    "run": ("bench.cli.run", "run estimators on one data set and write trajectories, metrics and a table"),
+    "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and Victoria "
+               "Park, with figures and a Rerun recording"),
+    "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
+    "export-dlr": ("bench.cli.export",
+                   "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),
+    "navigate": ("bench.cli.navigate", "closed-loop navigation: A* plans between goals driven on each estimator's "
+                 "pose, camera and front-end in the loop; goal-reach error, collisions, driven against optimal "
+                 "length"),
+    "calibrate": ("bench.cli.calibrate", "score every detection on the building's frames against the truth, fit "
+                  "the front-end's noise model on some frames and check it on others (results/calibration.md)"),
+    "filters": ("bench.cli.filters", "the light filter and detector evaluation (results/filters.md)"),
+    "planning": ("bench.cli.planning", "A* against Dijkstra, BFS and DFS (results/planning.md)"),
+    "perf": ("bench.cli.perf",
+             "speed and memory of each estimator on Victoria Park, per-update scaling (results/perf.md)"),
+    "perf-table2": ("bench.cli.perf_table2", "wall time and peak memory of the main job, cold, warm and with "
+                    "--recompute (results/perf_table2.md)"),
+    "perf-recording": ("bench.cli.perf_recording",
+                       "size and write time of a full-length Rerun recording (results/recording_size.md)"),
+    "perf-memory": ("bench.cli.perf_memory", "peak memory of `run` per estimator, each in a fresh process, on "
+                    "simulated DLR files of 20,000 and 200,000 steps (results/memory.md)"),
+    "reliability": ("bench.cli.reliability", "every bad input of the corpus and the faults of issue 11 (damaged "
+                    "caches, a hung estimator, SIGINT and SIGTERM, concurrent writers, sys.exit), each against its "
+                    "promise (results/reliability.md)"),
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(configured: Iterable[str] | None = None) -> argparse.ArgumentParser:
+    """The parser of every command; the options of those in `configured` (default all of them:
+    each module imported), the others with their help only."""
     parser = argparse.ArgumentParser(prog=PROG, description=DESCRIPTION)
     version_option(parser)
     sub = parser.add_subparsers(dest="subcommand", required=True, metavar="COMMAND")
-    for command in COMMANDS:
-        p = sub.add_parser(command.NAME, help=command.HELP, description=command.HELP)
-        command.configure(p)
-        p.set_defaults(handler=command.run)
+    configured = COMMANDS if configured is None else set(configured)
+    for name, (module, said) in COMMANDS.items():
+        p = sub.add_parser(name, help=said, description=said)
+        if name in configured:
+            command = importlib.import_module(module)
+            command.configure(p)
+            p.set_defaults(handler=command.run)
     return parser
+
+
+def chosen(argv: Sequence[str]) -> list[str]:
+    """The command `argv` names: its first word that is not an option (the top level's options,
+    --help and --version, take no value), if any."""
+    return [word for word in argv if not word.startswith("-")][:1]
 
 
 def user_error(exc: BaseException) -> str | None:
@@ -82,7 +121,7 @@ def signals_interrupt() -> Iterator[None]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    args = build_parser(chosen(argv)).parse_args(argv)
     args.command = shlex.join([PROG, *argv])
     try:
         with signals_interrupt():

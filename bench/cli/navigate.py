@@ -7,18 +7,14 @@ import math
 import sys
 from pathlib import Path
 
+from bench.cli.building import light_options
 from bench.cli.exits import failures
-from bench.cli.options import (estimator_names, estimator_option, light_options, out_of, positive_int, workers_of,
-                               workers_option)
+from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, workers_of, workers_option
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
 from bench.recordings.navigation import DriveRecorder, drive_path
 from bench.reports.navigation import markdown, write_navigation
-
-NAME = "navigate"
-HELP = ("closed-loop navigation: A* plans between goals driven on each estimator's pose, camera "
-        "and front-end in the loop; goal-reach error, collisions, driven against optimal length")
 
 
 def goal(text: str) -> tuple[float, float]:

@@ -12,9 +12,6 @@ from bench.experiments.perf import BUILTIN, EstimatorRuns, estimators_to_time, r
 from bench.experiments.perf_scaling import run_scaling
 from bench.reports.perf import scaling_markdown, write_perf, write_scaling
 
-NAME = "perf"
-HELP = "speed and memory of each estimator on Victoria Park, per-update scaling (results/perf.md)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeats", type=positive_int, default=3,

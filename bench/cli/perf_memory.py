@@ -12,10 +12,6 @@ from bench.experiments.perf_memory import ESTIMATORS, FLOOR_STEPS, LIMIT, SIZES,
 from bench.reports.files import write_report
 from bench.reports.perf_memory import markdown
 
-NAME = "perf-memory"
-HELP = ("peak memory of `run` per estimator, each in a fresh process, on simulated DLR files of 20,000 and "
-        "200,000 steps (results/memory.md)")
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     report_option(parser, "memory.md")

@@ -10,9 +10,6 @@ from bench.cli.options import out_of, positive_int, report_option
 from bench.recordings.size_benchmark import DEFAULT_REPEATS, DEFAULT_STEPS, markdown, measure_recording
 from bench.reports.files import write_report
 
-NAME = "perf-recording"
-HELP = "size and write time of a full-length Rerun recording (results/recording_size.md)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=positive_int, default=DEFAULT_STEPS,

@@ -11,9 +11,6 @@ from bench.experiments.perf_table2 import Table2Run, run_perf_table2
 from bench.reports.files import write_report
 from bench.reports.perf_table2 import markdown
 
-NAME = "perf-table2"
-HELP = "wall time and peak memory of the main job, cold, warm and with --recompute (results/perf_table2.md)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     report_option(parser, "perf_table2.md")

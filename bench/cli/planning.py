@@ -9,9 +9,6 @@ from bench.experiments.planning import run_planning
 from bench.reports.files import write_report
 from bench.reports.planning import markdown
 
-NAME = "planning"
-HELP = "A* against Dijkstra, BFS and DFS (results/planning.md)"
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pairs", type=positive_int, default=20,

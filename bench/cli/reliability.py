@@ -13,10 +13,6 @@ from bench.experiments.reliability import CORPUS, CaseResult, run_reliability
 from bench.reports.files import write_report
 from bench.reports.reliability import markdown
 
-NAME = "reliability"
-HELP = ("every bad input of the corpus and the faults of issue 11 (damaged caches, a hung estimator, SIGINT and "
-        "SIGTERM, concurrent writers, sys.exit), each against its promise (results/reliability.md)")
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     report_option(parser, "reliability.md")

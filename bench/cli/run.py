@@ -13,11 +13,7 @@ from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
 from bench.data import load
-from bench.recordings.run import record_run
 from bench.reports.run import markdown, write_outputs
-
-NAME = "run"
-HELP = "run estimators on one data set and write trajectories, metrics and a table"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -36,10 +32,12 @@ def run(args: argparse.Namespace) -> int:
     if args.timeout is None:
         benchmark = run_estimators(dataset, names, progress=args.progress)
     else:  # one run at a time, each in a worker process that can be killed
-        (benchmark,) = run_all([Built(dataset)], names, workers=1, timeout=args.timeout, label=NAME,
+        (benchmark,) = run_all([Built(dataset)], names, workers=1, timeout=args.timeout, label="run",
                                names=[dataset.name], progress=args.progress).benchmarks
     written = write_outputs(benchmark, out, args.command)
     if not args.no_rerun:
+        from bench.recordings.run import record_run  # Rerun loaded only for a recording (its imports weigh 90 MB)
+
         written.append(record_run(benchmark, dataset, out / "run.rrd"))
     print(markdown(benchmark, args.command), end="")
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)

@@ -5,13 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bench.cli.building import light, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import damaged, failures
-from bench.cli.options import estimator_names, light, out_of, run_cache_of, scenario_of, simulation_options
+from bench.cli.options import estimator_names, out_of
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
 from bench.reports.sweep import markdown, write_sweep
-
-NAME = "sweep"
-HELP = "the light ablation: RMSE against light intensity with the filter on and off"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -5,16 +5,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bench.cli.building import light_options, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import FAILED, damaged, failures
-from bench.cli.options import (estimator_names, light_options, out_of, run_cache_of, scenario_of, simulation_options,
-                               workers_of)
+from bench.cli.options import estimator_names, out_of, workers_of
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
 from bench.recordings.table2 import record_table2
 from bench.reports.table2 import markdown, write_table2
-
-NAME = "table2"
-HELP = ("the paper's Table 2 on the simulated building (Monte Carlo) and Victoria Park, with figures and a "
-        "Rerun recording")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
