@@ -6,6 +6,8 @@ array each, and what a step costs (tracemalloc) stays under a generous bound. Th
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -157,10 +159,26 @@ def test_the_memory_report_states_the_floor_the_growth_and_the_target():
                  for name, peaks in (("ekf", (220, 240, 280)), ("isam2", (225, 400, 2000)))
                  for n, peak in zip((FLOOR_STEPS, 20_000, 200_000), peaks))
     result = PerfMemoryResult((20_000, 200_000), ("ekf", "isam2"), 600.0, 215.0,
-                              runs + (MemoryRun("ekf", 20_000, True, 1500.0, 9.0, 0),))
+                              runs + (MemoryRun("ekf", 20_000, True, 300.0, 9.0, 0), MemoryRun("ekf", 200_000, True, 350.0, 90.0, 0)))
     assert result.bytes_per_step("ekf") == pytest.approx(40 * 2**20 / 180_000) and result.bytes_per_step("isam2") is None
     text = markdown(result, "vslam-bench perf-memory")
     assert "Command: `vslam-bench perf-memory`" in text and "Machine: " in text
     assert f"| ekf | 220 | 240 | 280 | {40 * 2**20 / 180_000:.0f} | 1 / 1 / 1 | <= 286 MiB at 200,000 steps: met |" in text
     assert "| isam2 | 225 | 400 | >= 2000 (killed after 600 s) | n/a |" in text and "none (a smoother)" in text
-    assert "peak at 215 MiB" in text and "ekf on 20,000 steps peaks at 1500 MiB (9 s), against 240 MiB" in text
+    assert "peak at 215 MiB" in text and "ekf peaks at 300 MiB on 20,000 steps (9 s; 240 MiB without it) and 350 MiB on 200,000 steps (90 s; 280 MiB without it)" in text
+
+
+HEAVY = ("gtsam", "rerun", "cv2", "matplotlib", "scipy.stats", "bench.frontend.scenario")
+
+
+def test_a_filter_run_without_recording_loads_none_of_the_heavy_libraries(long_file, tmp_path):
+    """The floor of the long run's peak: `run` imports only its own command, so an EKF on a DLR file
+    with --no-rerun never loads GTSAM, Rerun, OpenCV, matplotlib, scipy.stats or the building."""
+    script = ("import sys; from bench.cli.main import main; code = main(sys.argv[1:]); "
+              f"print(sorted(m for m in {HEAVY!r} if m in sys.modules)); sys.exit(code)")
+    argv = ["run", "--dataset", f"dlr:{long_file}", "--estimator", "ekf", "--progress", "never", "--out",
+            str(tmp_path), "--no-rerun"]
+    done = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "[]", f"loaded: {done.stdout.splitlines()[-1]}"
+    assert (tmp_path / "metrics.json").is_file()

@@ -14,12 +14,15 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 import rerun.chunk as rc  # noqa: E402
 
 from bench.core.style import LANDMARKS, WALLS, colour_for  # noqa: E402
+from bench.recordings import rerun as recording  # noqa: E402
 from bench.recordings.rerun import (  # noqa: E402
     CameraFrame,
     EstimatorTrack,
     PlanLayer,
     cell_centres,
     ellipse_polygons,
+    path_so_far,
+    path_steps,
     thinned,
     write_recording,
 )
@@ -222,6 +225,39 @@ def test_ellipse_budget_thins_snapshot_steps_but_keeps_the_last(tmp_path):
     steps = _column(chunks["world/ekf/ellipses"], "step")
     assert steps[-1] == 40 and len(steps) < 9
     assert "world/truth" not in rows
+
+
+def test_a_long_run_is_sent_in_parts_with_every_pose_and_its_pose_ellipses_thinned(tmp_path, monkeypatch):
+    """What bounds a long run's recording: per-step columns sent COLUMN_ROWS at a time (Rerun
+    converts each call whole), at most POSE_ELLIPSES pose ellipses; here both made small."""
+    monkeypatch.setattr(recording, "COLUMN_ROWS", 7)
+    monkeypatch.setattr(recording, "POSE_ELLIPSES", 8)
+    rng = np.random.default_rng(5)
+    truth = _poses(rng, T + 1)
+    ekf = EstimatorTrack("ekf", truth + 0.1, np.tile(np.diag([0.04, 0.02, 0.01]), (T + 1, 1, 1)), None)
+    path = write_recording(tmp_path / "parts.rrd", name="parts", truth=truth, landmarks_truth=None, walls=None,
+                           tracks=[ekf])
+    rows, chunks, _ = _rows(path)
+    assert rows["world/ekf/pose"] == rows["errors/ekf"] == T + 1 and len(chunks["world/ekf/pose"]) >= 5
+    assert _column(chunks["world/ekf/pose"], "step") == list(range(T + 1))
+    positions = np.array(_column(chunks["world/ekf/pose"], "Points3D:positions"))[:, 0]
+    np.testing.assert_allclose(positions, _floor(ekf.poses[:, :2]), atol=1e-5)
+    assert _column(chunks["world/ekf/pose/ellipse"], "step") == [*range(0, T + 1, 4), T]  # every 4th and the last
+    assert _column(chunks["world/ekf/path"], "step") == [0, 10, 20, 30]
+    np.testing.assert_allclose(np.array(_column(chunks["world/ekf/path"], "LineStrips3D:strips")[-1][0]),
+                               _floor(ekf.poses[:, :2]), atol=1e-5)
+
+
+def test_a_long_paths_points_stay_within_the_budget_and_a_short_one_is_every_10th_step():
+    np.testing.assert_array_equal(path_steps(2001, 10), [*range(0, 2001, 10)])  # the building: as it was
+    for n in (20_000, 200_000, 2_000_000):
+        at = path_steps(n, 10, budget=100_000, points=500)
+        assert at[0] == 0 and at[-1] == n - 1
+        assert sum(min(k + 1, 500) for k in at) <= 100_000 + 500  # the last path may pass it by one
+    xyz = np.arange(30.0)[:, None] * np.ones(3)
+    thin = path_so_far(xyz, 20, points=6)
+    assert len(thin) <= 7 and thin[0, 0] == 0 and thin[-1, 0] == 20 and np.all(np.diff(thin[:, 0]) > 0)
+    np.testing.assert_array_equal(path_so_far(xyz, 4, points=6), xyz[:5])
 
 
 def test_ellipse_polygons_lie_on_the_sigma_contour():

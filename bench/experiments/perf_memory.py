@@ -3,8 +3,8 @@ NAME --no-rerun`, each run in a fresh process, on simulated DLR files of a few l
 (`long_run`: laps of one corridor loop, so the map stays the same size and only the number of
 steps grows). A file of FLOOR_STEPS steps gives each estimator's floor (the imports, the
 interpreter, the estimator's start-up); the bytes a step costs are the slope between the two
-longest files. One more run keeps the Rerun recording (`run` without --no-rerun), to show what
-it adds. A run still going after LIMIT seconds is killed, its peak so far reported.
+longest files. The first estimator runs once more on each file with the Rerun recording (`run`
+without --no-rerun), to show what it adds. A run still going after LIMIT seconds is killed, its peak so far reported.
 
 `run_perf_memory` returns a `PerfMemoryResult`; `bench.reports.perf_memory` writes it to
 results/memory.md (`vslam-bench perf-memory`), against the issue's target.
@@ -121,7 +121,7 @@ def run_perf_memory(sizes: Sequence[int] = SIZES, estimators: Sequence[str] = ES
                     on_run: Callable[[MemoryRun], None] | None = None) -> PerfMemoryResult:
     """Every estimator on long runs of FLOOR_STEPS and each of `sizes` steps, written as DLR
     files (with their truth, so no batch reference is run) into a temporary folder, then the
-    first estimator with the recording on the shortest of `sizes`; each run killed past `limit`
+    first estimator with the recording on each of `sizes`; each run killed past `limit`
     seconds (`on_run` is told each)."""
     sizes = tuple(sorted(set(sizes)))
     runs: list[MemoryRun] = []
@@ -140,5 +140,6 @@ def run_perf_memory(sizes: Sequence[int] = SIZES, estimators: Sequence[str] = ES
             write_dlr(long_run(n), paths[n])
             for estimator in estimators:
                 measure(estimator, n, paths[n])
-        measure(estimators[0], sizes[0], paths[sizes[0]], recording=True)
+        for n in sizes:
+            measure(estimators[0], n, paths[n], recording=True)
     return PerfMemoryResult(sizes, tuple(estimators), limit, imports_mib, tuple(runs))

@@ -24,9 +24,10 @@ units); the camera images stay in 2-D image views.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -43,6 +44,10 @@ TIMELINE = "step"
 SIGMA = 2.0  # covariance ellipses are drawn at this many standard deviations
 ELLIPSE_VERTICES = 24
 ELLIPSE_BUDGET = 150_000  # landmark ellipses per recording by default: ~30 MB
+PATH_BUDGET = 2_000_000  # points of one track's growing path per recording: ~24 MB
+PATH_POINTS = 5_000  # points of one logged path at most (a longer one is thinned evenly)
+COLUMN_ROWS = 10_000  # rows of one per-step column sent at once (Rerun converts a call whole)
+POSE_ELLIPSES = 20_000  # pose ellipses of one track at most (a longer run's at every s-th step): ~12 MB
 
 EYE_DISTANCE = 1.1  # the top-down eye's height above the map, in map extents (fits a 55 degree view)
 _RESERVED = frozenset({"truth", "landmarks", "walls"})
@@ -116,9 +121,22 @@ def cell_centres(occupied: np.ndarray, resolution: float, origin: tuple[float, f
     return np.asarray(origin) + resolution * (np.stack([cols, rows], axis=1) + 0.5)
 
 
-def path_steps(n: int, every: int) -> np.ndarray:
-    """The steps at which a growing path of n poses is re-logged: every `every` and the last."""
-    return np.unique(np.append(np.arange(0, n, every), n - 1)) if n else np.zeros(0, dtype=int)
+def path_steps(n: int, every: int, budget: int = PATH_BUDGET, points: int = PATH_POINTS) -> np.ndarray:
+    """The steps at which a growing path of n poses is re-logged: every `every`, or every s-th for
+    the smallest s above it that keeps the points logged (each path thinned to `points`, see
+    `path_so_far`) within `budget`, and the last. Without the budget the points grow with the
+    square of the steps (a 20,000-step path re-logged every 10 steps is 20 million points)."""
+    if n == 0:
+        return np.zeros(0, dtype=int)
+    stride = max(every, -(-n * min((n + 1) // 2, points) // budget))
+    return np.unique(np.append(np.arange(0, n, stride), n - 1))
+
+
+def path_so_far(xyz: np.ndarray, k: int, points: int = PATH_POINTS) -> np.ndarray:
+    """The path up to step k, thinned evenly to at most `points` points (every one while it is
+    shorter), its first and last kept."""
+    stride = -(-(k + 1) // points)
+    return xyz[np.unique(np.append(np.arange(0, k + 1, stride), k))]
 
 
 def on_floor(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
@@ -183,20 +201,31 @@ class _Density:
 
 def _send_track(rec: rr.RecordingStream, pose_entity: str, path_entity: str, poses: np.ndarray,
                 colour: tuple[int, int, int], density: _Density) -> None:
-    """Per-step pose (dot + heading arrow) and the path so far, re-logged every path_every."""
+    """Per-step pose (dot + heading arrow) and the path so far, re-logged every path_every steps
+    (less often on a long run: `path_steps`)."""
     n = len(poses)
     if n == 0:
         return
     xyz = on_floor(poses[:, :2])
     heading = on_floor(density.arrow * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=1))
-    colours = _colours(colour, n)
-    rec.send_columns(pose_entity, _steps(range(n)), [
-        *rr.Points3D.columns(positions=xyz, colors=colours, radii=np.full(n, _POINT)),
-        *rr.Arrows3D.columns(origins=xyz, vectors=heading, colors=colours, radii=np.full(n, _LINE)),
+    _send_in_parts(rec, pose_entity, np.arange(n), COLUMN_ROWS, lambda at: [
+        *rr.Points3D.columns(positions=xyz[at], colors=_colours(colour, len(at)), radii=np.full(len(at), _POINT)),
+        *rr.Arrows3D.columns(origins=xyz[at], vectors=heading[at], colors=_colours(colour, len(at)),
+                             radii=np.full(len(at), _LINE)),
     ])
     at = path_steps(n, density.path_every)
-    rec.send_columns(path_entity, _steps(at), rr.LineStrips3D.columns(
-        strips=[xyz[: k + 1] for k in at], colors=_colours(colour, len(at)), radii=np.full(len(at), _LINE)))
+    per_call = max(1, COLUMN_ROWS // min(n, PATH_POINTS))  # paths of about COLUMN_ROWS poses per call
+    _send_in_parts(rec, path_entity, at, per_call, lambda part: rr.LineStrips3D.columns(
+        strips=[path_so_far(xyz, k) for k in part], colors=_colours(colour, len(part)), radii=np.full(len(part), _LINE)))
+
+
+def _send_in_parts(rec: rr.RecordingStream, entity: str, steps: np.ndarray, rows: int,
+                   columns: Callable[[np.ndarray], Any]) -> None:
+    """send_columns of `columns(part)` for the steps in parts of `rows`: Rerun converts each call
+    whole, so one call for a long run would hold all of it twice."""
+    for start in range(0, len(steps), rows):
+        part = steps[start:start + rows]
+        rec.send_columns(entity, _steps(part), columns(part))
 
 
 def _snapshot_arrays(name: str, step: int, snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -255,14 +284,15 @@ def _send_estimator(rec: rr.RecordingStream, track: EstimatorTrack, truth: np.nd
     _send_track(rec, f"{base}/pose", f"{base}/path", track.poses, colour, density)
     n = len(track.poses)
     if track.pose_covs is not None and n:
-        rec.send_columns(f"{base}/pose/ellipse", _steps(range(n)), rr.LineStrips3D.columns(
-            strips=on_floor(ellipse_polygons(track.poses[:, :2], track.pose_covs[:, :2, :2])),
-            colors=_colours(colour, n), radii=np.full(n, _LINE)))
+        at = np.asarray(thinned(range(n), [1] * n, POSE_ELLIPSES))
+        _send_in_parts(rec, f"{base}/pose/ellipse", at, COLUMN_ROWS, lambda part: rr.LineStrips3D.columns(
+            strips=on_floor(ellipse_polygons(track.poses[part, :2], track.pose_covs[part, :2, :2])),
+            colors=_colours(colour, len(part)), radii=np.full(len(part), _LINE)))
     _send_landmarks(rec, base, track, colour, density.ellipses_per_track)
     m = 0 if truth is None else min(n, len(truth))
     if m:
         error = np.hypot(*(track.poses[:m, :2] - truth[:m, :2]).T)
-        rec.send_columns(f"errors/{part}", _steps(range(m)), rr.Scalars.columns(scalars=error))
+        _send_in_parts(rec, f"errors/{part}", np.arange(m), COLUMN_ROWS, lambda at: rr.Scalars.columns(scalars=error[at]))
         rec.log(f"errors/{part}", rr.SeriesLines(colors=colour, names=track.name), static=True)
 
 
@@ -348,7 +378,8 @@ def write_recording(
 
     truth (T+1, 3) or None; landmarks_truth {id: (2,)} or None; walls (M, 2, 2) segments or
     None; frames is consumed lazily and only frames whose step is a multiple of frame_every are
-    kept; paths are re-logged every path_every steps; landmark ellipses are logged at as many
+    kept; paths are re-logged every path_every steps (less often where their points would pass
+    PATH_BUDGET); landmark ellipses are logged at as many
     snapshot steps as keep their total within ellipse_budget (~200 bytes each; the default
     bounds them to ~30 MB), landmark points at all of them. Returns the path written."""
     if frame_every < 1 or path_every < 1 or not 1 <= jpeg_quality <= 100:

@@ -54,7 +54,7 @@ def markdown(result: PerfMemoryResult, command: str) -> str:
         seconds = " / ".join(f"{r.seconds:.0f}" for r in runs)
         lines.append(f"| {estimator} | {' | '.join(peaks)} | {'n/a' if per_step is None else f'{per_step:.0f}'} | "
                      f"{seconds} | {_target(result, estimator)} |")
-    recorded = next((r for r in result.runs if r.recording), None)
+    recorded = [r for r in result.runs if r.recording]
     lines += [
         "",
         f"The {FLOOR_STEPS}-step column is the floor: the interpreter, the imports and the estimator's start-up. "
@@ -64,9 +64,10 @@ def markdown(result: PerfMemoryResult, command: str) -> str:
         "estimator's own history, the recorded pose covariances, the trajectory files being formatted). "
         f"A run still going after {result.limit:.0f} s is killed: its peak is the peak so far.",
     ]
-    if recorded is not None:
-        without = result.run(recorded.estimator, recorded.steps)
-        lines += ["", f"With the Rerun recording (`run` without `--no-rerun`), {recorded.estimator} on "
-                  f"{recorded.steps:,} steps peaks at {recorded.peak_mib:.0f} MiB ({recorded.seconds:.0f} s), "
-                  f"against {without.peak_mib:.0f} MiB without it."]
+    if recorded:
+        said = [f"{r.peak_mib:.0f} MiB on {r.steps:,} steps ({r.seconds:.0f} s; "
+                f"{_peak(result.run(r.estimator, r.steps), result.limit)} MiB without it)" for r in recorded]
+        lines += ["", f"With the Rerun recording (`run` without `--no-rerun`), {recorded[0].estimator} peaks at "
+                  f"{' and '.join(said)}: the recording thins a long run's paths and pose ellipses to fixed budgets "
+                  "and sends its per-step columns in parts (`bench.recordings.rerun`), so it too grows linearly."]
     return "\n".join(lines) + "\n"
