@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from estimators.gaussian import POSE, CovarianceFilter, Stacked, linearised
+from estimators.gaussian import POSE, CovarianceFilter, Stacked
 from estimators.messages import Observation, Odometry
 from estimators.models import compose, compose_jacobians, inverse_observe, inverse_observe_jacobians
 
@@ -34,7 +34,7 @@ class EKFSLAM(CovarianceFilter):
         self._move_pose(compose(pose, odometry.delta), f, p_pp)
 
     def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
-        h, innovation = lin if lin is not None else linearised(self.x, st)
+        h, innovation = lin if lin is not None else self._linearise(st)
         s = h @ self._p.block(st.active) @ h.T + st.noise()
         self._kalman(st.active, h, s, innovation, "EKF innovation covariance")
 

@@ -142,10 +142,15 @@ class GaussianFilter(ABC):
         self._focus(st.active)
         lin = None
         if self.robust is not None:
-            lin = linearised(self.x, st)
+            lin = self._linearise(st)
             st = self._weighted(st, lin)
         self._correct(st, lin)
         self.x[2] = wrap_angle(self.x[2])
+
+    def _linearise(self, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
+        """The measurement model of `st` linearised for this filter: (H, innovation) at the
+        current estimate (a first-estimates filter evaluates H elsewhere)."""
+        return linearised(self.x, st)
 
     def _focus(self, active: np.ndarray) -> None:
         """Called before a joint update touching x[active] (a sorted array of state indices):
@@ -212,13 +217,17 @@ def block_diagonal(blocks: np.ndarray) -> np.ndarray:
     return out.reshape(m * d, m * d)
 
 
-def linearised(x: np.ndarray, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
-    """The stacked measurement's Jacobian H on the active states (2m x active) at x, and the
-    innovation z - h(x) (2m,)."""
+def linearised(x: np.ndarray, st: Stacked, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked measurement's Jacobian H on the active states (2m x active) at x (or at the
+    state `at`, laid out as x), and the innovation z - h(x) (2m,)."""
     pose = x[:3]
     lms = x[st.active[3:]].reshape(-1, 2)[st.slots]  # m x 2, observation j's landmark
     poses = np.broadcast_to(pose, lms.shape[:1] + (3,))
-    h_pose, h_lm = observe_jacobians_many(poses, lms)
+    if at is None:
+        h_pose, h_lm = observe_jacobians_many(poses, lms)
+    else:
+        h_pose, h_lm = observe_jacobians_many(np.broadcast_to(at[:3], poses.shape),
+                                              at[st.active[3:]].reshape(-1, 2)[st.slots])
     m = lms.shape[0]
     h = np.zeros((m, 2, st.active.shape[0]))
     h[:, :, :3] = h_pose

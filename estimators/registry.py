@@ -23,6 +23,7 @@ ENTRY_POINT_GROUP = "vslam_bench.estimators"
 # broken optional dependency (gtsam) only affects the estimators that need it.
 BUILTINS: dict[str, str] = {
     "ekf": "estimators.ekf:EKFSLAM",
+    "ekf-fej": "estimators.ekf_fej:FEJEKFSLAM",
     "ckf": "estimators.ckf:CKFSLAM",
     "srckf": "estimators.srckf:SRCKFSLAM",
     "isam2": "estimators.isam2:ISAM2SLAM",
