@@ -16,8 +16,9 @@ import gtsam
 import numpy as np
 
 from estimators.factors import landmark_marginals, pose_marginal, time_series
-from estimators.isam2 import HUBER_K, ISAM2SLAM
+from estimators.isam2 import ISAM2SLAM
 from estimators.messages import Observation, Odometry
+from estimators.robust import Robust
 
 
 class ConvergenceError(ValueError):
@@ -52,7 +53,7 @@ class BatchSLAM:
         update_every: int = 50,
         relinearize_threshold: float = 0.1,
         relinearize_skip: int = 10,
-        robust: float | None = None,
+        robust: Robust | str | None = None,
     ) -> None:
         self.params = gtsam.LevenbergMarquardtParams()
         self.params.setMaxIterations(int(max_iterations))
@@ -128,6 +129,6 @@ class BatchSLAM:
 
 
 def huber(**params) -> BatchSLAM:
-    """The batch optimum under a Huber kernel on every observation (the registry's
+    """The batch optimum under Huber at GTSAM's default threshold on every observation (the registry's
     "batch-huber"): the robust counterpart of the exact Gaussian optimum."""
-    return BatchSLAM(**{"robust": HUBER_K, **params})
+    return BatchSLAM(**{"robust": Robust("huber"), **params})

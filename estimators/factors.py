@@ -24,6 +24,7 @@ from gtsam.symbol_shorthand import L, X
 
 from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import compose, inverse_observe, rotation, wrap_angle
+from estimators.robust import NONE, Robust
 
 
 
@@ -68,24 +69,27 @@ def pose_array(pose: gtsam.Pose2) -> np.ndarray:
     return np.array([pose.x(), pose.y(), wrap_angle(pose.theta())])
 
 
-def xy_noise(cov: np.ndarray, robust: float | None) -> gtsam.noiseModel.Base:
-    """The observation's Gaussian noise, or with `robust` set, that noise under a Huber kernel
-    whose threshold is `robust` standard deviations (whitened residual)."""
+KERNELS = {"huber": gtsam.noiseModel.mEstimator.Huber, "cauchy": gtsam.noiseModel.mEstimator.Cauchy,
+           "tukey": gtsam.noiseModel.mEstimator.Tukey}  # estimators.robust's kinds as GTSAM's M-estimators
+
+
+def kernel(robust: Robust) -> gtsam.noiseModel.mEstimator.Base:
+    """GTSAM's M-estimator of an (active) outlier policy, with its threshold."""
+    return KERNELS[robust.kind].Create(robust.threshold)
+
+
+def xy_noise(cov: np.ndarray, robust: Robust) -> gtsam.noiseModel.Base:
+    """The observation's Gaussian noise, under the policy's kernel when it has one (weighing
+    the residual whitened by `cov`)."""
     gaussian = noise(cov)
-    if robust is None:
+    if not robust.active:
         return gaussian
-    return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(robust), gaussian)
+    return gtsam.noiseModel.Robust.Create(kernel(robust), gaussian)
 
 
-def check_robust(robust, owner: str) -> float | None:
-    if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
-        raise ValueError(f"{owner} robust: expected a positive Huber threshold (sigmas) or None, got {robust!r}")
-    return None if robust is None else float(robust)
-
-
-def xy_factor(step: int, obs: Observation, robust: float | None = None) -> gtsam.NoiseModelFactor:
-    """The exact measurement factor: error R(theta)^T (l - t) - obs.xy, noise obs.cov (under a
-    Huber kernel when `robust` is set)."""
+def xy_factor(step: int, obs: Observation, robust: Robust = NONE) -> gtsam.NoiseModelFactor:
+    """The exact measurement factor: error R(theta)^T (l - t) - obs.xy, noise obs.cov (under the
+    outlier policy's kernel)."""
     return gtsam_unstable.DeltaFactor(pose_key(step), landmark_key(obs.landmark), obs.xy,
                                       xy_noise(obs.cov, robust))
 
@@ -149,7 +153,7 @@ class GraphBuilder:
     """The factors and initial guesses that the Estimator calls add, held until a solver takes
     them; it also keeps every factor so far, for a batch solver or a check."""
 
-    def __init__(self, robust: float | None = None) -> None:
+    def __init__(self, robust: Robust = NONE) -> None:
         self.robust = robust
         self.reset(np.zeros(3), PRIOR_COV)
 

@@ -25,15 +25,15 @@ from estimators.cubature import cholesky
 from estimators.local_area import POSE, LocalCovariance, local_landmarks_parameter
 from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import observe_jacobians_many, observe_many, wrap_angle
+from estimators.robust import Robust, robust_of
 from estimators.square_buffer import state_capacity
 
 
-# The innovation distance beyond which the filters inflate an observation's covariance (a
-# Huber-type bounded influence), in standard deviations (Mahalanobis distance under the predicted
-# innovation covariance): sqrt of the chi-square 99.9 % point with 2 dof, so a consistent stream
-# has 0.1 % of its observations down-weighted. Not the smoothers' Huber M-estimator constant
-# (`estimators.isam2.HUBER_K`), which acts on whitened residuals.
+# The filters' outlier policy when none is given: Huber beyond sqrt of the chi-square 99.9 % point
+# with 2 dof on the innovation's whitened length, so a consistent stream has 0.1 % of its
+# observations down-weighted. (The smoothers' Huber is GTSAM's default k = 1.345.)
 INFLATION_THRESHOLD = 3.7169
+FILTER_ROBUST = Robust("huber", INFLATION_THRESHOLD)
 # The landmarks in the P-form filters' local area when it is chosen (estimators.local_area,
 # where the measurements that picked it are quoted).
 LOCAL_LANDMARKS = 32
@@ -43,19 +43,19 @@ class GaussianFilter(ABC):
     """A filter whose belief is one Gaussian over [pose, landmarks].
 
     initial_capacity: landmarks the covariance buffer holds before it first grows;
-    robust: the Huber threshold k (sigmas) on each re-observation's innovation distance d; beyond
-    it the observation is fused with its covariance inflated by d / k, so an outlier's pull stays
-    bounded while a true but surprising one (a loop closure) still corrects the state over a few
-    frames. None fuses everything as given. `downweighted` counts the observations it inflated.
+    robust: the outlier policy (`estimators.robust`) on each re-observation's innovation,
+    whitened by its predicted covariance: an observation of weight w is fused with its
+    covariance divided by w (left out at w = 0), so under Huber an outlier's pull stays bounded
+    while a true but surprising one (a loop closure) still corrects the state over a few frames.
+    None fuses everything as given. `downweighted` counts the observations of weight below 1,
+    `rejected` those of weight 0.
     """
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
 
-    def __init__(self, *, initial_capacity: int = 16, robust: float | None = INFLATION_THRESHOLD) -> None:
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = FILTER_ROBUST) -> None:
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
-        if robust is not None and not (isinstance(robust, (int, float)) and robust > 0):
-            raise ValueError(f"{type(self).__name__} robust: expected a positive threshold or None, got {robust!r}")
-        self.robust = None if robust is None else float(robust)
+        self.robust = robust_of(robust, type(self).__name__)
         self.reset(np.zeros(3), PRIOR_COV)
 
     # -- the Estimator protocol -------------------------------------------------------------
@@ -65,6 +65,7 @@ class GaussianFilter(ABC):
         self.index: dict[int, int] = {}
         self._history: list[np.ndarray] = []
         self.downweighted = 0
+        self.rejected = 0
         self._init_cov(cov)
 
     def predict(self, odometry: Odometry) -> None:
@@ -117,35 +118,43 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _weighted(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> Stacked:
-        """The stacked observations with Huber weights applied (covariances inflated beyond the
-        threshold), judged on the linearised measurement model `lin` = (H, innovation) for
-        every filter alike (pose and landmark marginal, the models' Jacobians): observation j's
-        innovation covariance is the j-th 2 x 2 diagonal block of H P_active H^T plus its own."""
+    def _weights(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """The policy's weight of each stacked observation, judged on the linearised measurement
+        model `lin` = (H, innovation) for every filter alike (pose and landmark marginal, the
+        models' Jacobians): observation j's innovation is whitened by the j-th 2 x 2 diagonal
+        block of H P_active H^T plus its own covariance."""
         h, innovation = lin
         m = st.covs.shape[0]
         s = (h @ self._marginal(st.active) @ h.T).reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :] + st.covs
         r = innovation.reshape(m, 2)
-        distance = np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(s, r[:, :, None])[:, :, 0]))
-        beyond = distance > self.robust
-        if not beyond.any():
-            return st
-        self.downweighted += int(beyond.sum())
-        scale = np.where(beyond, distance / self.robust, 1.0)
-        return replace(st, covs=st.covs * scale[:, None, None])
+        return self.robust.weight(np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(s, r[:, :, None])[:, :, 0])))
 
     def _fuse(self, observations: list[Observation]) -> None:
-        """One joint `_correct` from observations of landmarks in the state (if any), Huber-weighted."""
+        """One joint `_correct` from observations of landmarks in the state (if any), weighted
+        by the outlier policy."""
         if not observations:
             return
-        st = Stacked.of(np.array([self.index[obs.landmark] for obs in observations]), observations)
-        self._focus(st.active)
+        st = self._stacked(observations)
         lin = None
-        if self.robust is not None:
+        if self.robust.active:
             lin = self._linearise(st)
-            st = self._weighted(st, lin)
+            w = self._weights(st, lin)
+            self.downweighted += int((w < 1).sum())
+            if not w.all():
+                self.rejected += int((w == 0).sum())
+                observations = [obs for obs, keep in zip(observations, w > 0) if keep]
+                if not observations:
+                    return
+                st, w = self._stacked(observations), w[w > 0]
+                lin = self._linearise(st)
+            st = replace(st, covs=st.covs / w[:, None, None])
         self._correct(st, lin)
         self.x[2] = wrap_angle(self.x[2])
+
+    def _stacked(self, observations: list[Observation]) -> Stacked:
+        st = Stacked.of(np.array([self.index[obs.landmark] for obs in observations]), observations)
+        self._focus(st.active)
+        return st
 
     def _linearise(self, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
         """The measurement model of `st` linearised for this filter: (H, innovation) at the
@@ -254,7 +263,7 @@ class CovarianceFilter(GaussianFilter):
     whole P dense. Other parameters: see `GaussianFilter`.
     """
 
-    def __init__(self, *, initial_capacity: int = 16, robust: float | None = INFLATION_THRESHOLD,
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = FILTER_ROBUST,
                  local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
         self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
         super().__init__(initial_capacity=initial_capacity, robust=robust)

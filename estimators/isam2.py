@@ -26,7 +26,6 @@ import gtsam
 import numpy as np
 
 from estimators.factors import (
-    check_robust,
     GraphBuilder,
     landmark_marginals,
     pose_array,
@@ -36,6 +35,7 @@ from estimators.factors import (
 )
 from estimators.messages import Observation, Odometry
 from estimators.models import wrap_angle
+from estimators.robust import Robust, robust_of
 
 
 class ISAM2SLAM:
@@ -45,8 +45,9 @@ class ISAM2SLAM:
     relinearize_skip: relinearisation is considered every this many updates;
     update_every: hand factors to iSAM2 once this many steps with observations are pending;
     settle_iterations: at most this many settling passes at a query, stopping early once no
-    pose moves by more than `settle_tolerance` (m or rad);
-    settle_all: what a pass relinearises. False: iSAM2's forced relinearisation, which touches
+    pose moves by more than `settle_tolerance` (m or rad; default 1e-6, 1e-3 with settle_all);
+    settle_all: what a pass relinearises (default: True under an outlier policy, else False).
+    False: iSAM2's forced relinearisation, which touches
     only the variables whose change passed relinearize_threshold (cheap, and it leaves the other
     linearisation points as they are); True: every variable, by restarting iSAM2 on all factors
     at the current estimate, i.e. one Gauss-Newton step at about the cost of one batch
@@ -55,7 +56,9 @@ class ISAM2SLAM:
     by this fraction since the last such settle (the first query always does), and otherwise
     like settle_all False: a query at every step (closed-loop navigation) then costs a bounded
     number of batch eliminations per step on average instead of several each, at the price of
-    answers in between that reweight only what moved past the threshold.
+    answers in between that reweight only what moved past the threshold;
+    robust: the outlier policy (`estimators.robust`) on every observation, as GTSAM's
+    M-estimator of the same kind and threshold; None: none.
     """
 
     def __init__(
@@ -65,11 +68,14 @@ class ISAM2SLAM:
         relinearize_skip: int = 10,
         update_every: int = 50,
         settle_iterations: int = 20,
-        settle_tolerance: float = 1e-6,
-        settle_all: bool = False,
+        settle_tolerance: float | None = None,
+        settle_all: bool | None = None,
         settle_growth: float = 0.1,
-        robust: float | None = None,
+        robust: Robust | str | None = None,
     ) -> None:
+        robust = robust_of(robust, "ISAM2SLAM")
+        settle_all = robust.active if settle_all is None else settle_all
+        settle_tolerance = (1e-3 if settle_all else 1e-6) if settle_tolerance is None else settle_tolerance
         if update_every < 1 or relinearize_skip < 1 or settle_iterations < 0 or not settle_growth >= 0:
             raise ValueError(
                 "ISAM2SLAM: update_every and relinearize_skip must be >= 1, settle_iterations and "
@@ -83,7 +89,7 @@ class ISAM2SLAM:
         self.settle_tolerance = float(settle_tolerance)
         self.settle_all = bool(settle_all)
         self.settle_growth = float(settle_growth)
-        self.graph = GraphBuilder(check_robust(robust, "ISAM2SLAM"))
+        self.graph = GraphBuilder(robust)
         self.reset(self.graph.prior_pose, self.graph.prior_cov)
 
     # -- the Estimator protocol -------------------------------------------------------------
@@ -150,14 +156,8 @@ class ISAM2SLAM:
         return estimate
 
 
-# The Huber M-estimator's threshold k on a whitened residual (sigmas) of the robust smoothers:
-# 95 % efficiency under Gaussian noise. Not the filters' inflation threshold
-# (`estimators.gaussian.INFLATION_THRESHOLD`), which acts on innovation distances.
-HUBER_K = 1.345
-
-
 def huber(**params) -> ISAM2SLAM:
-    """iSAM2 with a Huber kernel on every observation (the registry's "isam2-huber"): robust to
+    """iSAM2 under Huber at GTSAM's default threshold (the registry's "isam2-huber"): robust to
     a stream's gross outliers, which the plain Gaussian model lets pull the whole map.
 
     The incremental phase runs on GTSAM's coarse defaults and a query settles with every
@@ -168,4 +168,4 @@ def huber(**params) -> ISAM2SLAM:
     (tests/test_gtsam_estimators.py checks the convergence on a small case). Queried at every
     step, it settles everything each time the factors have grown by 10 %: over the building's
     first 963 steps that is faster than the old settings too, and nearer the truth."""
-    return ISAM2SLAM(**{"robust": HUBER_K, "settle_all": True, "settle_tolerance": 1e-3, **params})
+    return ISAM2SLAM(**{"robust": Robust("huber"), **params})

@@ -15,7 +15,8 @@ from estimators import Observation, Odometry, create, models
 from estimators.batch import BatchSLAM, ConvergenceError
 from estimators.factors import landmark_key, pose_array, pose_key, time_series, xy_factor
 from estimators.feeding import feed
-from estimators.isam2 import HUBER_K, ISAM2SLAM
+from estimators.isam2 import ISAM2SLAM
+from estimators.robust import Robust
 from estimators.testing import check_estimator, run, square_loop
 
 RNG_SEED = 20240611
@@ -306,7 +307,7 @@ def test_huber_kernel_resists_gross_outliers_that_drag_the_gaussian_optimum() ->
     dirty = _with_outliers(clean)
     truth = clean.truth
     gauss = run(BatchSLAM(), dirty).trajectory()
-    robust = run(BatchSLAM(robust=1.345), dirty).trajectory()
+    robust = run(BatchSLAM(robust=Robust("huber")), dirty).trajectory()
     reference = run(BatchSLAM(), clean).trajectory()
     err = lambda t: _rmse(t[:, :2], truth[:, :2])  # noqa: E731
     assert err(gauss) > 3 * err(robust)
@@ -343,7 +344,7 @@ def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
     without the full settle the same settings end more than 1 cm away, so the check tells the
     two apart."""
     dirty = _with_outliers(square_loop(4, noise=1.0, seed=3))
-    optimum = run(BatchSLAM(robust=HUBER_K), dirty)
+    optimum = run(BatchSLAM(robust=Robust("huber")), dirty)
     path, points = optimum.trajectory(), optimum.landmarks()
 
     def distance(est) -> float:

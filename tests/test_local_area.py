@@ -89,10 +89,11 @@ def test_victoria_park_compressed_equals_dense():
         out.append((est.trajectory(), est.landmarks(), est.flushes))
     (traj, lms, flushes), (local_traj, local_lms, local_flushes) = out
     assert flushes == 0 and local_flushes >= 10, local_flushes
-    np.testing.assert_allclose(local_traj, traj, rtol=0, atol=1e-9)
+    # to 1e-11 of their size: the rounding of 6,969 steps on a map some 250 m across
+    np.testing.assert_allclose(local_traj, traj, rtol=1e-11, atol=1e-9)
     assert local_lms.keys() == lms.keys() and len(lms) == 151
     for lid, (mean, cov) in local_lms.items():
-        np.testing.assert_allclose(mean, lms[lid][0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(mean, lms[lid][0], rtol=1e-11, atol=1e-9)
         assert_close_cov(cov, lms[lid][1], f"landmark {lid}")
 
 
