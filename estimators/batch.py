@@ -18,7 +18,7 @@ import numpy as np
 from estimators.factors import landmark_marginals, pose_marginal, time_series
 from estimators.isam2 import ISAM2SLAM
 from estimators.messages import Observation, Odometry
-from estimators.robust import Robust
+from estimators.robust import DEFAULT, Robust
 
 
 class ConvergenceError(ValueError):
@@ -41,7 +41,9 @@ class BatchSLAM:
     max_iterations, relative_tolerance, absolute_tolerance: LM's stopping rules (it converged
     if it stopped on a tolerance, not on the iteration cap nor on a diverging damping);
     update_every, relinearize_threshold, relinearize_skip: the incremental initialiser's
-    settings (see `ISAM2SLAM`).
+    settings (see `ISAM2SLAM`); robust: the outlier policy on every observation (see
+    `ISAM2SLAM`): under one, this is the robust optimum (an M-estimator's, by LM on the
+    reweighted problem).
     """
 
     def __init__(
@@ -53,7 +55,7 @@ class BatchSLAM:
         update_every: int = 50,
         relinearize_threshold: float = 0.1,
         relinearize_skip: int = 10,
-        robust: Robust | str | None = None,
+        robust: Robust | str | None = DEFAULT,
     ) -> None:
         self.params = gtsam.LevenbergMarquardtParams()
         self.params.setMaxIterations(int(max_iterations))
@@ -110,7 +112,9 @@ class BatchSLAM:
         optimizer = gtsam.LevenbergMarquardtOptimizer(graph, start, self.params)
         values = optimizer.optimize()
         out = Optimum(values, graph.error(start), graph.error(values), optimizer.iterations())
-        if out.iterations >= self.params.getMaxIterations() or optimizer.lambda_() >= self.params.getlambdaUpperBound():
+        stuck = (out.iterations >= self.params.getMaxIterations()
+                 or optimizer.lambda_() >= self.params.getlambdaUpperBound())
+        if stuck and out.cost > self.params.getAbsoluteErrorTol():  # a cost below the tolerance is converged
             raise ConvergenceError(
                 f"BatchSLAM: Levenberg-Marquardt did not converge on {graph.size()} factors after "
                 f"{out.iterations} iterations (cost {out.initial_cost:.6g} -> {out.cost:.6g}, "
@@ -126,9 +130,3 @@ class BatchSLAM:
     def _forget(self) -> None:
         self._optimum: Optimum | None = None
         self._marginals_cache: gtsam.Marginals | None = None
-
-
-def huber(**params) -> BatchSLAM:
-    """The batch optimum under Huber at GTSAM's default threshold on every observation (the registry's
-    "batch-huber"): the robust counterpart of the exact Gaussian optimum."""
-    return BatchSLAM(**{"robust": Robust("huber"), **params})

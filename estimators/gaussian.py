@@ -25,15 +25,10 @@ from estimators.cubature import cholesky
 from estimators.local_area import POSE, LocalCovariance, local_landmarks_parameter
 from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import observe_jacobians_many, observe_many, wrap_angle
-from estimators.robust import Robust, robust_of
+from estimators.robust import DEFAULT, Robust, robust_of
 from estimators.square_buffer import state_capacity
 
 
-# The filters' outlier policy when none is given: Huber beyond sqrt of the chi-square 99.9 % point
-# with 2 dof on the innovation's whitened length, so a consistent stream has 0.1 % of its
-# observations down-weighted. (The smoothers' Huber is GTSAM's default k = 1.345.)
-INFLATION_THRESHOLD = 3.7169
-FILTER_ROBUST = Robust("huber", INFLATION_THRESHOLD)
 # The landmarks in the P-form filters' local area when it is chosen (estimators.local_area,
 # where the measurements that picked it are quoted).
 LOCAL_LANDMARKS = 32
@@ -47,13 +42,13 @@ class GaussianFilter(ABC):
     whitened by its predicted covariance: an observation of weight w is fused with its
     covariance divided by w (left out at w = 0), so under Huber an outlier's pull stays bounded
     while a true but surprising one (a loop closure) still corrects the state over a few frames.
-    None fuses everything as given. `downweighted` counts the observations of weight below 1,
+    None fuses everything as given; the default is the project's (`estimators.robust.DEFAULT`). `downweighted` counts the observations of weight below 1,
     `rejected` those of weight 0.
     """
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
 
-    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = FILTER_ROBUST) -> None:
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT) -> None:
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
         self.robust = robust_of(robust, type(self).__name__)
         self.reset(np.zeros(3), PRIOR_COV)
@@ -263,7 +258,7 @@ class CovarianceFilter(GaussianFilter):
     whole P dense. Other parameters: see `GaussianFilter`.
     """
 
-    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = FILTER_ROBUST,
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT,
                  local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
         self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
         super().__init__(initial_capacity=initial_capacity, robust=robust)

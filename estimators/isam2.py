@@ -13,7 +13,11 @@ kernel the variables below the threshold keep stale weights, so `settle_all` res
 all factors at the current estimate instead, one Gauss-Newton (reweighting) step per pass: the
 settled answer is then the robust optimum whatever the incremental settings (a query at every
 step does this only each time the factors have grown by `settle_growth`), which is what lets
-"isam2-huber" run on GTSAM's coarse defaults (see `huber`). Batching and coarse
+iSAM2 under a robust policy run on GTSAM's coarse defaults: on the simulated building and on
+Victoria Park it then reaches the batch's robust optimum (RMSE within 0.5 mm of it) in about a
+third of the time that relinearising at every update past 0.01 took, and more accurately (that
+left the weights of the variables below the threshold stale; tests/test_gtsam_estimators.py
+checks the convergence on a small case). Batching and coarse
 relinearisation are what keep a run within seconds. Marginal covariances are computed only
 when asked for, from the settled iSAM2.
 """
@@ -35,7 +39,7 @@ from estimators.factors import (
 )
 from estimators.messages import Observation, Odometry
 from estimators.models import wrap_angle
-from estimators.robust import Robust, robust_of
+from estimators.robust import DEFAULT, Robust, robust_of
 
 
 class ISAM2SLAM:
@@ -58,7 +62,7 @@ class ISAM2SLAM:
     number of batch eliminations per step on average instead of several each, at the price of
     answers in between that reweight only what moved past the threshold;
     robust: the outlier policy (`estimators.robust`) on every observation, as GTSAM's
-    M-estimator of the same kind and threshold; None: none.
+    M-estimator of the same kind and threshold (default `estimators.robust.DEFAULT`); None: none.
     """
 
     def __init__(
@@ -71,7 +75,7 @@ class ISAM2SLAM:
         settle_tolerance: float | None = None,
         settle_all: bool | None = None,
         settle_growth: float = 0.1,
-        robust: Robust | str | None = None,
+        robust: Robust | str | None = DEFAULT,
     ) -> None:
         robust = robust_of(robust, "ISAM2SLAM")
         settle_all = robust.active if settle_all is None else settle_all
@@ -154,18 +158,3 @@ class ISAM2SLAM:
         if full:
             self._settled_factors = n_factors
         return estimate
-
-
-def huber(**params) -> ISAM2SLAM:
-    """iSAM2 under Huber at GTSAM's default threshold (the registry's "isam2-huber"): robust to
-    a stream's gross outliers, which the plain Gaussian model lets pull the whole map.
-
-    The incremental phase runs on GTSAM's coarse defaults and a query settles with every
-    variable relinearised (`settle_all`) until no pose moves by 1 mm. On the simulated building
-    and on Victoria Park this reaches the batch-huber optimum (RMSE within 0.5 mm of it) in about
-    a third of the time that relinearising at every update past 0.01 took, and more accurately:
-    that left the weights of the variables below the threshold stale
-    (tests/test_gtsam_estimators.py checks the convergence on a small case). Queried at every
-    step, it settles everything each time the factors have grown by 10 %: over the building's
-    first 963 steps that is faster than the old settings too, and nearer the truth."""
-    return ISAM2SLAM(**{"robust": Robust("huber"), **params})

@@ -12,10 +12,12 @@ and `available()` lists it (after the built-ins; `plugins()` lists the plug-ins 
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
 from estimators.protocol import Estimator
+from estimators.robust import Robust
 
 ENTRY_POINT_GROUP = "vslam_bench.estimators"
 
@@ -28,8 +30,6 @@ BUILTINS: dict[str, str] = {
     "srckf": "estimators.srckf:SRCKFSLAM",
     "isam2": "estimators.isam2:ISAM2SLAM",
     "batch": "estimators.batch:BatchSLAM",
-    "isam2-huber": "estimators.isam2:huber",
-    "batch-huber": "estimators.batch:huber",
 }
 
 
@@ -92,3 +92,41 @@ def factory(name: str) -> Callable[..., Estimator]:
 def create(name: str, **params) -> Estimator:
     """A new estimator registered under `name`, built with `params`."""
     return factory(name)(**params)
+
+
+IGNORES_ROBUST = "ignores_robust"  # the attribute by which a factory declares it ignores the outlier policy
+
+
+def takes_robust(built: Callable[..., Estimator], label: str) -> bool:
+    """Whether the factory `built` takes the outlier policy (a keyword parameter `robust`, which
+    every built-in has: True) or declares, by a true `ignores_robust` attribute, that it has no
+    use for one (False). One that does neither raises TypeError naming `label`: a row must say
+    which policy it ran under."""
+    if getattr(built, IGNORES_ROBUST, False):
+        return False
+    try:
+        takes = "robust" in inspect.signature(built).parameters
+    except (TypeError, ValueError):  # no signature to read (a builtin or extension type)
+        takes = False
+    if not takes:
+        raise TypeError(
+            f"estimator {label} neither takes the outlier policy as a keyword argument `robust` (an "
+            f"estimators.robust.Robust) nor declares `{IGNORES_ROBUST} = True`; give it one of the two "
+            "(README, \"Writing an estimator\")"
+        )
+    return True
+
+
+def receives_robust(name: str) -> bool:
+    """`takes_robust` of the factory registered under `name`."""
+    return takes_robust(factory(name), f"{name!r} ({target(name)})")
+
+
+def create_under(name: str, robust: Robust, **params) -> Estimator:
+    """A new estimator `name` under the outlier policy `robust` (unless it ignores policies)."""
+    return create(name, **({"robust": robust} if receives_robust(name) else {}), **params)
+
+
+def policy_label(name: str, robust: Robust) -> str:
+    """What `name` runs under `robust`: its spelling, or "ignored" (see `receives_robust`)."""
+    return str(robust) if receives_robust(name) else "ignored"

@@ -78,6 +78,9 @@ class Robust:
 
 
 NONE = Robust()
+# The policy every built-in estimator runs under unless told otherwise, and the command line's
+# default: chosen by measuring every kind on the building and Victoria Park (README, "Outlier policy").
+DEFAULT = Robust("huber")
 
 
 def robust_of(value: Robust | str | None, owner: str) -> Robust:

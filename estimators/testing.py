@@ -2,7 +2,9 @@
 
 In the spirit of scikit-learn's `check_estimator`: `check_estimator("my-filter")` (or a class,
 or a zero-argument factory) runs every check in `CHECKS` on fresh instances and raises an
-AssertionError naming the failed check and the estimator. The problems are tiny (tens of steps,
+AssertionError naming the failed check and the estimator. Before them it checks that the
+factory states its outlier policy: it takes `robust` (and can be built under every kind of
+`estimators.robust`) or declares `ignores_robust = True`. The problems are tiny (tens of steps,
 a handful of landmarks) and generated from fixed seeds, so the whole suite takes well under a
 second for a filter and stays affordable for smoothers. Smoothers (isam2, batch) answer the same
 checks: trajectory() is their smoothed path, pose() and landmarks() their current estimate with
@@ -23,7 +25,8 @@ from estimators.feeding import drive
 from estimators.messages import PRIOR_COV, Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
 from estimators.protocol import Estimator
-from estimators.registry import create
+from estimators.registry import create, factory, takes_robust
+from estimators.robust import KINDS, Robust
 
 Factory = Callable[[], Estimator]
 PROTOCOL_METHODS = ("reset", "predict", "update", "pose", "landmarks", "trajectory")
@@ -360,6 +363,13 @@ def check_estimator(name_or_factory: str | Callable[..., Estimator], **params) -
     else:
         raise TypeError(f"check_estimator expects a name or a factory, got {name_or_factory!r}")
     failures: dict[str, str] = {}
+    try:
+        built = factory(name_or_factory) if isinstance(name_or_factory, str) else name_or_factory
+        if takes_robust(built, label):
+            for policy in (None, *(Robust(kind) for kind in KINDS)):
+                built(**{**params, "robust": policy})
+    except Exception as exc:
+        failures["states_its_outlier_policy"] = f"{type(exc).__name__}: {exc}"
     for check in CHECKS:
         try:
             check(make)

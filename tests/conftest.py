@@ -38,3 +38,14 @@ def stream_cache(directory: Path, steps: int) -> Path:
     for use_filter in (True, False):
         Scenario(max_steps=steps, use_filter=use_filter, cache_dir=directory / "streams").stream(quiet=True)
     return directory
+
+
+@pytest.fixture(scope="session")
+def sim_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small simulated DLR file with its truth (`test_runner.simulated`, 40 steps), read-only."""
+    from bench.data.dlr import write_dlr
+    from test_runner import simulated
+
+    path = tmp_path_factory.mktemp("sim") / "sim.txt"
+    write_dlr(simulated(n_steps=40), path)
+    return path

@@ -26,6 +26,7 @@ from bench.frontend.scenario import Scenario, true_odometry
 from bench.frontend.stream import CODE_VERSION, build_stream
 from bench.frontend.stream_cache import load_stream, save_stream
 from estimators import Observation
+from estimators.robust import DEFAULT
 from test_runner import assert_same_run, simulated
 
 NAME = "ekf"
@@ -49,7 +50,7 @@ def assert_same(a: RunResult, b: RunResult) -> None:
 
 def stored(cache: RunCache, stream_hash: str = STREAM, result: RunResult | None = None) -> tuple[str, Path]:
     """Put `result` (default `run_result()`) into `cache` for `stream_hash`: its key and file."""
-    key = cache.key(NAME, stream_hash)
+    key = cache.key(NAME, stream_hash, str(DEFAULT))
     cache.put(key, result or run_result())
     return key, cache.directory / f"{key}.npz"
 
@@ -167,9 +168,9 @@ def test_another_seeds_or_estimators_entry_under_this_key_is_refused(tmp_path):
     shutil.copy(other_seed, path)
     assert_refused(cache, key, path, "key is")
     # ... even with its key field forged to this one: its stream hash is not the one asked for;
-    # nor is its estimator's name, nor the code's fingerprint
+    # nor is its estimator's name, its outlier policy, nor the code's fingerprint
     for field, value, said in (("stream_hash", "b" * 16, "stream_hash is 'bbbb"), ("name", "ckf", "name is 'ckf'"),
-                               ("fingerprint", "0" * 64, "fingerprint is")):
+                               ("robust", "none", "robust is 'none'"), ("fingerprint", "0" * 64, "fingerprint is")):
         cache.unreadable.clear()
         key, path = stored(cache, STREAM)
         _rewritten(path, **{field: np.array(value)})
@@ -281,7 +282,7 @@ COUNTS = np.array([[4, 4, 0, 0]] * 40, dtype=np.int64)
 
 def _run_writer(directory: Path, seconds: float, rounds: int = ROUNDS) -> int:
     cache = RunCache(directory)
-    key = cache.key(NAME, STREAM)
+    key = cache.key(NAME, STREAM, str(DEFAULT))
     result = run_result(n_steps=3000, seconds=seconds)
     for _ in range(rounds):
         cache.put(key, result)
@@ -290,7 +291,7 @@ def _run_writer(directory: Path, seconds: float, rounds: int = ROUNDS) -> int:
 
 def _run_reader(directory: Path) -> int:
     cache = RunCache(directory)
-    key = cache.key(NAME, STREAM)
+    key = cache.key(NAME, STREAM, str(DEFAULT))
     failed = sum(cache.get(key, NAME) is None for _ in range(2 * ROUNDS))
     return failed + len(cache.unreadable)
 

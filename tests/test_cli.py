@@ -18,11 +18,10 @@ import estimators
 import estimators.registry
 from bench.cli.main import main
 from bench.data import DATASETS
-from bench.data.dlr import read_dlr, write_dlr
+from bench.data.dlr import read_dlr
 from bench.core.metrics import position_rmse
 from bench.reports.run import JSON_FIELDS
 from bench.data.tum import read_tum
-from test_runner import simulated
 
 PLUGINS = {"dead-reckoning": "DeadReckoning", "fails-at-3": "FailsAtStep3"}
 
@@ -33,13 +32,6 @@ def plugins(monkeypatch) -> list[str]:
     eps = [EntryPoint(n, f"test_runner:{attr}", estimators.ENTRY_POINT_GROUP) for n, attr in PLUGINS.items()]
     monkeypatch.setattr(estimators.registry, "entry_points", lambda group: eps if group == estimators.ENTRY_POINT_GROUP else [])
     return list(PLUGINS)
-
-
-@pytest.fixture
-def sim_file(tmp_path: Path) -> Path:
-    path = tmp_path / "sim.txt"
-    write_dlr(simulated(n_steps=40), path)
-    return path
 
 
 def run(argv: list[str], capsys) -> tuple[int, str, str]:
@@ -65,7 +57,8 @@ def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys
     dataset = read_dlr(sim_file)
     metrics = json.loads((out_dir / "metrics.json").read_text())
     assert list(metrics) == ["dead-reckoning"]
-    assert tuple(metrics["dead-reckoning"]) == JSON_FIELDS
+    assert tuple(metrics["dead-reckoning"]) == (*JSON_FIELDS, "robust")
+    assert metrics["dead-reckoning"]["robust"] == "ignored"  # it declares it has no use for a policy
     _, reference = read_tum(out_dir / "reference.tum")
     np.testing.assert_allclose(reference[:, :2], dataset.truth[:, :2], rtol=0, atol=0)
     _, estimate = read_tum(out_dir / "dead-reckoning.tum")
@@ -79,9 +72,9 @@ def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys
     assert table == out  # printed as written
     assert f"`{dataset.stream_hash()}`" in table and "reference: ground truth" in table
     assert f"command: `vslam-bench run --dataset dlr:{sim_file}" in table
-    assert "| dead-reckoning | ok |" in table
+    assert "| dead-reckoning | ok | ignored |" in table
     csv_lines = (out_dir / "table.csv").read_text().splitlines()
-    assert csv_lines[0].startswith("name,status,rmse,") and csv_lines[1].startswith("dead-reckoning,ok,")
+    assert csv_lines[0].startswith("name,status,robust,rmse,") and csv_lines[1].startswith("dead-reckoning,ok,ignored,")
     import rerun.chunk as rc
 
     paths = {p.lstrip("/") for p in rc.RrdReader(out_dir / "run.rrd").store().schema().entity_paths()}
@@ -94,10 +87,10 @@ def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_
             "--out", str(tmp_path / "o")]
     code, out, err = run(argv, capsys)
     assert code == 1
-    assert "| fails-at-3 | failed: step 3: RuntimeError: boom |" in out
+    assert "| fails-at-3 | failed: step 3: RuntimeError: boom | ignored |" in out
     assert "fails-at-3 failed: step 3" in err
     metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
-    assert metrics["fails-at-3"] == dict.fromkeys(JSON_FIELDS)
+    assert metrics["fails-at-3"] == {**dict.fromkeys(JSON_FIELDS), "robust": "ignored"}
     assert metrics["dead-reckoning"]["rmse"] > 0
     assert not (tmp_path / "o" / "fails-at-3.tum").exists()
 

@@ -30,6 +30,8 @@ def test_not_a_name_nor_a_factory_is_a_type_error():
 class MissingTrajectory:
     """Has every method but trajectory()."""
 
+    ignores_robust = True  # states its policy: the promise it breaks is another
+
     def __init__(self) -> None:
         self._inner = EKFSLAM()
         for name in ("reset", "predict", "update", "pose", "landmarks"):
@@ -52,6 +54,8 @@ _instances = itertools.count()
 
 class Nondeterministic(EKFSLAM):
     """Each instance drifts by its own serial number."""
+
+    ignores_robust = True  # its constructor takes no `robust`: it states it ignores the policy
 
     def __init__(self) -> None:
         self._serial = next(_instances)

@@ -15,9 +15,7 @@ from conftest import stream_cache
 import estimators
 from bench.cli.main import build_parser, main
 from bench.cli.options import PLUGINS_WHEN, estimator_names
-from bench.data.dlr import write_dlr
 from estimators import registry
-from test_runner import simulated
 
 WORKING, BROKEN = "dead-reckoning", "broken-plugin"
 STEPS = 5  # the simulated building's first steps: enough for a row, cheap to build
@@ -31,13 +29,6 @@ def plugins(monkeypatch) -> list[str]:
            EntryPoint(BROKEN, "no_such_module_xyz:Thing", estimators.ENTRY_POINT_GROUP)]
     monkeypatch.setattr(registry, "entry_points", lambda group: eps if group == estimators.ENTRY_POINT_GROUP else [])
     return sorted([WORKING, BROKEN])
-
-
-@pytest.fixture(scope="module")
-def sim_file(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("sim") / "sim.txt"
-    write_dlr(simulated(n_steps=40), path)
-    return path
 
 
 @pytest.fixture(scope="module")

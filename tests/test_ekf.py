@@ -21,7 +21,7 @@ from estimators.testing import simulate
 
 
 def test_prediction_matches_a_hand_computed_step():
-    ekf = EKFSLAM()
+    ekf = EKFSLAM(robust=None)
     ekf.reset([1.0, 2.0, np.pi / 2], np.diag([0.01, 0.02, 0.04]))
     ekf.predict(Odometry([0.5, 0.0, 0.0], np.diag([0.001, 0.002, 0.003])))
     mean, cov = ekf.pose()
@@ -35,7 +35,7 @@ def test_prediction_matches_a_hand_computed_step():
 def test_landmark_initialisation_and_second_sight_match_a_hand_computed_kalman_step():
     # heading 0 and a heading variance of ~0 make the problem linear and x, y decouple:
     # z = l - p, so each axis is a two-state Kalman filter over (p, l).
-    ekf = EKFSLAM()
+    ekf = EKFSLAM(robust=None)
     ekf.reset([0.0, 0.0, 0.0], np.diag([0.04, 0.09, 1e-14]))
     r = np.diag([0.01, 0.04])
     ekf.update([Observation(3, [2.0, 1.0], r)])
@@ -115,7 +115,7 @@ def test_equals_a_dense_full_matrix_ekf_on_a_random_scenario(capacity):
     scenario = simulate(
         moves, landmarks, start=(0.0, 0.0, 3.0), odometry_sigma=(0.05, 0.03, 0.03), observation_sigma=0.2, seed=2
     )
-    ekf = EKFSLAM(initial_capacity=capacity)
+    ekf = EKFSLAM(initial_capacity=capacity, robust=None)
     ekf.reset(scenario.prior_pose, scenario.prior_cov)
     dense = DenseEKF(scenario.prior_pose, scenario.prior_cov)
     updates, joint = 0, 0

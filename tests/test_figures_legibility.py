@@ -21,6 +21,7 @@ from bench.experiments.table2 import Row
 from bench.reports import figures as figures_module
 from bench.reports import navigation as navigation_module
 from bench.reports import sweep as sweep_module
+from estimators.robust import NONE
 
 KALMAN = ("ekf", "ckf", "srckf")  # their paths agree to a millimetre in Table 2
 
@@ -94,7 +95,7 @@ def test_the_map_and_the_step_figures_keep_their_legends_off_coinciding_estimato
     }
     results = tuple(RunResult(n, None, p, {}, None, None, 0.0, 40) for n, p in paths.items())
     landmarks = truth[::5, :2] + 1.0
-    figures_module.figures(Benchmark("unit", "hash", 40, results, None, "no reference"), truth, landmarks, None,
+    figures_module.figures(Benchmark("unit", "hash", 40, results, None, "no reference", NONE), truth, landmarks, None,
                            tmp_path)
     assert {"fig4_map.png", "fig5_x.png", "fig6_y.png", "fig7_sqerr_x.png", "fig8_sqerr_y.png"} <= set(drawn)
     for name, fig in drawn.items():
@@ -108,13 +109,14 @@ def test_the_map_and_the_step_figures_keep_their_legends_off_coinciding_estimato
 
 
 def _row(name: str, rmse: float) -> Row:
-    return Row(name, 2, (), (rmse, rmse), rmse, 0.0, None, None, None, None, None, None, None)
+    return Row(name, 2, (), (rmse, rmse), rmse, 0.0, None, None, None, None, None, None, None, "huber:1.345")
 
 
 def test_the_light_ablation_keeps_its_legend_off_coinciding_estimators(drawn, tmp_path):
     names = [*KALMAN, "isam2", "batch-huber"]
     cells = tuple(
-        Cell(light, use_filter, "stream", {}, tuple(_row(n, 0.03 + 0.01 * light if n in KALMAN else 0.01) for n in names))
+        Cell(light, use_filter, "huber:1.345", "stream", {},
+             tuple(_row(n, 0.03 + 0.01 * light if n in KALMAN else 0.01) for n in names))
         for light in (0.0, 1.0, 2.0) for use_filter in (True, False)
     )
     sweep_module.plot(cells, names, tmp_path / "light_ablation.png")

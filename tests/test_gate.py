@@ -1,6 +1,6 @@
-"""The Huber weighting every Kalman-type filter shares: an outlier's pull is bounded and counted,
-a consistent observation is fused as given, the three filters decide alike, and robust=None
-fuses everything as given."""
+"""The Huber policy in every Kalman-type filter: an outlier's pull is bounded and counted, a
+consistent observation is fused as given, the three filters decide alike, and robust=None fuses
+everything as given."""
 
 from __future__ import annotations
 
@@ -8,17 +8,18 @@ import numpy as np
 import pytest
 
 from estimators import Observation, Odometry, create
-from estimators.gaussian import INFLATION_THRESHOLD
+from estimators.robust import Robust
 from estimators.models import observe, observe_jacobians
 
 FILTERS = ("ekf", "ckf", "srckf")
 LANDMARK = np.array([3.0, 1.0])
 COV = np.diag([0.01, 0.01])
 POSE = np.array([0.5, 0.0, 0.0])
+HUBER = Robust("huber")
 
 
 def _seeded(name: str, **params):
-    est = create(name, **params)
+    est = create(name, **{"robust": HUBER, **params})
     est.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-4]))
     est.update([Observation(7, observe(np.zeros(3), LANDMARK), COV)])
     est.predict(Odometry(POSE, np.diag([1e-4, 1e-4, 1e-5])))
@@ -61,7 +62,7 @@ def test_the_filters_decide_alike_at_the_threshold():
     direction = np.array([1.0, 0.3])
     unit = direction / np.sqrt(direction @ np.linalg.solve(s, direction))
     for factor, inflated in ((0.99, 0), (1.01, 1)):
-        z = observe(pose, lm) + factor * INFLATION_THRESHOLD * unit
+        z = observe(pose, lm) + factor * HUBER.threshold * unit
         for name in FILTERS:
             f = _seeded(name)
             f.update([Observation(7, z, COV)])

@@ -83,21 +83,21 @@ def test_batching_does_not_change_the_settled_estimate(every: int) -> None:
     """Relinearising everything, iSAM2 settles on the batch optimum whatever the batching; with
     the default threshold it stays within the relinearisation tolerance of it."""
     scenario = square_loop(2, seed=5)
-    reference = run(BatchSLAM(), scenario).trajectory()
-    exact = run(ISAM2SLAM(update_every=every, relinearize_threshold=0.0, relinearize_skip=1), scenario)
+    reference = run(BatchSLAM(robust=None), scenario).trajectory()
+    exact = run(ISAM2SLAM(robust=None, update_every=every, relinearize_threshold=0.0, relinearize_skip=1), scenario)
     assert np.abs(exact.trajectory() - reference).max() < 1e-7
-    default = run(ISAM2SLAM(update_every=every), scenario)
+    default = run(ISAM2SLAM(robust=None, update_every=every), scenario)
     assert np.abs(default.trajectory() - reference).max() < 2e-3
 
 
 def test_lm_that_does_not_converge_raises() -> None:
-    est = run(BatchSLAM(max_iterations=1, update_every=1000), square_loop(2, noise=3.0, seed=2))
+    est = run(BatchSLAM(robust=None, max_iterations=1, update_every=1000), square_loop(2, noise=3.0, seed=2))
     with pytest.raises(ConvergenceError, match="did not converge .* after 1 iterations"):
         est.trajectory()
 
 
 def test_negative_landmark_id_is_rejected() -> None:
-    est = ISAM2SLAM()
+    est = ISAM2SLAM(robust=None)
     with pytest.raises(ValueError, match="ids >= 0, got -4"):
         est.update([Observation(-4, [1.0, 0.0], np.eye(2))])
 
@@ -233,8 +233,8 @@ def _rmse(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.fixture(scope="module")
 def victoria():
     dataset = load("victoria-park")
-    batch = run(BatchSLAM(), dataset_scenario(dataset))
-    isam2 = run(ISAM2SLAM(), dataset_scenario(dataset))
+    batch = run(BatchSLAM(robust=None), dataset_scenario(dataset))
+    isam2 = run(ISAM2SLAM(robust=None), dataset_scenario(dataset))
     problem = Problem(dataset)
     ids = sorted(problem.landmark_index)
     x = _stack(batch.optimum().values, problem, ids)
@@ -281,9 +281,10 @@ def test_victoria_isam2_final_path_is_near_the_optimum(victoria) -> None:
     assert _rmse(victoria["isam2"].trajectory(), ref_poses) < 0.02
 
 
-@pytest.mark.parametrize("name", ["isam2-huber", "batch-huber"])
-def test_huber_variants_conform(name: str) -> None:
-    check_estimator(name)
+@pytest.mark.parametrize("name", ["isam2", "batch"])
+@pytest.mark.parametrize("kind", ["huber", "cauchy", "tukey"])
+def test_the_smoothers_conform_under_every_policy(name: str, kind: str) -> None:
+    check_estimator(name, robust=Robust(kind))
 
 
 def _with_outliers(scenario, every: int = 5, offset=(2.0, -1.5)):
@@ -306,9 +307,9 @@ def test_huber_kernel_resists_gross_outliers_that_drag_the_gaussian_optimum() ->
     clean = square_loop(2, noise=0.3, seed=5)
     dirty = _with_outliers(clean)
     truth = clean.truth
-    gauss = run(BatchSLAM(), dirty).trajectory()
+    gauss = run(BatchSLAM(robust=None), dirty).trajectory()
     robust = run(BatchSLAM(robust=Robust("huber")), dirty).trajectory()
-    reference = run(BatchSLAM(), clean).trajectory()
+    reference = run(BatchSLAM(robust=None), clean).trajectory()
     err = lambda t: _rmse(t[:, :2], truth[:, :2])  # noqa: E731
     assert err(gauss) > 3 * err(robust)
     assert err(robust) < 2 * err(reference) + 0.02
@@ -335,8 +336,8 @@ def _run_querying(est, scenario):
     ids=["one hand-over", "many hand-overs", "a query every step"],
 )
 def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
-    """isam2-huber's coarse incremental settings plus a settle that relinearises everything
-    land on the batch-huber optimum: queried once at the end after one hand-over (the default
+    """iSAM2 under Huber, on its coarse incremental settings plus a settle that relinearises
+    everything, lands on the batch's Huber optimum: queried once at the end after one hand-over (the default
     batching on 96 steps) or many, or queried at every step with every query settling fully (so
     that iSAM2 carries on from each restart). Tolerance: the settle stops once a pass moves no
     pose by more than 1 mm and the passes contract (Gauss-Newton reweighting, ratio below 1/2
@@ -353,8 +354,8 @@ def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
         moved = max(float(np.abs(found[i][0] - points[i][0]).max()) for i in points)
         return max(_wrapped_max_diff(est.trajectory(), path), moved)
 
-    assert distance(feed(create("isam2-huber", **settings), dirty)) < 2e-3
-    assert distance(feed(create("isam2-huber", **settings, settle_all=False), dirty)) > 1e-2
+    assert distance(feed(create("isam2", robust=Robust("huber"), **settings), dirty)) < 2e-3
+    assert distance(feed(create("isam2", robust=Robust("huber"), **settings, settle_all=False), dirty)) > 1e-2
 
 
 def test_time_series_equals_reading_each_pose() -> None:
@@ -372,7 +373,7 @@ def test_time_series_equals_reading_each_pose() -> None:
     per_key = np.array([pose_array(values.atPose2(key)) for key in keys])
     np.testing.assert_array_equal(time_series(keys, values), per_key)
     assert np.all(np.abs(per_key[:, 2]) <= np.pi)
-    est = run(ISAM2SLAM(update_every=3), square_loop(2, seed=4))
+    est = run(ISAM2SLAM(robust=None, update_every=3), square_loop(2, seed=4))
     poses = est.estimate()
     expected = np.array([pose_array(poses.atPose2(key)) for key in est.graph.pose_keys()])
     np.testing.assert_array_equal(est.trajectory(), expected)

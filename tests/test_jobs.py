@@ -17,6 +17,7 @@ from bench.data import SpecSource
 from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_estimators
 from bench.frontend.scenario import Scenario
+from estimators.robust import DEFAULT
 from test_runner import assert_same_run
 
 STEPS = 30
@@ -119,8 +120,9 @@ def test_the_fingerprint_follows_the_estimators_source(tmp_path, monkeypatch):
     code_fingerprint.cache_clear()
     assert before != after
     cache = RunCache(tmp_path / "runs")
-    assert cache.key("ekf", "aaaa") != cache.key("ekf", "bbbb") != cache.key("ckf", "bbbb")
-    assert RunCache(None).key("ekf", "aaaa") is None
+    assert cache.key("ekf", "aaaa", "huber:1.345") != cache.key("ekf", "bbbb", "huber:1.345") \
+        != cache.key("ckf", "bbbb", "huber:1.345") != cache.key("ckf", "bbbb", "none")
+    assert RunCache(None).key("ekf", "aaaa", "none") is None
 
 
 def test_the_fingerprint_finds_the_feeding_modules_by_module(tmp_path, monkeypatch):
@@ -135,7 +137,7 @@ def test_the_fingerprint_finds_the_feeding_modules_by_module(tmp_path, monkeypat
     code_fingerprint.cache_clear()
     assert before != after
     monkeypatch.setattr(run_cache, "FEEDING_MODULES", ("no_such_module_here",))
-    assert RunCache(tmp_path / "runs").key("ekf", "aaaa") is None  # no source: not cached
+    assert RunCache(tmp_path / "runs").key("ekf", "aaaa", "none") is None  # no source: not cached
     code_fingerprint.cache_clear()
 
 

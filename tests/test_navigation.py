@@ -25,6 +25,7 @@ from bench.experiments.navigation import (
 )
 from bench.recordings.navigation import DriveRecorder
 from bench.frontend.scenario import Scenario
+from estimators.robust import DEFAULT
 from planners import OccupancyGrid, PlanningError
 
 # 20 m east along the south corridor, then round the south-east corner and 4 m north
@@ -179,7 +180,7 @@ def test_cmd_navigate_writes_the_table_json_and_figure(tmp_path, capsys):
     assert navigate_command.run(_args(argv)) == 0
     md = (tmp_path / "navigation.md").read_text()
     assert "vslam-bench navigate --estimator ekf --goals 36,1.6" in md
-    assert "| ekf | 1/1 |" in md
+    assert f"| ekf | {DEFAULT} | 1/1 |" in md
     data = json.loads((tmp_path / "navigation.json").read_text())
     assert data["seed"] == 1 and data["goals"] == [[36.0, 1.6]]
     row = data["results"][0]
@@ -197,7 +198,7 @@ def test_main_runs_navigate_as_the_cli_wires_it(tmp_path):
 
 
 def test_cmd_navigate_returns_1_when_an_estimator_fails(tmp_path, monkeypatch):
-    monkeypatch.setattr(estimators, "create", lambda name, **kw: BrokenReset())
+    monkeypatch.setattr(estimators.registry, "create_under", lambda name, robust, **kw: BrokenReset())
     argv = ["--estimator", "ekf", "--goals", "33,1.6", "--out", str(tmp_path)]
     assert navigate_command.run(_args(argv)) == 1
     row = json.loads((tmp_path / "navigation.json").read_text())["results"][0]

@@ -23,9 +23,9 @@ STEPS = 5
 CONVERGENCE = "the batch optimum failed (trajectory(): ConvergenceError: BatchSLAM: Levenberg-Marquardt did not converge"
 
 
-def one_iteration() -> BatchSLAM:
+def one_iteration(robust=None) -> BatchSLAM:
     """The batch optimum that cannot converge: LM stops after one iteration."""
-    return BatchSLAM(max_iterations=1)
+    return BatchSLAM(max_iterations=1, robust=robust)
 
 
 @pytest.fixture

@@ -66,6 +66,7 @@ class DeadReckoning:
     """Odometry alone, its covariance propagated; a landmark stays where it was first seen."""
 
     cheap_pose_covariance = True
+    ignores_robust = True  # it weighs no observation, so an outlier policy has nothing to act on
 
     def reset(self, pose, cov) -> None:
         self.x, self.P = np.array(pose, float), np.array(cov, float)
@@ -195,7 +196,7 @@ def test_smoother_like_estimators_get_no_nees() -> None:
 
 def test_batch_among_the_estimators_is_the_reference_and_runs_once(monkeypatch) -> None:
     monkeypatch.setattr(Counting, "made", 0)
-    monkeypatch.setattr(estimators, "create", lambda name: pytest.fail("batch must not run twice"))
+    monkeypatch.setattr(estimators.registry, "create_under", lambda name, robust: pytest.fail("batch must not run twice"))
     d = simulated(truth=False)
     bench = run_estimators(d, [("dr", DeadReckoning), ("batch", Counting)], progress=False)
     assert Counting.made == 1
@@ -207,7 +208,7 @@ def test_batch_among_the_estimators_is_the_reference_and_runs_once(monkeypatch) 
 
 def test_batch_runs_once_on_its_own_when_not_asked_for(monkeypatch) -> None:
     made = []
-    monkeypatch.setattr(estimators, "create", lambda name: made.append(name) or DeadReckoning())
+    monkeypatch.setattr(estimators.registry, "create_under", lambda name, robust: made.append(name) or DeadReckoning())
     bench = run_estimators(simulated(truth=False), [("fail", FailsAtStep3)], progress=False)
     assert made == ["batch"]
     assert [r.name for r in bench.results] == ["fail"]

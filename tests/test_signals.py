@@ -25,6 +25,7 @@ from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_one
 from bench.data.dlr import write_dlr
 from bench.frontend.scenario import Scenario
+from estimators.robust import DEFAULT
 from test_runner import DeadReckoning, simulated
 
 STEPS = 30
@@ -88,7 +89,7 @@ def test_a_signal_stops_table2_keeps_the_finished_runs_and_leaves_no_process(
     code_fingerprint.cache_clear()  # the code as the command saw it, not as this process first hashed it
     reader = RunCache(cache / "runs")
     stream = scenario.stream(quiet=True)
-    keys = [reader.key("ekf", source.dataset().stream_hash()) for source in scenario.sources(stream, (0, 1))]
+    keys = [reader.key("ekf", source.dataset().stream_hash(), str(DEFAULT)) for source in scenario.sources(stream, (0, 1))]
     assert sorted(f"{k}.npz" for k in keys) == sorted(p.name for p in _entries(cache))
     assert all(reader.get(key, "ekf") is not None for key in keys) and not reader.unreadable  # whole entries
     assert all(gone(w) for w in workers)  # ended by the command itself, before it exited

@@ -16,6 +16,7 @@ from bench.core import style  # noqa: E402
 from bench.core.runner import Benchmark, RunResult  # noqa: E402
 from bench.recordings.rerun import tracks_of, write_recording  # noqa: E402
 from bench.reports import figures as figures_module  # noqa: E402
+from estimators.robust import NONE  # noqa: E402
 
 BUILT_IN = [*estimators.available(), "truth"]
 
@@ -33,10 +34,10 @@ def test_no_two_built_ins_share_a_colour():
     assert len(set(colours)) == len(colours)
 
 
-def test_a_robust_variant_is_a_related_shade_and_drawn_dashed():
-    for variant in ("isam2-huber", "batch-huber"):
+def test_a_variant_is_a_related_shade_and_drawn_dashed():
+    for variant in ("ekf-fej", "isam2-huber"):
         base = style.base_of(variant)
-        assert base == variant.removesuffix("-huber")
+        assert base == variant.rpartition("-")[0]
         assert style.colour_for(variant) == style.shade(style.colour_for(base)) != style.colour_for(base)
         assert style.line_style(variant) == "--" and style.line_style(base) == "-"
 
@@ -64,7 +65,7 @@ def test_a_figure_and_a_recording_draw_an_estimator_in_the_same_colour(tmp_path,
     names = ["ekf", "isam2", "isam2-huber", "my-plugin"]
     results = tuple(RunResult(n, None, truth + rng.normal(0.0, 0.05, truth.shape), {}, None, None, 0.0, 20)
                     for n in names)
-    benchmark = Benchmark("unit", "hash", 20, results, None, "no reference")
+    benchmark = Benchmark("unit", "hash", 20, results, None, "no reference", NONE)
     drawn: dict[str, list] = {}
 
     def keep(fig, path):  # the figures' lines by label, instead of the files

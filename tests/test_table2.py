@@ -14,6 +14,7 @@ from bench.core.runner import run_estimators
 from bench.frontend.scenario import Scenario
 from bench.experiments.table2 import run_table2
 from estimators.models import compose
+from estimators.robust import DEFAULT
 
 STEPS = 40
 
@@ -113,7 +114,7 @@ def test_table2_command_writes_the_table_figures_and_recording(scenario, tmp_pat
     data = json.loads((out / "table2.json").read_text())
     assert [r["name"] for r in data["simulated"]["rows"]] == ["ekf", "ckf"]
     assert data["observation_stream"] in printed
-    assert "| ekf | 2 |" in (out / "table2.md").read_text()
+    assert f"| ekf | {DEFAULT} | 2 |" in (out / "table2.md").read_text()
     assert (out / "table2.csv").read_text().count("\n") == 3
     for name in ("fig4_map", "fig5_x", "fig6_y", "fig7_sqerr_x", "fig8_sqerr_y"):
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000

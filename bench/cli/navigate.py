@@ -9,7 +9,7 @@ from pathlib import Path
 
 from bench.cli.building import light_options
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, workers_of, workers_option
+from bench.cli.options import estimator_names, estimator_option, out_of, positive_int, robust_option, workers_of, workers_option
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
@@ -34,6 +34,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="goals in metres, visited in order (default: the east loop, ~140 m)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     light_options(parser)
+    robust_option(parser)
     parser.add_argument("--max-steps", type=positive_int,
                         help="steps per estimator (default: three times the optimal length)")
     parser.add_argument("--out", type=Path, default=Path("results"),
@@ -48,12 +49,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.estimators:
         names = [n for n in names if n not in EXCLUDED_BY_DEFAULT]
     if not names:
-        raise ConfigError("no estimator to navigate with ('batch' and 'batch-huber' run only when asked for)")
+        raise ConfigError("no estimator to navigate with ('batch' runs only when asked for)")
     out = out_of(args)
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
     recorder = None if args.no_rerun else DriveRecorder(out)
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
-                                 on_drive=recorder, workers=workers_of(args))
+                                 on_drive=recorder, workers=workers_of(args), robust=args.robust)
     written = write_navigation(results, tour, scenario, out, args.command, args.seed)
     if recorder is not None:
         written += [drive_path(out, r.name) for r in results]

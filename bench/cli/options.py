@@ -12,6 +12,7 @@ from pathlib import Path
 
 from bench.core.errors import ConfigError
 from estimators import registry
+from estimators.robust import DEFAULT, DEFAULT_THRESHOLDS, Robust
 
 
 DISTRIBUTION = "vslam-bench"  # the installed package whose version --version prints
@@ -85,6 +86,26 @@ def estimator_names(args: argparse.Namespace) -> list[str]:
     if not names:
         raise ConfigError("no estimator is available")
     return names
+
+
+def policy(text: str) -> Robust:
+    try:
+        return Robust.parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def robust_option(parser: argparse.ArgumentParser, several: bool = False) -> None:
+    """--robust: the outlier policy every estimator runs under, into args.robust (a Robust; with
+    `several`, a list of them, each its own runs)."""
+    kinds = ", ".join(f"{k} (k {v:g})" for k, v in DEFAULT_THRESHOLDS.items())
+    parser.add_argument(
+        "--robust", type=policy, metavar="KIND[:K]", nargs="+" if several else None,
+        default=[DEFAULT] if several else DEFAULT,
+        help=(f"outlier polic{'ies, each run and reported apart' if several else 'y'}: none, or an M-estimator's "
+              f"weight on each observation's whitened residual, {kinds}; K its threshold in sigmas; the same "
+              f"for every estimator that takes one (default {DEFAULT}, chosen by measurement: README)"),
+    )
 
 
 def timeout_option(parser: argparse.ArgumentParser) -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, estimator_option, out_of, timeout_option
+from bench.cli.options import estimator_names, estimator_option, out_of, robust_option, timeout_option
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
@@ -19,6 +19,7 @@ from bench.reports.run import markdown, write_outputs
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
     estimator_option(parser)
+    robust_option(parser)
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
@@ -30,10 +31,10 @@ def run(args: argparse.Namespace) -> int:
     dataset = load(args.dataset)
     out = out_of(args, Path("results") / "runs" / dataset.name)
     if args.timeout is None:
-        benchmark = run_estimators(dataset, names, progress=args.progress)
+        benchmark = run_estimators(dataset, names, progress=args.progress, robust=args.robust)
     else:  # one run at a time, each in a worker process that can be killed
         (benchmark,) = run_all([Built(dataset)], names, workers=1, timeout=args.timeout, label="run",
-                               names=[dataset.name], progress=args.progress).benchmarks
+                               names=[dataset.name], progress=args.progress, robust=args.robust).benchmarks
     written = write_outputs(benchmark, out, args.command)
     if not args.no_rerun:
         from bench.recordings.run import record_run  # Rerun loaded only for a recording (its imports weigh 90 MB)

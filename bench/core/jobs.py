@@ -31,7 +31,8 @@ from bench.core.pool import WorkerPool
 from bench.core.run_cache import RunCache
 from bench.core.errors import Interrupted
 from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
-                               named_spec, needs_batch, run_one)
+                               named_spec, needs_batch, policy_of, run_one)
+from estimators.robust import DEFAULT, Robust
 
 EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
 
@@ -78,11 +79,11 @@ def _start(sources: tuple[Source, ...]) -> None:
     _DATASETS.clear()
 
 
-def _run_job(index: int, spec: EstimatorSpec, progress: str) -> RunResult:
-    """Run `spec` on source `index` (in a worker, or inline)."""
+def _run_job(index: int, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
+    """Run `spec` under the outlier policy `robust` on source `index` (in a worker, or inline)."""
     if index not in _DATASETS:
         _DATASETS[index] = _SOURCES[index].dataset()
-    name, factory = named_spec(spec)
+    name, factory = named_spec(spec, robust)
     return run_one(name, factory, _DATASETS[index], progress=progress)
 
 
@@ -93,9 +94,9 @@ def _crashed(spec: EstimatorSpec, reason: str) -> RunResult:
 
 def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache: RunCache | None = None,
             workers: int | None = None, timeout: float | None = None, label: str = "runs",
-            names: Sequence[str] | None = None, progress: str = "never") -> Outcome:
-    """Every estimator of `specs` on every source; a source without truth also gets the batch
-    optimum it is measured against. `timeout`: seconds a run may take (None: no limit).
+            names: Sequence[str] | None = None, progress: str = "never", robust: Robust = DEFAULT) -> Outcome:
+    """Every estimator of `specs` on every source, the registry's under the outlier policy
+    `robust`; a source without truth also gets the batch optimum it is measured against. `timeout`: seconds a run may take (None: no limit).
     `label` prefixes the progress lines on stderr; `names` labels the sources there (default
     "source i"); `progress`: each run's progress bar (`bench.core.progress.MODES`)."""
     cache = cache or RunCache(None)
@@ -111,7 +112,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
     jobs = []
     for i, spec in wanted:
         name = spec_name(spec)
-        key = cache.key(name, datasets[i].stream_hash()) if isinstance(spec, str) else None
+        key = cache.key(name, datasets[i].stream_hash(), policy_of(name, robust)) if isinstance(spec, str) else None
         hit = cache.get(key, name)
         if hit is not None:
             results[(i, name)] = hit
@@ -144,17 +145,17 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
             _DATASETS.update(enumerate(datasets))  # built above: not again
             try:
                 for i, spec in jobs:
-                    finish(i, spec, _run_job(i, spec, progress))
+                    finish(i, spec, _run_job(i, spec, robust, progress))
             finally:
                 _start(())
         elif jobs:
             with WorkerPool(workers, _run_job, _start, (tuple(sources),), timeout=timeout) as pool:
-                for (i, spec, _), end in pool.run((i, s, progress) for i, s in jobs):
+                for (i, spec, *_), end in pool.run((i, s, robust, progress) for i, s in jobs):
                     finish(i, spec, end.value if end.failure is None else _crashed(spec, end.failure))
     except Interrupted as stop:
         raise Interrupted(stop.signum, kept()) from None
     benchmarks = tuple(
-        benchmark_of(d, tuple(results[(i, n)] for n in spec_names), results.get((i, REFERENCE_ESTIMATOR)))
+        benchmark_of(d, tuple(results[(i, n)] for n in spec_names), robust, results.get((i, REFERENCE_ESTIMATOR)))
         for i, d in enumerate(datasets)
     )
     return Outcome(benchmarks, len(jobs), cached, tuple(cache.unreadable))

@@ -2,7 +2,9 @@
 stream hash) and of the code that runs it, so a second `table2` or `sweep` reads the runs it has
 already made instead of repeating minutes of identical arithmetic; `--recompute` runs them again.
 
-Key: SHA-256 of the stream hash, the estimator's registry name and its code fingerprint: every
+Key: SHA-256 of the stream hash, the estimator's registry name, the outlier policy it ran under
+(`bench.core.runner.policy_of`: "ignored" for one that ignores policies, so one run serves them
+all) and its code fingerprint: every
 source file of the package that defines it (a plug-in's own package), of `estimators/` and of
 the runner and the feeding loop (`FEEDING_MODULES`, found by module), and the versions of Python, numpy and gtsam and the machine type. Any edit to that
 code, another stream, another version: another key. Only registry names are cached (a factory
@@ -10,7 +12,7 @@ handed in from Python has no fingerprint) and only successful runs (a failure is
 a transient error cannot stick).
 
 Entries are .npz files read without pickle that describe themselves: the key, the stream hash,
-the code fingerprint, the estimator's name and a SHA-256 of every array. A read verifies all of
+the code fingerprint, the estimator's name, its policy and a SHA-256 of every array. A read verifies all of
 them and passes the run through the runner's own output check (`output_problem`), so a damaged
 entry (truncated, empty, a flipped bit, a NaN) or a wrong one (another key's or another seed's,
 copied here) is never a hit: it is reported (`RunCache.unreadable`), removed, and the run made
@@ -37,7 +39,7 @@ from bench.core.runner import RunResult, output_problem
 from estimators.registry import target
 
 DEFAULT_RUN_CACHE = Path(".cache") / "runs"
-FORMAT = "runs-2"  # bump when the entry layout changes
+FORMAT = "runs-3"  # bump when the entry layout changes
 SOURCE_SUFFIXES = (".py", ".so", ".pyd")
 # The harness's modules that feed a data set to an estimator and record what it returns: the
 # runner and the data set's feeding loop (found by module, wherever the files lie).
@@ -87,16 +89,19 @@ def code_fingerprint(name: str) -> str:
 
 @dataclass(frozen=True)
 class Identity:
-    """What a run-cache entry holds the run of: the estimator, the stream it saw and the
-    fingerprint of its code; `key` is their digest (the entry's file name)."""
+    """What a run-cache entry holds the run of: the estimator, the stream it saw, the outlier
+    policy it ran under and the fingerprint of its code; `key` is their digest (the entry's file
+    name)."""
 
     name: str
     stream_hash: str
+    robust: str
     fingerprint: str
 
     @property
     def key(self) -> str:
-        return hashlib.sha256(f"{self.stream_hash}\0{self.name}\0{self.fingerprint}".encode()).hexdigest()[:32]
+        parts = (self.stream_hash, self.name, self.robust, self.fingerprint)
+        return hashlib.sha256("\0".join(parts).encode()).hexdigest()[:32]
 
 
 class RunCache:
@@ -112,12 +117,13 @@ class RunCache:
         self.unreadable: list[str] = []
         self._asked: dict[str, Identity] = {}
 
-    def key(self, name: str, stream_hash: str) -> str | None:
-        """The entry's key, or None where the run cannot be cached."""
+    def key(self, name: str, stream_hash: str, robust: str) -> str | None:
+        """The entry's key for `name`'s run on `stream_hash` under the policy spelled `robust`,
+        or None where the run cannot be cached."""
         if self.directory is None:
             return None
         try:
-            identity = Identity(name, stream_hash, code_fingerprint(name))
+            identity = Identity(name, stream_hash, robust, code_fingerprint(name))
         except (ImportError, KeyError, OSError):  # not a registry name, or no readable source
             return None
         self._asked[identity.key] = identity
@@ -147,6 +153,7 @@ class RunCache:
             "key": np.array(key),
             "name": np.array(identity.name),
             "stream_hash": np.array(identity.stream_hash),
+            "robust": np.array(identity.robust),
             "fingerprint": np.array(identity.fingerprint),
             "seconds": np.array(result.seconds),
             "n_steps": np.array(result.n_steps),
@@ -164,7 +171,8 @@ def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
     """The run in a verified entry, checked to be `name`'s run under `identity` and to pass the
     runner's output check (else ValueError saying what is wrong)."""
     for field, wanted in (("format", FORMAT), ("key", identity.key), ("name", name),
-                          ("stream_hash", identity.stream_hash), ("fingerprint", identity.fingerprint)):
+                          ("stream_hash", identity.stream_hash), ("robust", identity.robust),
+                          ("fingerprint", identity.fingerprint)):
         expect(z, field, wanted)
     n_steps = int(shaped(z, "n_steps", ()))
     ids = shaped(z, "landmark_ids", (-1,))

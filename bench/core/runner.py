@@ -17,8 +17,13 @@ sys.exit() fails its row with "called sys.exit(3)", the other rows finish): only
 stopping the command goes through, as `Interrupted` (a signal, see `bench.cli.main`) or as a
 KeyboardInterrupt where Ctrl-C still has Python's own handler (then it may be the user's).
 
+Every estimator named from the registry is built under one outlier policy (`estimators.robust`;
+`estimators.registry.create_under`), the benchmark's `robust`; one that declares it ignores
+policies is built as it is, and its row says so (`policy_of`).
+
 The reference is the data set's truth, else the batch optimum (the 'batch' estimator's
-result, reused when 'batch' is among those run, otherwise run once on its own). A batch
+result, reused when 'batch' is among those run, otherwise run once on its own, under the same
+policy: the optimum of the problem every row solves). A batch
 optimum that fails leaves no reference: every metric is n/a, and the benchmark counts it as a
 failure of its own (`Benchmark.failures`), saying why.
 """
@@ -38,6 +43,7 @@ from bench.core.errors import Interrupted
 from bench.core.metrics import Metrics, compute_metrics
 from bench.core.progress import Progress
 from estimators.protocol import Estimator
+from estimators.robust import DEFAULT, Robust
 
 Factory = Callable[[], Estimator]
 REFERENCE_ESTIMATOR = "batch"
@@ -106,6 +112,7 @@ class Benchmark:
     results: tuple[RunResult, ...]
     reference: Reference | None
     reference_error: str  # "" when there is a reference
+    robust: Robust  # the outlier policy the registry's estimators were built under
 
     @property
     def failed(self) -> tuple[RunResult, ...]:
@@ -133,12 +140,25 @@ def cheap_covariance(estimator: Estimator) -> bool:
     return bool(getattr(estimator, "cheap_pose_covariance", False))
 
 
-def named_spec(spec: str | tuple[str, Factory]) -> tuple[str, Factory]:
-    """A registry name or a (name, factory) pair, as (name, factory)."""
+def named_spec(spec: str | tuple[str, Factory], robust: Robust = DEFAULT) -> tuple[str, Factory]:
+    """A registry name (built under the outlier policy `robust`) or a (name, factory) pair (built
+    as the factory does), as (name, factory)."""
     if isinstance(spec, str):
-        return spec, lambda: estimators.create(spec)
+        return spec, lambda: estimators.registry.create_under(spec, robust)
     name, factory = spec
     return name, factory
+
+
+def policy_of(name: str, robust: Robust) -> str:
+    """The outlier policy a row of `name` ran under `robust`: its spelling, "ignored" (the
+    estimator declares it has no use for one), "as built" (a factory handed in, not a registry
+    name) or "none stated" (an estimator that neither takes nor ignores one: its row failed)."""
+    try:
+        return estimators.registry.policy_label(name, robust)
+    except estimators.registry.UnknownEstimatorError:
+        return "as built"
+    except (ImportError, TypeError):
+        return "none stated"
 
 
 def _finite(name: str, value: np.ndarray) -> None:
@@ -235,23 +255,25 @@ def run_estimators(
     *,
     reference: Reference | None = None,
     progress: bool | str = True,
+    robust: Robust = DEFAULT,
 ) -> Benchmark:
     """Every estimator on the same stream, and the reference they are measured against
     (`reference` if given, else the truth, else the batch optimum).
 
     names_or_factories: registry names and/or (name, factory) pairs, or a name -> factory map.
-    progress: True / "auto" draws a bar on a terminal, "always" forces it, False / "never"."""
+    progress: True / "auto" draws a bar on a terminal, "always" forces it, False / "never";
+    robust: the outlier policy the registry's estimators are built under."""
     mode = ("auto" if progress else "never") if isinstance(progress, bool) else progress
     specs = list(names_or_factories.items()) if isinstance(names_or_factories, Mapping) else list(names_or_factories)
-    named = [named_spec(s) for s in specs]
+    named = [named_spec(s, robust) for s in specs]
     names = [n for n, _ in named]
     if len(set(names)) != len(names):
         raise ValueError(f"estimator names must be unique, got {names}")
     results = tuple(run_one(name, factory, dataset, progress=mode) for name, factory in named)
     batch = None
     if reference is None and needs_batch(dataset, names):
-        batch = run_one(REFERENCE_ESTIMATOR, named_spec(REFERENCE_ESTIMATOR)[1], dataset, progress=mode)
-    return benchmark_of(dataset, results, batch, reference)
+        batch = run_one(REFERENCE_ESTIMATOR, named_spec(REFERENCE_ESTIMATOR, robust)[1], dataset, progress=mode)
+    return benchmark_of(dataset, results, robust, batch, reference)
 
 
 def needs_batch(dataset: Dataset, names: Iterable[str]) -> bool:
@@ -260,7 +282,7 @@ def needs_batch(dataset: Dataset, names: Iterable[str]) -> bool:
     return dataset.truth is None and REFERENCE_ESTIMATOR not in set(names)
 
 
-def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunResult | None = None,
+def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], robust: Robust, batch: RunResult | None = None,
                  reference: Reference | None = None) -> Benchmark:
     """The benchmark of `results` on `dataset`, measured against `reference` if given, else the
     truth, else the batch optimum (`batch`, or the 'batch' estimator among the results)."""
@@ -273,7 +295,7 @@ def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], batch: RunRes
             reference = Reference("batch optimum", batch.trajectory, batch.landmark_means(), False)
         else:
             error = f"the batch optimum failed ({batch.error})" if batch else "the batch optimum was not run"
-    return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, error)
+    return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, error, robust)
 
 
 def evaluate(result: RunResult, reference: Reference | None) -> Metrics:

@@ -2,8 +2,8 @@
 that one estimator looks the same everywhere: its colour everywhere, and in figures its line
 style and marker too (Rerun draws no dashes or markers on a line: there colour tells them apart).
 
-Every built-in estimator (and "truth") has a fixed colour in COLOURS; a variant (a robust
-"<base>-huber", the first-estimates "ekf-fej") is a darker shade of its base's colour. Any other name (a plug-in) gets a
+Every built-in estimator (and "truth") has a fixed colour in COLOURS; a variant (the
+first-estimates "ekf-fej", a plug-in's robust "<base>-huber") is a darker shade of its base's colour. Any other name (a plug-in) gets a
 colour from FALLBACK picked by a stable hash of the name (a plug-in's own "-huber" variant a
 darker shade of that). `colour_for` gives RGB 0-255 (what Rerun takes), `mpl_colour` the same
 colour as 0-1 floats (what matplotlib takes). The map's other layers have one colour each too
@@ -48,7 +48,7 @@ FALLBACK_MARKERS: tuple[str, ...] = ("P", "X", "*", "h", "<", ">")
 
 
 def base_of(name: str) -> str:
-    """The estimator a variant is a variant of ("isam2-huber" -> "isam2", "ekf-fej" -> "ekf"), else name."""
+    """The estimator a variant is a variant of ("ekf-fej" -> "ekf", "my-plugin-huber" -> "my-plugin"), else name."""
     for suffix in VARIANT_SUFFIXES:
         if name.endswith(suffix) and len(name) > len(suffix):
             return name[: -len(suffix)]
@@ -64,8 +64,6 @@ def shade(colour: RGB, factor: float = VARIANT_SHADE) -> RGB:
 COLOURS: dict[str, RGB] = {
     **_BASES,
     "ekf-fej": shade(_BASES["ekf"]),
-    "isam2-huber": shade(_BASES["isam2"]),
-    "batch-huber": shade(_BASES["batch"]),
 }
 
 

@@ -33,7 +33,7 @@ from bench.frontend.frames import CameraFrame, frame_record
 from bench.frontend.pipeline import process_frame
 from bench.frontend.stream import exposures
 from bench.core.pool import parallel_pool
-from bench.core.runner import Factory
+from bench.core.runner import Factory, named_spec, policy_of
 from bench.sim.building import CENTRE_X, RING, Building
 from bench.sim.render import render
 from bench.sim.route import LOOKAHEAD, ODOMETRY_SIGMA, ROBOT_RADIUS, SPEED, STEP, occupancy
@@ -41,6 +41,7 @@ from bench.frontend.scenario import Scenario
 from estimators import Odometry
 from estimators.messages import PRIOR_COV
 from estimators.models import between
+from estimators.robust import DEFAULT, Robust
 from planners import OccupancyGrid, PlanningError, PurePursuit, astar, path_length, smooth, unicycle_step
 
 GOAL_TOLERANCE = 0.1  # m: the estimated position this close to a goal has reached it
@@ -50,7 +51,7 @@ REPLAN_OFFSET = 0.4  # m of cross-track error of the estimate that triggers a ne
 SNAP_REACH = 1.5  # m: how far from free space an estimated start may be snapped onto it
 # actuation noise per step: relative speed error and turn-rate error (rad/s), 1-sigma
 ACTUATION_SIGMA = (0.03, 0.03)
-EXCLUDED_BY_DEFAULT = ("batch", "batch-huber")  # re-optimise the whole problem at every pose() call
+EXCLUDED_BY_DEFAULT = ("batch",)  # re-optimise the whole problem at every pose() call
 
 
 def default_goals() -> np.ndarray:
@@ -130,6 +131,7 @@ class NavigationResult:
     estimated_path: np.ndarray
     plans: tuple[np.ndarray, ...] = ()
     frames: tuple[CameraFrame, ...] = ()
+    robust: str = "as built"  # the outlier policy it drove under (`bench.core.runner.policy_of`)
 
     @property
     def ok(self) -> bool:
@@ -290,12 +292,13 @@ OnDrive = Callable[[NavigationResult, Scenario, Tour], object]  # called in the 
 
 
 def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int, max_steps: int | None,
-           tour: Tour, on_drive: OnDrive | None) -> NavigationResult:
-    """One estimator's drive (in a worker, or here), handed to `on_drive` with its camera
-    frames and then returned without them."""
-    name, factory = (spec, None) if isinstance(spec, str) else spec
+           tour: Tour, on_drive: OnDrive | None, robust: Robust) -> NavigationResult:
+    """One estimator's drive (a registry name's under the outlier policy `robust`; in a worker,
+    or here), handed to `on_drive` with its camera frames and then returned without them."""
+    name, factory = named_spec(spec, robust)
     result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
                       frame_every=None if on_drive is None else RECORDED_FRAME_EVERY)
+    result = replace(result, robust=policy_of(name, robust) if isinstance(spec, str) else "as built")
     if on_drive is not None:
         on_drive(result, scenario, tour)
     return replace(result, frames=())
@@ -303,7 +306,7 @@ def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int
 
 def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario, goals=None,
                  seed: int = 0, max_steps: int | None = None, quiet: bool = True,
-                 on_drive: OnDrive | None = None, workers: int = 1
+                 on_drive: OnDrive | None = None, workers: int = 1, robust: Robust = DEFAULT
                  ) -> tuple[Tour, tuple[NavigationResult, ...]]:
     """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour,
     `workers` drives at a time in parallel processes. With `on_drive` (a picklable callable,
@@ -312,7 +315,7 @@ def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario,
     after, so a process holds one drive's frames at a time."""
     tour = plan_tour(scenario.building, goals)
     specs = list(specs)
-    jobs = [(spec, scenario, goals, seed, max_steps, tour, on_drive) for spec in specs]
+    jobs = [(spec, scenario, goals, seed, max_steps, tour, on_drive, robust) for spec in specs]
 
     def report(r: NavigationResult) -> NavigationResult:
         if not quiet:

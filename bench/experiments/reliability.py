@@ -57,6 +57,7 @@ from bench.frontend.scenario import Scenario
 from bench.frontend.stream import CODE_VERSION
 from bench.frontend.stream_cache import load_stream, save_stream
 from estimators import Observation
+from estimators.robust import DEFAULT, Robust
 
 # -- the promises (README: "Exit codes", the caches) ---------------------------------------------
 PROG = "vslam-bench"
@@ -87,8 +88,8 @@ class Misbehaving:
 
     cheap_pose_covariance = True
 
-    def __init__(self) -> None:
-        self._ekf = estimators.create("ekf")
+    def __init__(self, robust: Robust = DEFAULT) -> None:
+        self._ekf = estimators.create("ekf", robust=robust)
         self._updates = 0
 
     def misbehave(self) -> None:
@@ -432,12 +433,12 @@ class Workspace:
 
     def entry(self, cache: Path, seed: int) -> Path:
         """The run-cache file of ekf's run on `seed` under the --cache `cache`."""
-        return cache / "runs" / f"{RunCache(cache / 'runs').key('ekf', self.stream_hashes[seed])}.npz"
+        return cache / "runs" / f"{RunCache(cache / 'runs').key('ekf', self.stream_hashes[seed], str(DEFAULT))}.npz"
 
     def whole(self, cache: Path, seeds: range = range(SEEDS)) -> bool:
         """Whether ekf's entries of `seeds` under `cache` read back whole."""
         runs = RunCache(cache / "runs")
-        found = [runs.get(runs.key("ekf", self.stream_hashes[s]), "ekf") for s in seeds]
+        found = [runs.get(runs.key("ekf", self.stream_hashes[s], str(DEFAULT)), "ekf") for s in seeds]
         return all(r is not None for r in found) and not runs.unreadable
 
     def cache_copy(self, label: str, runs: bool = True) -> Path:
@@ -629,7 +630,7 @@ def _run_cache_role(directory: Path, writer: float | None) -> int:
     """A writer (`writer`: its runs' seconds, so the writers' entries differ) or, None, the reader
     of one run-cache key; the failed reads."""
     cache = RunCache(directory)
-    key = cache.key("ekf", "a" * 16)
+    key = cache.key("ekf", "a" * 16, str(DEFAULT))
     if writer is not None:
         result = _fabricated_run(seconds=writer)
         for _ in range(ROUNDS):

@@ -17,8 +17,9 @@ from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
 from bench.core.metrics import nees_bounds
 from bench.core.run_cache import RunCache
-from bench.core.runner import Benchmark, evaluate
+from bench.core.runner import Benchmark, evaluate, policy_of
 from bench.frontend.scenario import Scenario
+from estimators.robust import DEFAULT, Robust
 
 # Table 2 of the paper (m). The CKF and SRCKF values come from another paper (Li et al. 2017,
 # an underwater robot), so the paper itself says the conditions differ.
@@ -44,6 +45,7 @@ class Row:
     nees_bounds: tuple[float, float] | None
     seconds: float | None
     paper_rmse: float | None
+    robust: str  # the outlier policy it ran under (`bench.core.runner.policy_of`)
 
     @property
     def ok(self) -> bool:
@@ -70,6 +72,7 @@ class Table2:
     stream_totals: dict
     light: float
     use_filter: bool
+    robust: str  # the outlier policy of the run (each row says what it made of it)
     computed_runs: int = 0
     cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
     cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
@@ -80,7 +83,7 @@ def _mean(values: list[float]) -> float | None:
 
 
 def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
-    """Aggregate one estimator's results over seeds."""
+    """Aggregate one estimator's results over seeds (of one outlier policy)."""
     failures, metrics, n_poses = [], [], 0
     for seed, bench in benchmarks:
         result = next((r for r in bench.results if r.name == name), None)
@@ -110,6 +113,7 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         nees_bounds=nees_bounds(n_poses) if nees else None,
         seconds=_mean([m.seconds for m in metrics if m.seconds is not None]),
         paper_rmse=PAPER_RMSE.get(name),
+        robust=policy_of(name, benchmarks[0][1].robust) if benchmarks else "",
     )
 
 
@@ -146,16 +150,17 @@ class Table2Result:
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
                victoria: bool = True, workers: int | None = None, cache: RunCache | None = None,
-               timeout: float | None = None) -> Table2Result:
-    """Table 2 and the benchmarks behind it. Every run of both sections is one job of one pool
-    (Victoria Park's first: its iSAM2 runs are long), each limited to `timeout` seconds (None:
-    no limit)."""
+               timeout: float | None = None, robust: Robust = DEFAULT) -> Table2Result:
+    """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
+    `robust`. Every run of both sections is one job of one pool (Victoria Park's first: its
+    iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))
     sources = ([SpecSource(VICTORIA)] if victoria else []) + scenario.sources(stream, seed_list)
     labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
-    outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="table2", names=labels)
+    outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="table2", names=labels,
+                      robust=robust)
     vp_bench = outcome.benchmarks[0] if victoria else None
     sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
     sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
@@ -164,5 +169,5 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
         reference = vp_bench.reference.source if vp_bench.reference is not None else vp_bench.reference_note
         vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
     table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
-                   outcome.computed, outcome.cached, outcome.cache_notes)
+                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes)
     return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)

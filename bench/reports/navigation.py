@@ -17,7 +17,7 @@ from bench.reports.figures import legend_outside
 from bench.reports.files import save_figure
 from bench.frontend.scenario import Scenario
 
-HEADINGS = ("estimator", "goals reached", "mean reach error m", "max reach error m", "collisions",
+HEADINGS = ("estimator", "outlier policy", "goals reached", "mean reach error m", "max reach error m", "collisions",
             "driven m", "optimal m", "ratio", "steps", "seconds", "estimator s", "status")
 
 
@@ -26,6 +26,7 @@ def summary(r: NavigationResult) -> dict:
     errors = r.reach_errors
     return {
         "estimator": r.name,
+        "robust": r.robust,
         "goals": r.goals,
         "reached": r.reached,
         "reach_errors_m": [round(float(e), 4) for e in errors],
@@ -50,7 +51,7 @@ def _f(value: float | None, fmt: str) -> str:
 def _row(r: NavigationResult) -> str:
     s = summary(r)
     status = "ok" if r.ok else "failed: " + " ".join(r.error.split()).replace("|", "\\|")
-    cells = [r.name, f"{r.reached}/{r.goals}", _f(s["mean_reach_error_m"], ".3f"),
+    cells = [r.name, r.robust, f"{r.reached}/{r.goals}", _f(s["mean_reach_error_m"], ".3f"),
              _f(s["max_reach_error_m"], ".3f"), f"{r.collisions} ({r.collision_episodes} episodes)",
              f"{r.driven:.1f}", f"{r.optimal:.1f}", _f(s["ratio"], ".3f"), str(r.steps),
              f"{r.seconds:.1f}", f"{r.estimator_seconds:.1f}", status]

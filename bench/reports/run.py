@@ -1,9 +1,9 @@
 """A benchmark's results as files a user keeps: a markdown table, CSV, metrics.json and TUM
 trajectories. Presentation only: the numbers come from `bench.core.runner.evaluate`.
 
-metrics.json is `{name: {"rmse", "max_error_x", "max_error_y", "landmark_rmse", "seconds"}}`
-in metres and seconds, null where a number does not exist (a failed run, no reference, no
-common landmark). The markdown table is headed by the data set, the stream hash, the reference,
+metrics.json is `{name: {"rmse", "max_error_x", "max_error_y", "landmark_rmse", "seconds",
+"robust"}}` in metres and seconds, null where a number does not exist (a failed run, no
+reference, no common landmark), "robust" the outlier policy the row ran under. The markdown table is headed by the data set, the stream hash, the reference,
 the machine and the exact command, since rows are comparable only on the same stream.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 from bench.core.errors import ConfigError
 from bench.core.machine import machine_line
 from bench.core.metrics import Metrics
-from bench.core.runner import Benchmark, RunResult, evaluate
+from bench.core.runner import Benchmark, RunResult, evaluate, policy_of
 from bench.data.tum import write_tum
 
 JSON_FIELDS = ("rmse", "max_error_x", "max_error_y", "landmark_rmse", "seconds")
@@ -47,6 +47,7 @@ def status(result: RunResult, benchmark: Benchmark) -> str:
 COLUMNS = (
     Column("name", "name", lambda r, m: r.name, ""),
     Column("status", "status", lambda r, m: None, ""),  # filled by `status`, which needs the benchmark
+    Column("outlier policy", "robust", lambda r, m: None, ""),  # filled by `policy_of`, likewise
     Column("RMSE m", "rmse", lambda r, m: m.rmse),
     Column("max \\|e_x\\| m", "max_error_x", lambda r, m: m.max_error_x),
     Column("max \\|e_y\\| m", "max_error_y", lambda r, m: m.max_error_y),
@@ -61,13 +62,15 @@ def evaluated(benchmark: Benchmark) -> list[tuple[RunResult, Metrics]]:
     return [(r, evaluate(r, benchmark.reference)) for r in benchmark.results]
 
 
-def metrics_json(benchmark: Benchmark) -> dict[str, dict[str, float | None]]:
-    return {r.name: {f: getattr(m, f) for f in JSON_FIELDS} for r, m in evaluated(benchmark)}
+def metrics_json(benchmark: Benchmark) -> dict[str, dict[str, float | str | None]]:
+    return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": policy_of(r.name, benchmark.robust)}
+            for r, m in evaluated(benchmark)}
 
 
 def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics) -> list:
     """One row's cells, in the order of COLUMNS."""
-    return [status(result, benchmark) if c.csv_name == "status" else c.value(result, metrics) for c in COLUMNS]
+    filled = {"status": lambda: status(result, benchmark), "robust": lambda: policy_of(result.name, benchmark.robust)}
+    return [filled[c.csv_name]() if c.csv_name in filled else c.value(result, metrics) for c in COLUMNS]
 
 
 def _cell(value, fmt: str) -> str:

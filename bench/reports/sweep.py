@@ -19,13 +19,15 @@ from bench.reports.table2 import runs_text
 def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
     names = [spec_name(s) for s in specs]
     cells, seeds = sweep.cells, sweep.seeds
+    policies = list(dict.fromkeys(c.robust for c in cells))
     lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
              f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
              f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
-             "against ground truth (m). Each cell names its observation stream.", "",
+             "against ground truth (m), every estimator under the cell's outlier policy "
+             f"({', '.join(f'`{p}`' for p in policies)}). Each cell names its observation stream.", "",
              runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), ""]
-    lines.append("| light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
-    lines.append("|" + "---|" * (5 + len(names)))
+    lines.append("| policy | light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (6 + len(names)))
     for c in cells:
         by = {r.name: r for r in c.rows}
         vals = []
@@ -35,49 +37,52 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
                 vals.append("failed" if r is not None and r.failures else "n/a")
             else:
                 vals.append(f"{r.rmse_mean:.3f} ± {r.rmse_std:.3f}")
-        lines.append(f"| {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
+        lines.append(f"| {c.robust} | {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
                      f"{c.totals.get('matched', 0)} | {c.totals.get('clutter', 0)} | " + " | ".join(vals) + " |")
     lines.append("")
     lines.append("Effect of the filter (RMSE off minus on, m; positive means the filter helped):")
     lines.append("")
-    lines.append("| light | " + " | ".join(names) + " |")
-    lines.append("|" + "---|" * (1 + len(names)))
-    for light in sorted({c.light for c in cells}):
-        on = {r.name: r for c in cells if c.light == light and c.use_filter for r in c.rows}
-        off = {r.name: r for c in cells if c.light == light and not c.use_filter for r in c.rows}
-        diffs = []
-        for n in names:
-            a, b = on.get(n), off.get(n)
-            ok = a is not None and b is not None and a.rmse_mean is not None and b.rmse_mean is not None
-            diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
-        lines.append(f"| {light:g} | " + " | ".join(diffs) + " |")
+    lines.append("| policy | light | " + " | ".join(names) + " |")
+    lines.append("|" + "---|" * (2 + len(names)))
+    for policy in policies:
+        for light in sorted({c.light for c in cells}):
+            on, off = ({r.name: r for c in cells if c.robust == policy and c.light == light and c.use_filter == f
+                        for r in c.rows} for f in (True, False))
+            diffs = []
+            for n in names:
+                a, b = on.get(n), off.get(n)
+                ok = a is not None and b is not None and a.rmse_mean is not None and b.rmse_mean is not None
+                diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
+            lines.append(f"| {policy} | {light:g} | " + " | ".join(diffs) + " |")
     return "\n".join(lines) + "\n"
 
 
 def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
-    """RMSE against light, filter on and off side by side on one scale: each estimator in its
-    shared look (`plot_estimators`), one legend for both beside them."""
+    """RMSE against light, filter on and off side by side on one scale, a row per outlier policy:
+    each estimator in its shared look (`plot_estimators`), one legend for all beside them."""
     names = [spec_name(s) for s in specs]
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5), sharey=True)
-    for ax, use_filter in zip(axes, (True, False)):
-        series = {}
-        for n in names:
-            pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter
-                         for r in c.rows if r.name == n and r.rmse_mean is not None)
-            if pts:
-                series[n] = tuple(zip(*pts))
-        plot_estimators(ax, series)
-        ax.set_xlabel("light intensity (0 none, 1 strong office\nlighting, 2 glare)")
-        ax.set_title(f"light filter {'on' if use_filter else 'off'}")
-    axes[0].set_ylabel("RMSE (m)")
+    policies = list(dict.fromkeys(c.robust for c in cells))
+    fig, grid = plt.subplots(len(policies), 2, figsize=(10, 4.5 * len(policies)), sharey=True, squeeze=False)
+    for policy, axes in zip(policies, grid):
+        for ax, use_filter in zip(axes, (True, False)):
+            series = {}
+            for n in names:
+                pts = sorted((c.light, r.rmse_mean) for c in cells if c.use_filter == use_filter and c.robust == policy
+                             for r in c.rows if r.name == n and r.rmse_mean is not None)
+                if pts:
+                    series[n] = tuple(zip(*pts))
+            plot_estimators(ax, series)
+            ax.set_xlabel("light intensity (0 none, 1 strong office\nlighting, 2 glare)")
+            ax.set_title(f"light filter {'on' if use_filter else 'off'}, policy {policy}")
+        axes[0].set_ylabel("RMSE (m)")
     fig.suptitle("RMSE against light intensity")
-    handles = {line.get_label(): line for ax in axes for line in ax.get_lines()}  # an estimator once
-    legend_outside(axes[-1], handles=list(handles.values()), fontsize=8)
+    handles = {line.get_label(): line for ax in grid.ravel() for line in ax.get_lines()}  # an estimator once
+    legend_outside(grid[0, -1], handles=list(handles.values()), fontsize=8)
     return save_figure(fig, path)
 
 

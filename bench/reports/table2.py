@@ -16,7 +16,7 @@ from bench.reports.figures import figures
 from bench.reports.run import write_outputs
 from bench.experiments.table2 import Row, Section, Table2, Table2Result
 
-HEADINGS = ("estimator", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
+HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
             "landmark RMSE m", "NEES (95% bounds)", "seconds", "status")
 
 
@@ -28,8 +28,8 @@ def _cells(row: Row) -> list[str]:
     rmse = "n/a" if row.rmse_mean is None else f"{row.rmse_mean:.3f} ± {row.rmse_std:.3f}"
     nees = "n/a" if row.nees is None else f"{row.nees:.2f} [{row.nees_bounds[0]:.2f}, {row.nees_bounds[1]:.2f}]"
     status = "ok" if row.ok else "failed: " + "; ".join(row.failures)
-    return [row.name, str(row.runs), rmse, _f(row.paper_rmse, ".2f"), _f(row.max_error_x), _f(row.max_error_y),
-            _f(row.landmark_rmse), nees, _f(row.seconds, ".3g"), status]
+    return [row.name, row.robust, str(row.runs), rmse, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
+            _f(row.max_error_y), _f(row.landmark_rmse), nees, _f(row.seconds, ".3g"), status]
 
 
 def _section_md(section: Section) -> list[str]:
@@ -72,6 +72,8 @@ def markdown(table: Table2, command: str) -> str:
         "The paper's column is what the paper reports: its EKF on the real DLR data, and CKF/SRCKF "
         "numbers copied from another paper (an underwater robot), so those were never measured under "
         "one condition. Ours are.", "",
+        f"Outlier policy: `{table.robust}` (`estimators.robust`), the same weight on each observation's "
+        "whitened residual for every estimator that takes a policy; each row says what it ran under.", "",
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
     lines += _section_md(table.simulated)
@@ -86,14 +88,14 @@ def markdown(table: Table2, command: str) -> str:
 def csv_text(table: Table2) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["section", "estimator", "runs", "rmse_mean", "rmse_std", "paper_rmse", "max_error_x",
+    w.writerow(["section", "estimator", "robust", "runs", "rmse_mean", "rmse_std", "paper_rmse", "max_error_x",
                 "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "seconds", "failures"])
     for key, section in (("simulated", table.simulated), ("victoria_park", table.victoria_park)):
         if section is None:
             continue
         for r in section.rows:
             low, high = r.nees_bounds or (None, None)
-            w.writerow([key, r.name, r.runs, r.rmse_mean, r.rmse_std, r.paper_rmse, r.max_error_x,
+            w.writerow([key, r.name, r.robust, r.runs, r.rmse_mean, r.rmse_std, r.paper_rmse, r.max_error_x,
                         r.max_error_y, r.landmark_rmse, r.nees, low, high, r.seconds, "; ".join(r.failures)])
     return buf.getvalue()
 

@@ -14,6 +14,8 @@ from estimators.models import compose, compose_jacobians, inverse_observe, inver
 
 
 class DeadReckoning:
+    ignores_robust = True  # it weighs no observation: an outlier policy has nothing to act on
+
     def __init__(self) -> None:
         self.reset(np.zeros(3), np.eye(3) * 1e-6)
 
