@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
@@ -24,6 +25,9 @@ from estimators.robust import DEFAULT, Robust
 # Table 2 of the paper (m). The CKF and SRCKF values come from another paper (Li et al. 2017,
 # an underwater robot), so the paper itself says the conditions differ.
 PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
+# The filters whose ordering the paper claims (and the consistent EKF beside its own): each pair
+# of them present is compared seed by seed.
+COMPARED = ("ekf", "ekf-fej", "ckf", "srckf")
 DEFAULT_SEEDS = 5
 VICTORIA = "victoria-park"
 
@@ -65,6 +69,37 @@ class Section:
 
 
 @dataclass(frozen=True)
+class Comparison:
+    """Two rows' RMSE paired by seed: the median of first minus second (m; negative: the first
+    is better), how many seeds the first won, and the two-sided p-value of the Wilcoxon
+    signed-rank test of the paired differences (exact for these few seeds; 1.0 where every
+    difference is zero). With n seeds no p-value can fall below 2 / 2^n (0.0625 for 5)."""
+
+    first: str
+    second: str
+    seeds: int
+    median_difference: float
+    first_wins: int
+    p_value: float
+
+
+def compare(rows: Sequence[Row], names: Sequence[str] = COMPARED) -> tuple[Comparison, ...]:
+    """Every pair of `names` among the rows that ran on the same seeds without failing."""
+    by = {r.name: r for r in rows if r.ok and r.rmse_per_seed}
+    present = [n for n in names if n in by]
+    out = []
+    for i, a in enumerate(present):
+        for b in present[i + 1:]:
+            x, y = np.array(by[a].rmse_per_seed), np.array(by[b].rmse_per_seed)
+            if len(x) != len(y):
+                continue
+            d = x - y
+            p = 1.0 if not d.any() else float(stats.wilcoxon(x, y, method="exact").pvalue)
+            out.append(Comparison(a, b, len(d), float(np.median(d)), int((d < 0).sum()), p))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
 class Table2:
     simulated: Section
     victoria_park: Section | None
@@ -76,6 +111,7 @@ class Table2:
     computed_runs: int = 0
     cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
     cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
+    comparisons: tuple[Comparison, ...] = ()  # the simulated section's filters, paired by seed
 
 
 def _mean(values: list[float]) -> float | None:
@@ -169,5 +205,5 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
         reference = vp_bench.reference.source if vp_bench.reference is not None else vp_bench.reference_note
         vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
     table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
-                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes)
+                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows))
     return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)

@@ -14,7 +14,7 @@ from pathlib import Path
 from bench.core.machine import machine_line
 from bench.reports.figures import figures
 from bench.reports.run import write_outputs
-from bench.experiments.table2 import Row, Section, Table2, Table2Result
+from bench.experiments.table2 import Comparison, Row, Section, Table2, Table2Result
 
 HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
             "landmark RMSE m", "NEES (95% bounds)", "seconds", "status")
@@ -79,10 +79,24 @@ def markdown(table: Table2, command: str) -> str:
     lines += _section_md(table.simulated)
     if table.victoria_park is not None:
         lines += _section_md(table.victoria_park)
+    lines += _comparisons_md(table.comparisons)
     lines += ["RMSE is the paper's eq. 9 over all poses; max |e_x|, |e_y| the largest absolute error per "
               "axis (eq. 10/11; the paper shows 0.168 m and 0.494 m); NEES the average pose NEES "
               "(3 dof) with its 95% chi-square bounds, n/a for smoothers and without ground truth.", ""]
     return "\n".join(lines)
+
+
+def _comparisons_md(comparisons: Sequence[Comparison]) -> list[str]:
+    if not comparisons:
+        return []
+    n = comparisons[0].seeds
+    lines = [f"Paired by seed (the building, {n} seeds; Wilcoxon signed-rank, two-sided, exact: with {n} seeds "
+             f"no p-value falls below {2 / 2**n:.3g}, so an ordering needs more seeds to be significant):", "",
+             "| first | second | median RMSE difference m (first - second) | seeds the first won | p |",
+             "|---|---|---|---|---|"]
+    lines += [f"| {c.first} | {c.second} | {c.median_difference:+.4f} | {c.first_wins}/{c.seeds} | {c.p_value:.3g} |"
+              for c in comparisons]
+    return lines + [""]
 
 
 def csv_text(table: Table2) -> str:
