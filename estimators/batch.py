@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from estimators.factors import landmark_marginals, pose_marginal, time_series
+from estimators.factors import explained, landmark_marginals, pose_marginal, time_series
 from estimators.isam2 import ISAM2SLAM
 from estimators.messages import Observation, Odometry
 from estimators.robust import DEFAULT, Robust
@@ -79,19 +79,23 @@ class BatchSLAM:
         self.initializer.predict(odometry)
         self._forget()
 
+    @explained
     def update(self, observations: Sequence[Observation]) -> None:
         self.initializer.update(observations)
         if observations:
             self._forget()
 
+    @explained
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         values = self.optimum().values
         return pose_marginal(values, self._marginals().marginalCovariance, self.initializer.graph.step)
 
+    @explained
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         values = self.optimum().values
         return landmark_marginals(values, self._marginals().marginalCovariance, self.initializer.graph.landmark_ids)
 
+    @explained
     def trajectory(self) -> np.ndarray:
         return time_series(self.initializer.graph.pose_keys(), self.optimum().values)
 

@@ -15,6 +15,8 @@ framework's pose covariances are in world (x, y, theta). `pose_cov_to_gtsam` and
 
 from __future__ import annotations
 
+import functools
+import re
 from collections.abc import Callable, Iterable, Sequence
 
 import gtsam
@@ -67,6 +69,36 @@ def pose_cov_from_gtsam(pose: np.ndarray, cov: np.ndarray) -> np.ndarray:
 
 def pose_array(pose: gtsam.Pose2) -> np.ndarray:
     return np.array([pose.x(), pose.y(), wrap_angle(pose.theta())])
+
+
+class IndeterminateError(RuntimeError):
+    """GTSAM found the linear system indeterminate: some variable no factor constrains enough."""
+
+
+_INDETERMINATE = re.compile(
+    r"Indeterminate linear system detected while working near variable\s+\d+\s+\(Symbol: ([a-z])(\d+)\)")
+_VARIABLES = {"x": "pose", "l": "landmark"}
+
+
+def explained(method: Callable) -> Callable:
+    """`method` with GTSAM's indeterminate-system error (a page of text naming a raw key) turned
+    into one line naming the pose or landmark and the likely reason."""
+
+    @functools.wraps(method)
+    def call(*args, **kwargs):
+        try:
+            return method(*args, **kwargs)
+        except RuntimeError as err:
+            found = _INDETERMINATE.search(str(err))
+            if found is None:
+                raise
+            what = f"{_VARIABLES.get(found[1], 'variable')} {found[2]}"
+            raise IndeterminateError(
+                f"GTSAM: the linear system is indeterminate near {what}: no factor constrains it enough "
+                "(e.g. a landmark all of whose observations a redescending kernel such as tukey weighs 0)"
+            ) from None
+
+    return call
 
 
 KERNELS = {"huber": gtsam.noiseModel.mEstimator.Huber, "cauchy": gtsam.noiseModel.mEstimator.Cauchy,

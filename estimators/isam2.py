@@ -31,6 +31,7 @@ import numpy as np
 
 from estimators.factors import (
     GraphBuilder,
+    explained,
     landmark_marginals,
     pose_array,
     pose_key,
@@ -106,19 +107,23 @@ class ISAM2SLAM:
     def predict(self, odometry: Odometry) -> None:
         self.graph.add_odometry(odometry)
 
+    @explained
     def update(self, observations: Sequence[Observation]) -> None:
         self.graph.add_observations(observations)
         if self.graph.pending_observed_steps >= self.update_every:
             self._hand_over()
 
+    @explained
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         estimate = self.estimate()  # settles first: the marginals are those of the settled iSAM2
         return pose_marginal(estimate, self.isam.marginalCovariance, self.graph.step)
 
+    @explained
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         estimate = self.estimate()
         return landmark_marginals(estimate, self.isam.marginalCovariance, self.graph.landmark_ids)
 
+    @explained
     def trajectory(self) -> np.ndarray:
         return time_series(self.graph.pose_keys(), self.estimate())
 

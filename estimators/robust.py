@@ -79,8 +79,12 @@ class Robust:
 
 NONE = Robust()
 # The policy every built-in estimator runs under unless told otherwise, and the command line's
-# default: chosen by measuring every kind on the building and Victoria Park (README, "Outlier policy").
-DEFAULT = Robust("huber")
+# default, chosen by measurement (`vslam-bench sweep --lights 1 --seeds 5 --robust none huber huber:3
+# cauchy tukey`, results/policies; README, "Outlier policy"): Huber at 3 sigmas keeps every
+# estimator within 9 % of the RMSE of its own best policy on the building, where none costs iSAM2
+# 32 %, Huber at GTSAM's 1.345 costs the filters 22 %, Cauchy 31 %, and Tukey leaves the smoothers
+# an indeterminate system.
+DEFAULT = Robust("huber", 3.0)
 
 
 def robust_of(value: Robust | str | None, owner: str) -> Robust:

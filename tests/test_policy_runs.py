@@ -60,7 +60,9 @@ def test_run_builds_every_builtin_under_the_policy_and_each_row_says_so(plugins,
     code, metrics, _ = run_metrics(["--estimator", "ekf"], sim_file, tmp_path / "default", capsys)
     assert code == 0 and metrics["ekf"]["robust"] == str(DEFAULT)
     _, plain, _ = run_metrics(["--estimator", "ekf", "--robust", "none"], sim_file, tmp_path / "none", capsys)
-    assert plain["ekf"]["robust"] == "none" and plain["ekf"]["rmse"] != metrics["ekf"]["rmse"]
+    _, cauchy, _ = run_metrics(["--estimator", "ekf", "--robust", "cauchy:0.5"], sim_file, tmp_path / "c", capsys)
+    assert plain["ekf"]["robust"] == "none" and cauchy["ekf"]["robust"] == "cauchy:0.5"
+    assert plain["ekf"]["rmse"] != cauchy["ekf"]["rmse"]  # it weighs every observation: another answer
 
 
 def test_a_plugin_that_states_no_policy_fails_its_row_saying_what_to_add(plugins, sim_file, tmp_path, capsys):

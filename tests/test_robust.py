@@ -80,3 +80,21 @@ def test_policies_are_spelled_and_checked():
         EKFSLAM(robust="welsch")
     with pytest.raises(ValueError, match="EKFSLAM robust: expected an outlier policy"):
         EKFSLAM(robust=1.345)
+
+
+def test_gtsams_indeterminate_system_becomes_one_line_naming_the_variable():
+    from estimators.factors import IndeterminateError, explained
+
+    gtsam_text = ("\nIndeterminate linear system detected while working near variable\n7782220156096217350 "
+                  "(Symbol: l262).\n\nThrown when a linear system is ill-posed. " + "More text. " * 40)
+
+    @explained
+    def solve(text):
+        raise RuntimeError(text)
+
+    with pytest.raises(IndeterminateError) as said:
+        solve(gtsam_text)  # as GTSAM words it, across lines
+    assert str(said.value).startswith("GTSAM: the linear system is indeterminate near landmark 262:")
+    assert "\n" not in str(said.value) and len(str(said.value)) < 200
+    with pytest.raises(RuntimeError, match="^something else$"):
+        solve("something else")
