@@ -74,7 +74,7 @@ class Robust:
         return np.where(d <= k, (1.0 - np.minimum(d / k, 1.0) ** 2) ** 2, 0.0)  # tukey
 
     def __str__(self) -> str:
-        return self.kind if self.kind == "none" else f"{self.kind}:{self.threshold:g}"
+        return self.kind if self.kind == "none" else f"{self.kind}:{self.threshold:.12g}"  # exact: it keys the run cache
 
 
 NONE = Robust()

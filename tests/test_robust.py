@@ -70,6 +70,7 @@ def test_policies_are_spelled_and_checked():
     assert [str(Robust.parse(t)) for t in ("none", "huber", "cauchy:2", "tukey:4.5")] == \
         ["none", "huber:1.345", "cauchy:2", "tukey:4.5"]
     assert Robust.parse(str(Robust("cauchy", 1.7))) == Robust("cauchy", 1.7)
+    assert str(Robust("huber", 1.3450001)) != str(Robust("huber", 1.345))  # the spelling keys the run cache
     assert set(KINDS) == {"none", *DEFAULT_THRESHOLDS}
     assert robust_of(None, "x") == NONE and robust_of("huber", "x") == Robust("huber", 1.345)
     for bad, said in (("welsch", "unknown kind 'welsch'"), ("huber:0", "> 0"), ("huber:x", "not a number"),
