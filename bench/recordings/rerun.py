@@ -47,6 +47,7 @@ ELLIPSE_BUDGET = 150_000  # landmark ellipses per recording by default: ~30 MB
 PATH_BUDGET = 2_000_000  # points of one track's growing path per recording: ~24 MB
 PATH_POINTS = 5_000  # points of one logged path at most (a longer one is thinned evenly)
 COLUMN_ROWS = 10_000  # rows of one per-step column sent at once (Rerun converts a call whole)
+PART_POINTS = 100_000  # path points sent at once (each call is a chunk of its own in the file)
 POSE_ELLIPSES = 20_000  # pose ellipses of one track at most (a longer run's at every s-th step): ~12 MB
 
 EYE_DISTANCE = 1.1  # the top-down eye's height above the map, in map extents (fits a 55 degree view)
@@ -214,7 +215,7 @@ def _send_track(rec: rr.RecordingStream, pose_entity: str, path_entity: str, pos
                              radii=np.full(len(at), _LINE)),
     ])
     at = path_steps(n, density.path_every)
-    per_call = max(1, COLUMN_ROWS // min(n, PATH_POINTS))  # paths of about COLUMN_ROWS poses per call
+    per_call = max(1, PART_POINTS // min(n, PATH_POINTS))  # paths of about PART_POINTS points per call
     _send_in_parts(rec, path_entity, at, per_call, lambda part: rr.LineStrips3D.columns(
         strips=[path_so_far(xyz, k) for k in part], colors=_colours(colour, len(part)), radii=np.full(len(part), _LINE)))
 
