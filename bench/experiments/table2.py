@@ -16,6 +16,7 @@ from scipy import stats
 
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
+from bench.core.metrics import nees as pose_nees
 from bench.core.metrics import nees_bounds
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, evaluate, policy_of
@@ -50,6 +51,11 @@ class Row:
     seconds: float | None
     paper_rmse: float | None
     robust: str  # the outlier policy it ran under (`bench.core.runner.policy_of`)
+    # Bar-Shalom's Monte Carlo test: at each step the NEES averaged over the seeds, against the
+    # two-sided 95 % bounds chi2(3 N) / N for N seeds; the share of steps inside them (None
+    # without recorded covariances, or with fewer than two seeds).
+    nees_steps_inside: float | None = None
+    nees_step_bounds: tuple[float, float] | None = None
 
     @property
     def ok(self) -> bool:
@@ -118,9 +124,23 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def monte_carlo_nees(per_seed: Sequence[np.ndarray], confidence: float = 0.95
+                     ) -> tuple[float, tuple[float, float]] | None:
+    """The share of steps whose NEES averaged over the N runs (each (T,), the same steps) lies
+    inside the two-sided `confidence` bounds of that average for a consistent estimator,
+    chi2(3 N) / N, and those bounds; None for fewer than two runs or runs of unequal length."""
+    n = len(per_seed)
+    if n < 2 or len({len(x) for x in per_seed}) != 1:
+        return None
+    average = np.mean(np.stack(per_seed), axis=0)
+    tail = (1.0 - confidence) / 2.0
+    low, high = (float(stats.chi2.ppf(q, 3 * n)) / n for q in (tail, 1.0 - tail))
+    return float(np.mean((average >= low) & (average <= high))), (low, high)
+
+
 def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
     """Aggregate one estimator's results over seeds (of one outlier policy)."""
-    failures, metrics, n_poses = [], [], 0
+    failures, metrics, n_poses, step_nees = [], [], 0, []
     for seed, bench in benchmarks:
         result = next((r for r in bench.results if r.name == name), None)
         if result is None:
@@ -133,7 +153,10 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
             continue
         metrics.append(evaluate(result, bench.reference))
         n_poses += bench.n_steps + 1
+        if bench.reference.is_truth and result.pose_means is not None and result.pose_covariances is not None:
+            step_nees.append(pose_nees(result.pose_means, result.pose_covariances, bench.reference.trajectory))
     rmse = [m.rmse for m in metrics if m.rmse is not None]
+    monte_carlo = monte_carlo_nees(step_nees)
     nees = [m.nees for m in metrics if m.nees is not None]
     return Row(
         name=name,
@@ -150,6 +173,8 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         seconds=_mean([m.seconds for m in metrics if m.seconds is not None]),
         paper_rmse=PAPER_RMSE.get(name),
         robust=policy_of(name, benchmarks[0][1].robust) if benchmarks else "",
+        nees_steps_inside=None if monte_carlo is None else monte_carlo[0],
+        nees_step_bounds=None if monte_carlo is None else monte_carlo[1],
     )
 
 

@@ -17,7 +17,7 @@ from bench.reports.run import write_outputs
 from bench.experiments.table2 import Comparison, Row, Section, Table2, Table2Result
 
 HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
-            "landmark RMSE m", "NEES (95% bounds)", "seconds", "status")
+            "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "seconds", "status")
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -28,8 +28,10 @@ def _cells(row: Row) -> list[str]:
     rmse = "n/a" if row.rmse_mean is None else f"{row.rmse_mean:.3f} ± {row.rmse_std:.3f}"
     nees = "n/a" if row.nees is None else f"{row.nees:.2f} [{row.nees_bounds[0]:.2f}, {row.nees_bounds[1]:.2f}]"
     status = "ok" if row.ok else "failed: " + "; ".join(row.failures)
+    inside = ("n/a" if row.nees_steps_inside is None else
+              f"{100 * row.nees_steps_inside:.0f} % [{row.nees_step_bounds[0]:.2f}, {row.nees_step_bounds[1]:.2f}]")
     return [row.name, row.robust, str(row.runs), rmse, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
-            _f(row.max_error_y), _f(row.landmark_rmse), nees, _f(row.seconds, ".3g"), status]
+            _f(row.max_error_y), _f(row.landmark_rmse), nees, inside, _f(row.seconds, ".3g"), status]
 
 
 def _section_md(section: Section) -> list[str]:
@@ -82,7 +84,9 @@ def markdown(table: Table2, command: str) -> str:
     lines += _comparisons_md(table.comparisons)
     lines += ["RMSE is the paper's eq. 9 over all poses; max |e_x|, |e_y| the largest absolute error per "
               "axis (eq. 10/11; the paper shows 0.168 m and 0.494 m); NEES the average pose NEES "
-              "(3 dof) with its 95% chi-square bounds, n/a for smoothers and without ground truth.", ""]
+              "(3 dof) with its 95% chi-square bounds, n/a for smoothers and without ground truth; steps inside the "
+              "seeds' NEES bounds: Bar-Shalom's Monte Carlo test, the share of steps whose NEES averaged over the N "
+              "seeds lies inside chi2(3 N) / N's 95% bounds (95 % for a consistent filter).", ""]
     return "\n".join(lines)
 
 
