@@ -29,9 +29,16 @@ class EKFSLAM(CovarianceFilter):
 
     def _predict(self, odometry: Odometry) -> None:
         pose = self.x[:3].copy()
+        predicted = compose(pose, odometry.delta)
         f, g = compose_jacobians(pose, odometry.delta)
+        f = self._propagation_jacobian(f, predicted)
         p_pp = f @ self._p.block(POSE) @ f.T + g @ odometry.cov @ g.T
-        self._move_pose(compose(pose, odometry.delta), f, p_pp)
+        self._move_pose(predicted, f, p_pp)
+
+    def _propagation_jacobian(self, f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+        """The pose Jacobian the prediction to `predicted` propagates with: the model's `f` at
+        the latest estimate (a first-estimates filter evaluates it elsewhere)."""
+        return f
 
     def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
         h, innovation = lin if lin is not None else self._linearise(st)

@@ -18,7 +18,6 @@ import numpy as np
 from estimators.ekf import EKFSLAM
 from estimators.gaussian import Stacked, linearised
 from estimators.messages import Observation, Odometry
-from estimators.models import compose, compose_jacobians
 
 
 def fej_propagation_jacobian(first_pose: np.ndarray, predicted: np.ndarray) -> np.ndarray:
@@ -40,13 +39,11 @@ class FEJEKFSLAM(EKFSLAM):
         self._first = self.x.copy()  # the first estimate of each state: the pose's is this step's prediction
 
     def _predict(self, odometry: Odometry) -> None:
-        pose = self.x[:3].copy()
-        predicted = compose(pose, odometry.delta)
-        _, g = compose_jacobians(pose, odometry.delta)
-        f = fej_propagation_jacobian(self._first[:3], predicted)
-        p_pp = f @ self._p.block(np.arange(3)) @ f.T + g @ odometry.cov @ g.T
-        self._move_pose(predicted, f, p_pp)
-        self._first[:3] = self.x[:3]
+        super()._predict(odometry)
+        self._first[:3] = self.x[:3]  # the pose's first estimate at this step: its prediction
+
+    def _propagation_jacobian(self, f: np.ndarray, predicted: np.ndarray) -> np.ndarray:
+        return fej_propagation_jacobian(self._first[:3], predicted)
 
     def _linearise(self, st: Stacked) -> tuple[np.ndarray, np.ndarray]:
         return linearised(self.x, st, at=self._first)

@@ -42,8 +42,8 @@ class GaussianFilter(ABC):
     whitened by its predicted covariance: an observation of weight w is fused with its
     covariance divided by w (left out at w = 0), so under Huber an outlier's pull stays bounded
     while a true but surprising one (a loop closure) still corrects the state over a few frames.
-    None fuses everything as given; the default is the project's (`estimators.robust.DEFAULT`). `downweighted` counts the observations of weight below 1,
-    `rejected` those of weight 0.
+    None fuses everything as given; the default is the project's (`estimators.robust.DEFAULT`).
+    `downweighted` counts the observations of weight below 1, `rejected` those of weight 0.
     """
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
@@ -224,14 +224,13 @@ def block_diagonal(blocks: np.ndarray) -> np.ndarray:
 def linearised(x: np.ndarray, st: Stacked, at: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The stacked measurement's Jacobian H on the active states (2m x active) at x (or at the
     state `at`, laid out as x), and the innovation z - h(x) (2m,)."""
-    pose = x[:3]
-    lms = x[st.active[3:]].reshape(-1, 2)[st.slots]  # m x 2, observation j's landmark
-    poses = np.broadcast_to(pose, lms.shape[:1] + (3,))
-    if at is None:
-        h_pose, h_lm = observe_jacobians_many(poses, lms)
-    else:
-        h_pose, h_lm = observe_jacobians_many(np.broadcast_to(at[:3], poses.shape),
-                                              at[st.active[3:]].reshape(-1, 2)[st.slots])
+    def observed(state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observation j's pose and landmark in `state` ((m, 3), (m, 2))."""
+        lms = state[st.active[3:]].reshape(-1, 2)[st.slots]
+        return np.broadcast_to(state[:3], lms.shape[:1] + (3,)), lms
+
+    poses, lms = observed(x)
+    h_pose, h_lm = observe_jacobians_many(*(observed(at) if at is not None else (poses, lms)))
     m = lms.shape[0]
     h = np.zeros((m, 2, st.active.shape[0]))
     h[:, :, :3] = h_pose

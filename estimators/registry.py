@@ -124,7 +124,8 @@ def receives_robust(name: str) -> bool:
 
 def create_under(name: str, robust: Robust, **params) -> Estimator:
     """A new estimator `name` under the outlier policy `robust` (unless it ignores policies)."""
-    return create(name, **({"robust": robust} if receives_robust(name) else {}), **params)
+    built = factory(name)
+    return built(**({"robust": robust} if takes_robust(built, f"{name!r} ({target(name)})") else {}), **params)
 
 
 def policy_label(name: str, robust: Robust) -> str:

@@ -96,7 +96,8 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
             workers: int | None = None, timeout: float | None = None, label: str = "runs",
             names: Sequence[str] | None = None, progress: str = "never", robust: Robust = DEFAULT) -> Outcome:
     """Every estimator of `specs` on every source, the registry's under the outlier policy
-    `robust`; a source without truth also gets the batch optimum it is measured against. `timeout`: seconds a run may take (None: no limit).
+    `robust`; a source without truth also gets the batch optimum it is measured against.
+    `timeout`: seconds a run may take (None: no limit).
     `label` prefixes the progress lines on stderr; `names` labels the sources there (default
     "source i"); `progress`: each run's progress bar (`bench.core.progress.MODES`)."""
     cache = cache or RunCache(None)

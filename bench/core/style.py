@@ -3,8 +3,8 @@ that one estimator looks the same everywhere: its colour everywhere, and in figu
 style and marker too (Rerun draws no dashes or markers on a line: there colour tells them apart).
 
 Every built-in estimator (and "truth") has a fixed colour in COLOURS; a variant (the
-first-estimates "ekf-fej", a plug-in's robust "<base>-huber") is a darker shade of its base's colour. Any other name (a plug-in) gets a
-colour from FALLBACK picked by a stable hash of the name (a plug-in's own "-huber" variant a
+first-estimates "ekf-fej", a plug-in's robust "<base>-huber") is a darker shade of its base's
+colour. Any other name (a plug-in) gets a colour from FALLBACK picked by a stable hash of the name (a plug-in's own "-huber" variant a
 darker shade of that). `colour_for` gives RGB 0-255 (what Rerun takes), `mpl_colour` the same
 colour as 0-1 floats (what matplotlib takes). The map's other layers have one colour each too
 (WALLS, LANDMARKS; as floats through `floats`).
@@ -48,7 +48,8 @@ FALLBACK_MARKERS: tuple[str, ...] = ("P", "X", "*", "h", "<", ">")
 
 
 def base_of(name: str) -> str:
-    """The estimator a variant is a variant of ("ekf-fej" -> "ekf", "my-plugin-huber" -> "my-plugin"), else name."""
+    """The estimator a variant is a variant of ("ekf-fej" -> "ekf", "my-plugin-huber" ->
+    "my-plugin"), else name."""
     for suffix in VARIANT_SUFFIXES:
         if name.endswith(suffix) and len(name) > len(suffix):
             return name[: -len(suffix)]
