@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from estimators.factors import explained, landmark_marginals, pose_marginal, time_series
+from estimators.factors import explained, landmark_marginals, pose_covariances, pose_marginal, time_series
 from estimators.isam2 import ISAM2SLAM
 from estimators.messages import Observation, Odometry
 from estimators.robust import DEFAULT, Robust
@@ -98,6 +98,12 @@ class BatchSLAM:
     @explained
     def trajectory(self) -> np.ndarray:
         return time_series(self.initializer.graph.pose_keys(), self.optimum().values)
+
+    @explained
+    def trajectory_covariances(self) -> np.ndarray:
+        """(T + 1, 3, 3): the marginal covariance of every pose of the optimum."""
+        return pose_covariances(self.optimum().values, self._marginals().marginalCovariance,
+                                self.initializer.graph.step)
 
     # -- beyond the protocol --------------------------------------------------------------
     @property

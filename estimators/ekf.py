@@ -40,10 +40,8 @@ class EKFSLAM(CovarianceFilter):
         the latest estimate (a first-estimates filter evaluates it elsewhere)."""
         return f
 
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
-        h, innovation = lin if lin is not None else self._linearise(st)
-        s = h @ self._p.block(st.active) @ h.T + st.noise()
-        self._kalman(st.active, h, s, innovation, "EKF innovation covariance")
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
+        self._kalman(st.active, lin[0], self._innovation_covariance(st, lin), lin[1], "EKF innovation covariance")
 
     def _augment(self, obs: Observation) -> int:
         pose = self.x[:3]

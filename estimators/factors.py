@@ -170,6 +170,12 @@ def pose_marginal(values: gtsam.Values, marginal: Callable[[int], np.ndarray], s
     return mean, pose_cov_from_gtsam(mean, marginal(key))
 
 
+def pose_covariances(values: gtsam.Values, marginal: Callable[[int], np.ndarray], steps: int) -> np.ndarray:
+    """(steps + 1, 3, 3): the world-frame covariance of every pose X(0..steps) of a solution
+    (`pose_marginal`'s), a smoother's `trajectory_covariances`."""
+    return np.array([pose_marginal(values, marginal, k)[1] for k in range(steps + 1)]).reshape(-1, 3, 3)
+
+
 def landmark_marginals(values: gtsam.Values, marginal: Callable[[int], np.ndarray], ids: Iterable[int]
                        ) -> dict[int, tuple[np.ndarray, np.ndarray]]:
     """{id: (position, symmetrised covariance)} of the landmarks `ids`, in id order."""

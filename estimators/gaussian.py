@@ -44,6 +44,7 @@ class GaussianFilter(ABC):
     while a true but surprising one (a loop closure) still corrects the state over a few frames.
     None fuses everything as given; the default is the project's (`estimators.robust.DEFAULT`).
     `downweighted` counts the observations of weight below 1, `rejected` those of weight 0.
+    `nis()` is the last update's normalised innovation squared, for Bar-Shalom's NIS test.
     """
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
@@ -61,6 +62,7 @@ class GaussianFilter(ABC):
         self._history: list[np.ndarray] = []
         self.downweighted = 0
         self.rejected = 0
+        self._nis = (0.0, 0)
         self._init_cov(cov)
 
     def predict(self, odometry: Odometry) -> None:
@@ -82,6 +84,7 @@ class GaussianFilter(ABC):
         for obs in observations:
             if not isinstance(obs, Observation):
                 raise TypeError(f"update expects Observations, got {type(obs).__name__}")
+        self._nis = (0.0, 0)
         known = [obs for obs in observations if obs.landmark in self.index]
         first: dict[int, Observation] = {}
         repeats = []
@@ -98,6 +101,14 @@ class GaussianFilter(ABC):
     def pose(self) -> tuple[np.ndarray, np.ndarray]:
         return self.x[:3].copy(), self._marginal(POSE)
 
+    def nis(self) -> tuple[float, int]:
+        """The normalised innovation squared of the last update() and its degrees of freedom:
+        r^T S^-1 r over every re-observation it fused or weighed (2 per observation, before the
+        outlier policy's weights, with the joint S = H P H^T + R of the linearised model), summed
+        over its joint updates; (0.0, 0) when it re-observed nothing. For a consistent filter
+        its sum over steps follows chi2 of the summed degrees of freedom."""
+        return self._nis
+
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         return {lid: (self.x[i : i + 2].copy(), self._marginal(np.arange(i, i + 2))) for lid, i in self.index.items()}
 
@@ -113,27 +124,34 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _weights(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """The policy's weight of each stacked observation, judged on the linearised measurement
-        model `lin` = (H, innovation) for every filter alike (pose and landmark marginal, the
-        models' Jacobians): observation j's innovation is whitened by the j-th 2 x 2 diagonal
-        block of H P_active H^T plus its own covariance."""
-        h, innovation = lin
+    def _innovation_covariance(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """S = H P_active H^T + R (2m x 2m) of the linearised measurement model `lin` = (H,
+        innovation): the same for every filter alike (pose and landmark marginal, the models'
+        Jacobians), what the outlier policy and the NIS judge an innovation by."""
+        h = lin[0]
+        return h @ self._marginal(st.active) @ h.T + st.noise()
+
+    def _weights(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> np.ndarray:
+        """The policy's weight of each stacked observation: observation j's innovation whitened
+        by the j-th 2 x 2 diagonal block of the innovation covariance `s`."""
         m = st.covs.shape[0]
-        s = (h @ self._marginal(st.active) @ h.T).reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :] + st.covs
-        r = innovation.reshape(m, 2)
-        return self.robust.weight(np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(s, r[:, :, None])[:, :, 0])))
+        blocks = s.reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :]
+        r = lin[1].reshape(m, 2)
+        return self.robust.weight(np.sqrt(np.einsum("ji,ji->j", r, np.linalg.solve(blocks, r[:, :, None])[:, :, 0])))
 
     def _fuse(self, observations: list[Observation]) -> None:
         """One joint `_correct` from observations of landmarks in the state (if any), weighted
-        by the outlier policy."""
+        by the outlier policy; their NIS is added to the update's (`nis`)."""
         if not observations:
             return
         st = self._stacked(observations)
-        lin = None
+        lin = self._linearise(st)
+        s = self._innovation_covariance(st, lin)
+        l = cholesky(0.5 * (s + s.T), "innovation covariance")
+        white = np.linalg.solve(l, lin[1])
+        self._nis = (self._nis[0] + float(white @ white), self._nis[1] + white.shape[0])
         if self.robust.active:
-            lin = self._linearise(st)
-            w = self._weights(st, lin)
+            w = self._weights(st, lin, s)
             self.downweighted += int((w < 1).sum())
             if not w.all():
                 self.rejected += int((w == 0).sum())
@@ -170,9 +188,10 @@ class GaussianFilter(ABC):
         """Move the pose x[:3] by odometry and propagate the uncertainty."""
 
     @abstractmethod
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
-        """Fuse, jointly, the stacked observations `st` of landmarks in the state; `lin` is
-        `linearised(self.x, st)` where already computed (else None)."""
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
+        """Fuse, jointly, the stacked observations `st` of landmarks in the state (their
+        covariances already divided by the policy's weights); `lin` is the filter's
+        `_linearise(st)`."""
 
     @abstractmethod
     def _augment(self, obs: Observation) -> int:

@@ -20,6 +20,11 @@ left the weights of the variables below the threshold stale; tests/test_gtsam_es
 checks the convergence on a small case). Batching and coarse
 relinearisation are what keep a run within seconds. Marginal covariances are computed only
 when asked for, from the settled iSAM2.
+
+The online estimate's consistency is measured at every hand-over: `pose_covariance_every`
+(= update_every) tells the benchmark runner to ask pose() every that many steps (a query
+settles, as it would for a user asking then); `trajectory_covariances` gives the final
+smoothed marginals of every pose.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from estimators.factors import (
     explained,
     landmark_marginals,
     pose_array,
+    pose_covariances,
     pose_key,
     pose_marginal,
     time_series,
@@ -94,6 +100,7 @@ class ISAM2SLAM:
         self.settle_tolerance = float(settle_tolerance)
         self.settle_all = bool(settle_all)
         self.settle_growth = float(settle_growth)
+        self.pose_covariance_every = self.update_every
         self.graph = GraphBuilder(robust)
         self.reset(self.graph.prior_pose, self.graph.prior_cov)
 
@@ -126,6 +133,11 @@ class ISAM2SLAM:
     @explained
     def trajectory(self) -> np.ndarray:
         return time_series(self.graph.pose_keys(), self.estimate())
+
+    @explained
+    def trajectory_covariances(self) -> np.ndarray:
+        """(T + 1, 3, 3): the smoothed marginal covariance of every pose of trajectory()."""
+        return pose_covariances(self.estimate(), self.isam.marginalCovariance, self.graph.step)
 
     # -- beyond the protocol --------------------------------------------------------------
     def estimate(self) -> gtsam.Values:

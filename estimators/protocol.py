@@ -3,9 +3,15 @@
 Small on purpose (like scikit-learn's fit/predict): a runner needs nothing else, and a plug-in
 author implements six methods. `estimators.testing.check_estimator` verifies it.
 
-One optional attribute: `cheap_pose_covariance: bool`. When true the benchmark runner calls
-pose() after every step to compute the NEES; without it (smoothers, whose marginals cost an
-optimisation) the NEES is "n/a". The Kalman-type filters (`estimators.gaussian`) declare it.
+Optional, for the consistency tests (Bar-Shalom's NEES and NIS), read by the benchmark runner:
+- `cheap_pose_covariance: bool`: when true the runner calls pose() after every step (the
+  Kalman-type filters of `estimators.gaussian` declare it);
+- `pose_covariance_every: int`: call pose() every this many steps instead (iSAM2: at each
+  hand-over); with neither, the online NEES is "n/a";
+- `trajectory_covariances() -> (T + 1, 3, 3)`: the covariance of every pose of trajectory()
+  (the smoothers' final marginals), for the NEES of the final estimate;
+- `nis() -> (float, int)`: the normalised innovation squared of the last update() and its
+  degrees of freedom (the filters).
 """
 
 from __future__ import annotations

@@ -319,6 +319,37 @@ def check_invalid_input(make: Factory) -> None:
         raise AssertionError(f"{call}({arg!r}) did not raise TypeError or ValueError")
 
 
+def check_consistency_outputs(make: Factory) -> None:
+    """What an estimator offers the consistency tests (`estimators.protocol`), where it offers
+    it: pose_covariance_every an int >= 0; trajectory_covariances() one symmetric PSD 3 x 3 per
+    pose of trajectory(); nis() a finite value >= 0 and an int dof >= 0 after each update,
+    (0.0, 0) after an empty one. An estimator offering none passes."""
+    every = getattr(make(), "pose_covariance_every", None)
+    assert every is None or (isinstance(every, int) and not isinstance(every, bool) and every >= 0), (
+        f"pose_covariance_every must be an int >= 0, got {every!r}")
+    problem = square_loop(1)
+    est = make()
+    est.reset(problem.prior_pose, problem.prior_cov)
+    est.update(problem.initial_observations)
+    offers_nis = callable(getattr(est, "nis", None))
+    for k, (odometry, observations) in enumerate(problem.steps, start=1):
+        est.predict(odometry)
+        est.update(observations)
+        if offers_nis:
+            value, dof = est.nis()
+            assert np.isfinite(value) and value >= 0, f"nis() value {value!r} after step {k}: expected finite >= 0"
+            assert isinstance(dof, (int, np.integer)) and dof >= 0, f"nis() dof {dof!r} after step {k}: expected an int >= 0"
+    if offers_nis:
+        est.predict(problem.steps[0][0])
+        est.update([])
+        assert est.nis() == (0.0, 0), f"nis() after update([]) is {est.nis()!r}, expected (0.0, 0)"
+    if callable(getattr(est, "trajectory_covariances", None)):
+        covs = np.asarray(est.trajectory_covariances())
+        _assert_float_array(covs, (len(est.trajectory()), 3, 3), "trajectory_covariances()")
+        for k, cov in enumerate(covs):
+            assert_symmetric_psd(cov, f"trajectory_covariances()[{k}]")
+
+
 CHECKS: tuple[Callable[[Factory], None], ...] = (
     check_protocol,
     check_output_shapes,
@@ -331,6 +362,7 @@ CHECKS: tuple[Callable[[Factory], None], ...] = (
     check_reobservation,
     check_accuracy,
     check_heading_wrap,
+    check_consistency_outputs,
 )
 
 

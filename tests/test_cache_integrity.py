@@ -33,13 +33,18 @@ NAME = "ekf"
 STREAM = "a" * 16
 
 
-def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True) -> RunResult:
-    """A successful run as the runner returns it (no estimator needed)."""
+def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True, every: int = 1) -> RunResult:
+    """A successful run as the runner returns it (no estimator needed): pose() recorded every
+    `every` steps (or not at all), with final covariances and NIS where recorded."""
     rng = np.random.default_rng(n_steps)
     landmarks = {i: (rng.normal(size=2), np.eye(2) * (i + 1)) for i in (3, 7, 11)}
-    means = rng.normal(size=(n_steps + 1, 3)) if recorded else None
-    covs = np.tile(np.eye(3), (n_steps + 1, 1, 1)) if recorded else None
-    return RunResult(NAME, None, rng.normal(size=(n_steps + 1, 3)), landmarks, means, covs, seconds, n_steps)
+    steps = np.arange(0, n_steps + 1, every)
+    means = rng.normal(size=(len(steps), 3)) if recorded else None
+    covs = np.tile(np.eye(3), (len(steps), 1, 1)) if recorded else None
+    final = np.tile(2 * np.eye(3), (n_steps + 1, 1, 1)) if recorded else None
+    nis = np.column_stack([rng.uniform(0, 5, n_steps + 1), np.full(n_steps + 1, 4.0)]) if recorded else None
+    return RunResult(NAME, None, rng.normal(size=(n_steps + 1, 3)), landmarks, means, covs, seconds, n_steps,
+                     str(DEFAULT), None if every == 1 else steps, final, nis)
 
 
 def assert_same(a: RunResult, b: RunResult) -> None:
@@ -84,6 +89,10 @@ def test_a_run_cache_entry_describes_itself_and_reads_back_identical(tmp_path):
     unrecorded = run_result(recorded=False)
     key, _ = stored(cache, "b" * 16, unrecorded)
     assert_same(cache.get(key, NAME), unrecorded)
+    every_third = run_result(every=3)
+    key, _ = stored(cache, "c" * 16, every_third)
+    assert_same(cache.get(key, NAME), every_third)
+    np.testing.assert_array_equal(cache.get(key, NAME).pose_steps, [0, 3, 6])
 
 
 # -- damaged entries ----------------------------------------------------------------------------
@@ -159,6 +168,13 @@ def test_wrong_shapes_in_a_consistent_entry_are_refused(tmp_path):
     key, path = stored(cache, result=result)
     _rewritten(path, landmark_covs=np.zeros((3, 2)))
     assert_refused(cache, key, path, "landmark_covs has shape")
+    for changes, words in (({"pose_steps": np.array([0, 3, 3])}, "pose_steps are not increasing"),
+                           ({"final_covariances": np.zeros((6, 3, 3))}, "final_covariances has shape"),
+                           ({"nis": np.full((7, 2), np.nan)}, "nis() is not finite")):
+        cache.unreadable.clear()
+        key, path = stored(cache, result=run_result(every=3))
+        _rewritten(path, **changes)
+        assert_refused(cache, key, path, words)
 
 
 def test_another_seeds_or_estimators_entry_under_this_key_is_refused(tmp_path):

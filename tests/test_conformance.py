@@ -110,6 +110,14 @@ class UnwrappedHeadings(EKFSLAM):
         return traj
 
 
+class StaleNis(EKFSLAM):
+    def nis(self):
+        value, dof = super().nis()
+        if dof:
+            self._kept = (value, dof)
+        return getattr(self, "_kept", (value, dof))
+
+
 BROKEN = [
     (MissingTrajectory, "check_protocol", "trajectory"),
     (ListPose, "check_output_shapes", "pose() mean: expected a numpy array"),
@@ -122,6 +130,7 @@ BROKEN = [
     (NeverCorrects, "check_reobservation", "did not shrink"),
     (IgnoresTurns, "check_accuracy", "RMSE"),
     (UnwrappedHeadings, "check_heading_wrap", "outside [-pi, pi)"),
+    (StaleNis, "check_consistency_outputs", "after update([])"),
 ]
 
 

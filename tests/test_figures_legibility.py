@@ -21,6 +21,7 @@ from bench.experiments.table2 import Row
 from bench.reports import figures as figures_module
 from bench.reports import navigation as navigation_module
 from bench.reports import sweep as sweep_module
+from bench.reports import table2 as table2_module
 from estimators.robust import NONE
 
 KALMAN = ("ekf", "ckf", "srckf")  # their paths agree to a millimetre in Table 2
@@ -73,7 +74,7 @@ def drawn(monkeypatch) -> Iterator[dict[str, object]]:
         kept[path.name] = fig
         return path
 
-    for module in (figures_module, sweep_module, navigation_module):
+    for module in (figures_module, sweep_module, navigation_module, table2_module):
         monkeypatch.setattr(module, "save_figure", keep)
     yield kept
     for fig in kept.values():
@@ -128,6 +129,20 @@ def test_the_light_ablation_keeps_its_legend_off_coinciding_estimators(drawn, tm
         _assert_told_apart(looks, ax.get_title())
 
 
+def test_the_nees_figure_tells_the_coinciding_filters_apart_and_draws_the_bounds(drawn, tmp_path):
+    from bench.experiments.table2 import NeesCurve, step_bounds
+
+    rng = np.random.default_rng(5)
+    shared = 3.0 + rng.gamma(3.0, 0.6, 60)  # the Kalman filters: one line
+    curves = [NeesCurve(n, np.arange(60), shared, 5, step_bounds(5)) for n in KALMAN]
+    curves += [NeesCurve(n, np.arange(60), rng.gamma(3.0, 1.0, 60), 5, step_bounds(5)) for n in ("isam2", "batch")]
+    table2_module.nees_figure(curves, tmp_path / "table2_nees.png")
+    ax = drawn["table2_nees.png"].axes[0]
+    _assert_told_apart(_looks(ax), "table2_nees.png")
+    levels = {round(line.get_ydata()[0], 6) for line in ax.get_lines() if line.get_label().startswith("_")}
+    assert {round(b, 6) for b in step_bounds(5)} <= levels, levels
+
+
 def test_the_navigation_map_keeps_its_legend_off_the_paths(drawn, tmp_path):
     loop = np.array([[0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [20.0, 15.0, 0.0], [0.0, 15.0, 0.0]])
     results = tuple(SimpleNamespace(name=n, true_path=loop, estimated_path=loop + 0.1) for n in ("ekf", "isam2"))
@@ -142,12 +157,13 @@ def test_the_figures_and_the_recording_show_seed_0_as_the_readme_says(monkeypatc
     from bench.reports import table2 as report
 
     readme = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
-    assert "the figures and the recording seed 0 only" in readme
+    assert "the other figures and the recording seed 0 only" in readme
     route = SimpleNamespace(truth=np.zeros((1, 3)), plan=None,
                             grid=SimpleNamespace(occupied=None, resolution=1.0, origin=(0.0, 0.0)))
     building = SimpleNamespace(landmarks=None, walls=None, landmark_map={})
     seeds = tuple((seed, SimpleNamespace(stream_hash=f"seed {seed}")) for seed in (0, 1, 2))
-    result = SimpleNamespace(table=None, scenario=SimpleNamespace(route=route, building=building), seeds=seeds)
+    result = SimpleNamespace(table=None, scenario=SimpleNamespace(route=route, building=building), seeds=seeds,
+                             nees_curves=lambda: ())  # the NEES figure averages every seed
     shown: list[tuple[str, str]] = []
 
     def shows(what: str):

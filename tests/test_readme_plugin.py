@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from bench.core.runner import cheap_covariance
+from bench.core.runner import covariance_every
 from estimators import ENTRY_POINT_GROUP
 from estimators.protocol import Estimator
 from estimators.testing import CHECKS, PROTOCOL_METHODS, ConformanceError, check_estimator
@@ -67,7 +67,7 @@ def test_the_readme_plugin_passes_every_check():
     plugin = _load(_plugin_source())
     check_estimator(plugin)
     assert isinstance(plugin(), Estimator)
-    assert cheap_covariance(plugin()), "the README plug-in says it declares cheap_pose_covariance"
+    assert covariance_every(plugin()) == 1, "the README plug-in says it declares cheap_pose_covariance"
 
 
 def test_the_readme_plugin_without_its_input_checks_fails_check_invalid_input():

@@ -13,20 +13,22 @@ import estimators
 from bench.data import Dataset, Step
 from bench.core.metrics import position_rmse
 from bench.core.progress import Progress
-from bench.core.runner import Reference, RunResult, cheap_covariance, evaluate, run_estimators, run_one
+from bench.core.runner import Reference, RunResult, covariance_every, evaluate, run_estimators, run_one
 from estimators import Observation, Odometry
 from estimators.models import compose, compose_jacobians, inverse_observe, observe
 
 
 def assert_same_run(a: RunResult, b: RunResult) -> None:
-    """Two results of one run: the same name, outcome, trajectory, map and recorded poses, exactly."""
-    assert a.name == b.name and a.ok == b.ok
+    """Two results of one run: the same name, policy, outcome, trajectory, map, recorded poses
+    (and their steps), final covariances and NIS, exactly."""
+    assert a.name == b.name and a.ok == b.ok and a.robust == b.robust
     np.testing.assert_array_equal(a.trajectory, b.trajectory)
     assert sorted(a.landmarks) == sorted(b.landmarks)
     for i in a.landmarks:
         np.testing.assert_array_equal(a.landmarks[i][0], b.landmarks[i][0])
         np.testing.assert_array_equal(a.landmarks[i][1], b.landmarks[i][1])
-    for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances)):
+    for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances),
+                 (a.recorded_steps, b.recorded_steps), (a.final_covariances, b.final_covariances), (a.nis, b.nis)):
         assert (x is None) == (y is None)
         if x is not None:
             np.testing.assert_array_equal(x, y)
@@ -191,7 +193,7 @@ def test_smoother_like_estimators_get_no_nees() -> None:
     (s,) = bench.results
     assert s.ok and s.pose_covariances is None
     assert evaluate(s, bench.reference).nees is None
-    assert not cheap_covariance(object())
+    assert covariance_every(object()) == 0
 
 
 def test_batch_among_the_estimators_is_the_reference_and_runs_once(monkeypatch) -> None:

@@ -31,7 +31,7 @@ from bench.core.pool import WorkerPool
 from bench.core.run_cache import RunCache
 from bench.core.errors import Interrupted
 from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
-                               named_spec, needs_batch, policy_of, run_one)
+                               named_spec, needs_batch, run_one)
 from estimators.robust import DEFAULT, Robust
 
 EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
@@ -83,13 +83,14 @@ def _run_job(index: int, spec: EstimatorSpec, robust: Robust, progress: str) -> 
     """Run `spec` under the outlier policy `robust` on source `index` (in a worker, or inline)."""
     if index not in _DATASETS:
         _DATASETS[index] = _SOURCES[index].dataset()
-    name, factory = named_spec(spec, robust)
-    return run_one(name, factory, _DATASETS[index], progress=progress)
+    name, factory, policy = named_spec(spec, robust)
+    return run_one(name, factory, _DATASETS[index], progress=progress, robust=policy)
 
 
 # -- the parent side -------------------------------------------------------------------------
-def _crashed(spec: EstimatorSpec, reason: str) -> RunResult:
-    return RunResult(spec_name(spec), reason, None, None, None, None, 0.0, 0)
+def _crashed(spec: EstimatorSpec, robust: Robust, reason: str) -> RunResult:
+    name, _, policy = named_spec(spec, robust)
+    return RunResult(name, reason, None, None, None, None, 0.0, 0, policy)
 
 
 def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache: RunCache | None = None,
@@ -113,7 +114,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
     jobs = []
     for i, spec in wanted:
         name = spec_name(spec)
-        key = cache.key(name, datasets[i].stream_hash(), policy_of(name, robust)) if isinstance(spec, str) else None
+        key = cache.key(name, datasets[i].stream_hash(), named_spec(spec, robust)[2]) if isinstance(spec, str) else None
         hit = cache.get(key, name)
         if hit is not None:
             results[(i, name)] = hit
@@ -152,7 +153,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
         elif jobs:
             with WorkerPool(workers, _run_job, _start, (tuple(sources),), timeout=timeout) as pool:
                 for (i, spec, *_), end in pool.run((i, s, robust, progress) for i, s in jobs):
-                    finish(i, spec, end.value if end.failure is None else _crashed(spec, end.failure))
+                    finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
     except Interrupted as stop:
         raise Interrupted(stop.signum, kept()) from None
     benchmarks = tuple(

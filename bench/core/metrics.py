@@ -10,6 +10,8 @@
   (matched by id).
 - `nees`: the pose normalised estimation error squared, e^T P^-1 e with the heading difference
   wrapped; its average over N poses of a consistent filter lies inside `nees_bounds` (95%).
+- `nis_per_dof`: the normalised innovation squared summed over a run's updates, divided by its
+  degrees of freedom D; for a consistent filter it lies inside `nis_bounds(D)` (95%).
 Presentation (tables, JSON) lives in `bench.reports.run`; these know nothing of it.
 """
 
@@ -93,10 +95,31 @@ def nees_bounds(n_poses: int, dof: int = 3, confidence: float = 0.95) -> tuple[f
     return chi2_quantile(tail, k) / n_poses, chi2_quantile(1.0 - tail, k) / n_poses
 
 
+def nis_bounds(dof: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Two-sided `confidence` bounds of the NIS per degree of freedom of a consistent filter
+    over `dof` degrees of freedom in all: chi2(dof) quantiles divided by dof."""
+    if dof < 1:
+        raise ValueError(f"nis_bounds needs at least one degree of freedom, got {dof}")
+    tail = (1.0 - confidence) / 2.0
+    return chi2_quantile(tail, dof) / dof, chi2_quantile(1.0 - tail, dof) / dof
+
+
+def nis_per_dof(nis: np.ndarray) -> tuple[float, int] | None:
+    """(sum of NIS / sum of dof, sum of dof) of a run's (T + 1, 2) [NIS, dof] per update; None
+    without a degree of freedom."""
+    dof = int(np.sum(nis[:, 1]))
+    return None if dof == 0 else (float(np.sum(nis[:, 0])) / dof, dof)
+
+
 @dataclass(frozen=True)
 class Metrics:
     """Everything measured for one estimator on one run; None where it does not apply
-    (no reference, no common landmark, no covariance or no truth for NEES)."""
+    (no reference, no common landmark, no covariance or no truth for NEES).
+
+    nees: the average pose NEES of the estimate the row reports (the trajectory: a smoother's
+    final marginals where it gives them, else the pose() recorded online, which is a filter's
+    trajectory); online_nees: that of the pose() recorded online (a filter's equals nees;
+    iSAM2's is every k steps); nis: the NIS per degree of freedom (the filters)."""
 
     rmse: float | None
     max_error_x: float | None
@@ -106,6 +129,15 @@ class Metrics:
     nees_bounds: tuple[float, float] | None
     seconds: float | None
     seconds_per_step: float | None
+    online_nees: float | None = None
+    online_nees_bounds: tuple[float, float] | None = None
+    nis: float | None = None
+    nis_bounds: tuple[float, float] | None = None
+
+
+def average_nees(estimate: np.ndarray, covariances: np.ndarray, truth: np.ndarray) -> tuple[float, tuple[float, float]]:
+    """The average pose NEES over the poses of `estimate` and its 95% bounds."""
+    return float(np.mean(nees(estimate, covariances, truth))), nees_bounds(len(truth))
 
 
 def compute_metrics(
@@ -116,15 +148,26 @@ def compute_metrics(
     reference_landmarks: Mapping[int, np.ndarray] | None,
     pose_means: np.ndarray | None = None,
     pose_covariances: np.ndarray | None = None,
+    pose_steps: np.ndarray | None = None,
+    final_covariances: np.ndarray | None = None,
+    nis: np.ndarray | None = None,
     truth: np.ndarray | None = None,
     seconds: float | None = None,
     n_steps: int = 0,
 ) -> Metrics:
-    """The `Metrics` of one estimate; NEES uses the recorded (pose_means, pose_covariances)
-    against `truth` (never against a reference that is itself an estimate)."""
+    """The `Metrics` of one estimate; NEES uses the recorded (pose_means, pose_covariances) at
+    `pose_steps` (every step if None) and the trajectory's `final_covariances` against `truth`
+    (never against a reference that is itself an estimate)."""
     on_path = trajectory is not None and reference is not None
     max_x, max_y = max_abs_errors(trajectory, reference) if on_path else (None, None)
-    have_nees = pose_means is not None and pose_covariances is not None and truth is not None
+    online = final = None
+    if truth is not None and pose_means is not None and pose_covariances is not None:
+        steps = np.arange(len(truth)) if pose_steps is None else pose_steps
+        online = average_nees(pose_means, pose_covariances, truth[steps])
+    if truth is not None and trajectory is not None and final_covariances is not None:
+        final = average_nees(trajectory, final_covariances, truth)
+    shown = final or online
+    innovations = None if nis is None else nis_per_dof(nis)
     return Metrics(
         rmse=position_rmse(trajectory, reference) if on_path else None,
         max_error_x=max_x,
@@ -134,8 +177,12 @@ def compute_metrics(
             if landmarks is not None and reference_landmarks is not None
             else None
         ),
-        nees=float(np.mean(nees(pose_means, pose_covariances, truth))) if have_nees else None,
-        nees_bounds=nees_bounds(len(truth)) if have_nees else None,
+        nees=None if shown is None else shown[0],
+        nees_bounds=None if shown is None else shown[1],
         seconds=seconds,
         seconds_per_step=seconds / n_steps if seconds is not None and n_steps else None,
+        online_nees=None if online is None else online[0],
+        online_nees_bounds=None if online is None else online[1],
+        nis=None if innovations is None else innovations[0],
+        nis_bounds=None if innovations is None else nis_bounds(innovations[1]),
     )

@@ -39,7 +39,7 @@ from bench.core.runner import RunResult, output_problem
 from estimators.registry import target
 
 DEFAULT_RUN_CACHE = Path(".cache") / "runs"
-FORMAT = "runs-3"  # bump when the entry layout changes
+FORMAT = "runs-4"  # bump when the entry layout changes
 SOURCE_SUFFIXES = (".py", ".so", ".pyd")
 # The harness's modules that feed a data set to an estimator and record what it returns: the
 # runner and the data set's feeding loop (found by module, wherever the files lie).
@@ -162,9 +162,21 @@ class RunCache:
             "landmark_means": np.array([result.landmarks[i][0] for i in ids], float).reshape(-1, 2),
             "landmark_covs": np.array([result.landmarks[i][1] for i in ids], float).reshape(-1, 2, 2),
             "recorded": np.array(recorded),
+            "pose_steps": result.recorded_steps if recorded else np.zeros(0, np.int64),
             "pose_means": result.pose_means if recorded else np.zeros((0, 3)),
             "pose_covariances": result.pose_covariances if recorded else np.zeros((0, 3, 3)),
+            **_optional("final_covariances", result.final_covariances, (0, 3, 3)),
+            **_optional("nis", result.nis, (0, 2)),
         })
+
+
+def _optional(field: str, value: np.ndarray | None, empty: tuple[int, ...]) -> dict[str, np.ndarray]:
+    """An optional array of a run and whether it is there (`has_<field>`)."""
+    return {f"has_{field}": np.array(value is not None), field: np.zeros(empty) if value is None else value}
+
+
+def _read_optional(z: Arrays, field: str, shape: tuple[int, ...]) -> np.ndarray | None:
+    return shaped(z, field, shape) if bool(shaped(z, f"has_{field}", ())) else None
 
 
 def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
@@ -181,10 +193,17 @@ def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
     if len(landmarks) != len(ids):
         raise ValueError("landmark_ids repeat an id")
     recorded = bool(shaped(z, "recorded", ()))
-    n_recorded = n_steps + 1 if recorded else 0
+    steps = shaped(z, "pose_steps", (-1,)).astype(np.int64)
+    if recorded and (steps.size == 0 or np.any(np.diff(steps) <= 0) or steps[0] < 0 or steps[-1] > n_steps):
+        raise ValueError(f"pose_steps are not increasing steps of 0..{n_steps}")
+    n_recorded = steps.size if recorded else 0
     pose_means, pose_covariances = shaped(z, "pose_means", (n_recorded, 3)), shaped(z, "pose_covariances", (n_recorded, 3, 3))
+    every_step = n_recorded == n_steps + 1
     result = RunResult(name, None, z["trajectory"], landmarks, pose_means if recorded else None,
-                       pose_covariances if recorded else None, float(shaped(z, "seconds", ())), n_steps)
+                       pose_covariances if recorded else None, float(shaped(z, "seconds", ())), n_steps,
+                       identity.robust, None if every_step or not recorded else steps,
+                       _read_optional(z, "final_covariances", (n_steps + 1, 3, 3)),
+                       _read_optional(z, "nis", (n_steps + 1, 2)))
     problem = output_problem(result)
     if problem is not None:
         raise ValueError(f"the stored run fails the runner's check: {problem}")

@@ -8,9 +8,12 @@ initial observations. `seconds` is the time spent inside the estimator (perf_cou
 every predict and update, and the final trajectory() and landmarks() calls (a smoother may
 optimise there); the per-step pose() calls recorded for NEES are not counted.
 
-The pose covariance is recorded after every update only where it is cheap: an estimator says
-so with a `cheap_pose_covariance` attribute (the Kalman-type filters do); without one (the
-smoothers) the NEES is n/a.
+What the consistency tests need is recorded as the estimator offers it (`estimators.protocol`):
+pose() after every update where the covariance is cheap (`cheap_pose_covariance`, the
+Kalman-type filters) or every `pose_covariance_every` steps (iSAM2), else not at all (the
+online NEES is n/a); the NIS of each update (`nis()`, the filters); the covariance of every
+final pose (`trajectory_covariances()`, the smoothers), asked after trajectory(). None of these
+queries is counted in `seconds`.
 
 Whatever an estimator raises fails its run only, BaseException included (a plug-in calling
 sys.exit() fails its row with "called sys.exit(3)", the other rows finish): only the user
@@ -69,8 +72,12 @@ def failure_reason(exc: BaseException) -> str:
 class RunResult:
     """One estimator's run. error is None on success, else the reason ("step k: Type: ...");
     trajectory (T + 1, 3) and landmarks (id -> (mean, cov)) are None after a failure;
-    pose_means / pose_covariances ((T + 1, 3) / (T + 1, 3, 3)) are the pose() recorded after
-    each update, None where the covariance is not cheap."""
+    pose_means / pose_covariances ((K, 3) / (K, 3, 3)) are the pose() recorded after the
+    updates of steps `pose_steps` (K,), every step (0..T) where pose_steps is None, or None when
+    nothing was recorded; final_covariances (T + 1, 3, 3) the covariance of each pose of the
+    trajectory where the estimator gives one; nis (T + 1, 2) each update's NIS and its degrees
+    of freedom where it gives them; robust the outlier policy it ran under, as its row shows it
+    (`policy_of`; "as built" for a factory handed in)."""
 
     name: str
     error: str | None
@@ -80,10 +87,21 @@ class RunResult:
     pose_covariances: np.ndarray | None
     seconds: float
     n_steps: int
+    robust: str = "as built"
+    pose_steps: np.ndarray | None = None
+    final_covariances: np.ndarray | None = None
+    nis: np.ndarray | None = None
 
     @property
     def ok(self) -> bool:
         return self.error is None
+
+    @property
+    def recorded_steps(self) -> np.ndarray | None:
+        """The steps of pose_means / pose_covariances (None when nothing was recorded)."""
+        if self.pose_means is None:
+            return None
+        return np.arange(self.n_steps + 1) if self.pose_steps is None else self.pose_steps
 
     def landmark_means(self) -> dict[int, np.ndarray] | None:
         return None if self.landmarks is None else {i: m for i, (m, _) in self.landmarks.items()}
@@ -135,24 +153,29 @@ class Benchmark:
         return runs if self.reference_failure is None else (*runs, self.reference_failure)
 
 
-def cheap_covariance(estimator: Estimator) -> bool:
-    """Whether pose() after every update costs little (see the module docstring)."""
-    return bool(getattr(estimator, "cheap_pose_covariance", False))
+def covariance_every(estimator: Estimator) -> int:
+    """Every how many steps the runner records pose() (0: never; see the module docstring)."""
+    every = getattr(estimator, "pose_covariance_every", None)
+    if every is None:
+        return 1 if getattr(estimator, "cheap_pose_covariance", False) else 0
+    if isinstance(every, bool) or not isinstance(every, int) or every < 0:
+        raise ValueError(f"pose_covariance_every: expected an int >= 0, got {every!r}")
+    return every
 
 
-def named_spec(spec: str | tuple[str, Factory], robust: Robust = DEFAULT) -> tuple[str, Factory]:
+def named_spec(spec: str | tuple[str, Factory], robust: Robust = DEFAULT) -> tuple[str, Factory, str]:
     """A registry name (built under the outlier policy `robust`) or a (name, factory) pair (built
-    as the factory does), as (name, factory)."""
+    as the factory does), as (name, factory, the policy its row shows: `policy_of`)."""
     if isinstance(spec, str):
-        return spec, lambda: estimators.registry.create_under(spec, robust)
+        return spec, lambda: estimators.registry.create_under(spec, robust), policy_of(spec, robust)
     name, factory = spec
-    return name, factory
+    return name, factory, "as built"
 
 
 def policy_of(name: str, robust: Robust) -> str:
-    """The outlier policy a row of `name` ran under `robust`: its spelling, "ignored" (the
-    estimator declares it has no use for one), "as built" (a factory handed in, not a registry
-    name) or "none stated" (an estimator that neither takes nor ignores one: its row failed)."""
+    """The outlier policy a row of registry estimator `name` runs under `robust`: its spelling,
+    "ignored" (the estimator declares it has no use for one), "as built" (not a registry name)
+    or "none stated" (an estimator that neither takes nor ignores one: its row fails)."""
     try:
         return estimators.registry.policy_label(name, robust)
     except estimators.registry.UnknownEstimatorError:
@@ -166,19 +189,22 @@ def _finite(name: str, value: np.ndarray) -> None:
         raise FloatingPointError(f"{name} is not finite")
 
 
-def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "auto") -> RunResult:
+def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "auto",
+            robust: str = "as built") -> RunResult:
     """Run one estimator on `dataset`; any exception (but the user's stop, see the module
-    docstring) or non-finite output becomes a failed result naming the step."""
+    docstring) or non-finite output becomes a failed result naming the step. `robust`: the
+    policy label the result carries (`named_spec`)."""
     n = len(dataset.steps)
     seconds = 0.0
-    # pose() after each step, where it is cheap: (n + 1, 3) and (n + 1, 3, 3), filled in place (an array
-    # per pose took 330 bytes a step)
+    # pose() and nis() as the steps go, filled in place (an array per pose took 330 bytes a step)
     means: np.ndarray | None = None
     covs: np.ndarray | None = None
+    nis: np.ndarray | None = None
+    every = 0
     stage = "create"
 
     def failed(reason: str) -> RunResult:
-        return RunResult(name, reason, None, None, None, None, seconds, n)
+        return RunResult(name, reason, None, None, None, None, seconds, n, robust)
 
     def record(k: int, estimator: Estimator) -> None:
         mean, cov = estimator.pose()
@@ -186,19 +212,30 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
             _finite(label, value)
             if np.shape(value) != into.shape[1:]:
                 raise ValueError(f"{label} has shape {np.shape(value)}, expected {into.shape[1:]}")
-            into[k] = value
+            into[k // every] = value
+
+    def record_nis(k: int, estimator: Estimator) -> None:
+        value, dof = estimator.nis()
+        if not (np.isfinite(value) and value >= 0 and int(dof) == dof and dof >= 0):
+            raise ValueError(f"nis() returned ({value!r}, {dof!r}); expected a finite value >= 0 and an int dof >= 0")
+        nis[k] = value, dof
 
     try:
         estimator = factory()
         stage = "step 0"
-        if cheap_covariance(estimator):
-            means, covs = np.empty((n + 1, 3)), np.empty((n + 1, 3, 3))
+        every = covariance_every(estimator)
+        if every:
+            means, covs = np.empty((n // every + 1, 3)), np.empty((n // every + 1, 3, 3))
+        if callable(getattr(estimator, "nis", None)):
+            nis = np.empty((n + 1, 2))
         with Progress(n, name, mode=progress) as bar:
             t0 = time.perf_counter()
             for k in dataset.feed(estimator):
                 seconds += time.perf_counter() - t0
-                if means is not None:
+                if every and k % every == 0:
                     record(k, estimator)
+                if nis is not None:
+                    record_nis(k, estimator)
                 if k:
                     bar.advance()
                 stage = f"step {k + 1}"
@@ -211,11 +248,16 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
             int(i): (np.array(m, float), np.array(c, float)) for i, (m, c) in estimator.landmarks().items()
         }
         seconds += time.perf_counter() - t0
+        final = None
+        if callable(getattr(estimator, "trajectory_covariances", None)):
+            stage = "trajectory_covariances()"
+            final = np.array(estimator.trajectory_covariances(), float)
     except BaseException as exc:  # one estimator must not take the benchmark down
         if stops_the_command(exc):
             raise
         return failed(f"{stage}: {failure_reason(exc)}")
-    result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n)
+    steps = None if every in (0, 1) else np.arange(0, n + 1, every)
+    result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n, robust, steps, final, nis)
     problem = output_problem(result)
     return result if problem is None else failed(problem)
 
@@ -237,9 +279,16 @@ def output_problem(result: RunResult) -> str | None:
                      if not (np.all(np.isfinite(m)) and np.all(np.isfinite(c)))]
     if bad_landmarks:
         return f"landmarks(): landmark {sorted(bad_landmarks)[0]} is not finite"
-    for label, recorded in (("pose() mean", result.pose_means), ("pose() covariance", result.pose_covariances)):
+    for label, recorded in (("pose() mean", result.pose_means), ("pose() covariance", result.pose_covariances),
+                            ("nis()", result.nis)):
         if recorded is not None and not np.all(np.isfinite(recorded)):
             return f"{label} is not finite"
+    final = result.final_covariances
+    if final is not None:
+        if final.shape != (n + 1, 3, 3):
+            return f"trajectory_covariances(): shape {final.shape}, expected ({n + 1}, 3, 3)"
+        if not np.all(np.isfinite(final)):
+            return "trajectory_covariances() is not finite"
     return None
 
 
@@ -266,13 +315,14 @@ def run_estimators(
     mode = ("auto" if progress else "never") if isinstance(progress, bool) else progress
     specs = list(names_or_factories.items()) if isinstance(names_or_factories, Mapping) else list(names_or_factories)
     named = [named_spec(s, robust) for s in specs]
-    names = [n for n, _ in named]
+    names = [n for n, _, _ in named]
     if len(set(names)) != len(names):
         raise ValueError(f"estimator names must be unique, got {names}")
-    results = tuple(run_one(name, factory, dataset, progress=mode) for name, factory in named)
+    results = tuple(run_one(name, factory, dataset, progress=mode, robust=policy) for name, factory, policy in named)
     batch = None
     if reference is None and needs_batch(dataset, names):
-        batch = run_one(REFERENCE_ESTIMATOR, named_spec(REFERENCE_ESTIMATOR, robust)[1], dataset, progress=mode)
+        name, factory, policy = named_spec(REFERENCE_ESTIMATOR, robust)
+        batch = run_one(name, factory, dataset, progress=mode, robust=policy)
     return benchmark_of(dataset, results, robust, batch, reference)
 
 
@@ -308,6 +358,9 @@ def evaluate(result: RunResult, reference: Reference | None) -> Metrics:
         reference_landmarks=None if reference is None else reference.landmarks,
         pose_means=result.pose_means,
         pose_covariances=result.pose_covariances,
+        pose_steps=result.pose_steps,
+        final_covariances=result.final_covariances,
+        nis=result.nis,
         truth=reference.trajectory if on_truth else None,
         seconds=result.seconds if result.ok else None,
         n_steps=result.n_steps,

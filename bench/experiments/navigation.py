@@ -33,7 +33,7 @@ from bench.frontend.frames import CameraFrame, frame_record
 from bench.frontend.pipeline import process_frame
 from bench.frontend.stream import exposures
 from bench.core.pool import parallel_pool
-from bench.core.runner import Factory, named_spec, policy_of
+from bench.core.runner import Factory, named_spec
 from bench.sim.building import CENTRE_X, RING, Building
 from bench.sim.render import render
 from bench.sim.route import LOOKAHEAD, ODOMETRY_SIGMA, ROBOT_RADIUS, SPEED, STEP, occupancy
@@ -295,10 +295,10 @@ def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int
            tour: Tour, on_drive: OnDrive | None, robust: Robust) -> NavigationResult:
     """One estimator's drive (a registry name's under the outlier policy `robust`; in a worker,
     or here), handed to `on_drive` with its camera frames and then returned without them."""
-    name, factory = named_spec(spec, robust)
+    name, factory, policy = named_spec(spec, robust)
     result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
                       frame_every=None if on_drive is None else RECORDED_FRAME_EVERY)
-    result = replace(result, robust=policy_of(name, robust) if isinstance(spec, str) else "as built")
+    result = replace(result, robust=policy)
     if on_drive is not None:
         on_drive(result, scenario, tour)
     return replace(result, frames=())

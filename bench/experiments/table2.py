@@ -17,9 +17,9 @@ from scipy import stats
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
 from bench.core.metrics import nees as pose_nees
-from bench.core.metrics import nees_bounds
+from bench.core.metrics import nees_bounds, nis_bounds, nis_per_dof
 from bench.core.run_cache import RunCache
-from bench.core.runner import Benchmark, evaluate, policy_of
+from bench.core.runner import Benchmark, RunResult, evaluate
 from bench.frontend.scenario import Scenario
 from estimators.robust import DEFAULT, Robust
 
@@ -46,16 +46,21 @@ class Row:
     max_error_x: float | None
     max_error_y: float | None
     landmark_rmse: float | None
-    nees: float | None
+    nees: float | None  # of the estimate the row reports (`bench.core.metrics.Metrics`)
     nees_bounds: tuple[float, float] | None
     seconds: float | None
     paper_rmse: float | None
-    robust: str  # the outlier policy it ran under (`bench.core.runner.policy_of`)
-    # Bar-Shalom's Monte Carlo test: at each step the NEES averaged over the seeds, against the
-    # two-sided 95 % bounds chi2(3 N) / N for N seeds; the share of steps inside them (None
-    # without recorded covariances, or with fewer than two seeds).
+    robust: str  # the outlier policy it ran under (`bench.core.runner.RunResult.robust`)
+    # Bar-Shalom's Monte Carlo test of that NEES: at each step the NEES averaged over the seeds,
+    # against the two-sided 95 % bounds chi2(3 N) / N for N seeds; the share of steps inside them
+    # (None without covariances, or with fewer than two seeds).
     nees_steps_inside: float | None = None
     nees_step_bounds: tuple[float, float] | None = None
+    online_nees: float | None = None  # of pose() as the runs went (iSAM2: every k steps)
+    online_nees_bounds: tuple[float, float] | None = None
+    online_every: int | None = None  # steps between the online records (1: every step)
+    nis: float | None = None  # NIS per degree of freedom over every seed's updates
+    nis_bounds: tuple[float, float] | None = None
 
     @property
     def ok(self) -> bool:
@@ -133,18 +138,64 @@ def monte_carlo_nees(per_seed: Sequence[np.ndarray], confidence: float = 0.95
     if n < 2 or len({len(x) for x in per_seed}) != 1:
         return None
     average = np.mean(np.stack(per_seed), axis=0)
-    tail = (1.0 - confidence) / 2.0
-    low, high = (float(stats.chi2.ppf(q, 3 * n)) / n for q in (tail, 1.0 - tail))
+    low, high = step_bounds(n, confidence)
     return float(np.mean((average >= low) & (average <= high))), (low, high)
+
+
+def step_bounds(runs: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The two-sided `confidence` bounds of one step's NEES averaged over `runs` runs of a
+    consistent estimator: chi2(3 runs) / runs."""
+    tail = (1.0 - confidence) / 2.0
+    return tuple(float(stats.chi2.ppf(q, 3 * runs)) / runs for q in (tail, 1.0 - tail))
+
+
+def estimate_nees(result: RunResult, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, NEES at each) of the estimate a row reports: the trajectory with the smoother's
+    final marginals where it gives them, else the pose() recorded online; None without either."""
+    if result.final_covariances is not None:
+        return np.arange(len(truth)), pose_nees(result.trajectory, result.final_covariances, truth)
+    steps = result.recorded_steps
+    if steps is None:
+        return None
+    return steps, pose_nees(result.pose_means, result.pose_covariances, truth[steps])
+
+
+@dataclass(frozen=True, eq=False)
+class NeesCurve:
+    """One estimator's NEES over time on the building: at each step the average over the seeds
+    (of the estimate its row reports), and that average's 95 % bounds for that many seeds."""
+
+    name: str
+    steps: np.ndarray
+    average: np.ndarray
+    seeds: int
+    bounds: tuple[float, float]
+
+
+def nees_curve(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> NeesCurve | None:
+    """`name`'s `NeesCurve` over the benchmarks' successful runs against ground truth (None if
+    none has covariances, or they were recorded at different steps)."""
+    per_seed = []
+    for _, bench in benchmarks:
+        result = next((r for r in bench.results if r.name == name and r.ok), None)
+        if result is not None and bench.reference is not None and bench.reference.is_truth:
+            found = estimate_nees(result, bench.reference.trajectory)
+            if found is not None:
+                per_seed.append(found)
+    if not per_seed or len({tuple(steps) for steps, _ in per_seed}) != 1:
+        return None
+    return NeesCurve(name, per_seed[0][0], np.mean([v for _, v in per_seed], axis=0), len(per_seed),
+                     step_bounds(len(per_seed)))
 
 
 def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
     """Aggregate one estimator's results over seeds (of one outlier policy)."""
-    failures, metrics, n_poses, step_nees = [], [], 0, []
+    failures, metrics, n_poses, step_nees, online_poses, results = [], [], 0, [], 0, []
     for seed, bench in benchmarks:
         result = next((r for r in bench.results if r.name == name), None)
         if result is None:
             continue
+        results.append(result)
         if not result.ok:
             failures.append(f"seed {seed}: {result.error}")
             continue
@@ -152,12 +203,18 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
             failures.append(f"seed {seed}: no metrics, {bench.reference_error}")
             continue
         metrics.append(evaluate(result, bench.reference))
-        n_poses += bench.n_steps + 1
-        if bench.reference.is_truth and result.pose_means is not None and result.pose_covariances is not None:
-            step_nees.append(pose_nees(result.pose_means, result.pose_covariances, bench.reference.trajectory))
+        if metrics[-1].nees is not None:
+            step_nees.append(estimate_nees(result, bench.reference.trajectory)[1])
+            n_poses += len(step_nees[-1])
+        if metrics[-1].online_nees is not None:
+            online_poses += len(result.recorded_steps)
     rmse = [m.rmse for m in metrics if m.rmse is not None]
     monte_carlo = monte_carlo_nees(step_nees)
     nees = [m.nees for m in metrics if m.nees is not None]
+    online = [m.online_nees for m in metrics if m.online_nees is not None]
+    steps = next((r.recorded_steps for r in results if r.ok and r.recorded_steps is not None), None)
+    innovations = [r.nis for r in results if r.ok and r.nis is not None]
+    nis = nis_per_dof(np.concatenate(innovations)) if innovations else None
     return Row(
         name=name,
         runs=len(metrics),
@@ -172,9 +229,14 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         nees_bounds=nees_bounds(n_poses) if nees else None,
         seconds=_mean([m.seconds for m in metrics if m.seconds is not None]),
         paper_rmse=PAPER_RMSE.get(name),
-        robust=policy_of(name, benchmarks[0][1].robust) if benchmarks else "",
+        robust=results[0].robust if results else "",
         nees_steps_inside=None if monte_carlo is None else monte_carlo[0],
         nees_step_bounds=None if monte_carlo is None else monte_carlo[1],
+        online_nees=_mean(online),
+        online_nees_bounds=nees_bounds(online_poses) if online else None,
+        online_every=None if steps is None or len(steps) < 2 else int(steps[1] - steps[0]),
+        nis=None if nis is None else nis[0],
+        nis_bounds=None if nis is None else nis_bounds(nis[1]),
     )
 
 
@@ -201,6 +263,11 @@ class Table2Result:
     scenario: Scenario
     seeds: tuple[tuple[int, Benchmark], ...]
     victoria_park: Benchmark | None
+
+    def nees_curves(self) -> tuple[NeesCurve, ...]:
+        """The building's NEES over time of every row that has one (the figure's lines)."""
+        curves = (nees_curve(r.name, self.seeds) for r in self.table.simulated.rows)
+        return tuple(c for c in curves if c is not None)
 
     @property
     def failures(self) -> list[tuple[str, str]]:

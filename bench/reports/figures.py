@@ -32,6 +32,14 @@ def legend_outside(ax, **kwargs) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, **kwargs)
 
 
+def labelled(ax, xlabel: str, ylabel: str, title: str) -> None:
+    """Axis labels, the title and the legend outside (`legend_outside`), as every results figure has them."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    legend_outside(ax, fontsize=8)
+
+
 def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | None, walls: np.ndarray | None,
             out: Path) -> list[Path]:
     """The paper's Figures 4-8 from one seed's benchmark (PNG files in out)."""
@@ -53,10 +61,7 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
         """One of Figures 5-8: a value per step for each estimator (and the truth, if a key)."""
         fig, ax = plt.subplots(figsize=(9, 3.5))
         plot_estimators(ax, {estimator: (steps, values) for estimator, values in series.items()})
-        ax.set_xlabel("step")
-        ax.set_ylabel(ylabel)
-        ax.set_title(title)
-        legend_outside(ax, fontsize=8)
+        labelled(ax, "step", ylabel, title)
         save(fig, name)
 
     fig, ax = plt.subplots(figsize=(9, 7.5))
@@ -67,10 +72,7 @@ def figures(benchmark: Benchmark, truth: np.ndarray, landmarks: np.ndarray | Non
         ax.scatter(landmarks[:, 0], landmarks[:, 1], s=4, color=floats(LANDMARKS), label="landmarks (truth)")
     plot_estimators(ax, {name: (path[:, 0], path[:, 1]) for name, path in with_truth.items()})
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Figure 4: map, true and estimated paths")
-    legend_outside(ax, fontsize=8)
+    labelled(ax, "x (m)", "y (m)", "Figure 4: map, true and estimated paths")
     save(fig, "fig4_map.png")
 
     for axis, label in enumerate("XY"):

@@ -13,7 +13,7 @@ import numpy as np
 from bench.core.machine import machine_line
 from bench.core.style import WALLS, floats, mpl_colour
 from bench.experiments.navigation import GOAL_TOLERANCE, REPLAN_EVERY, REPLAN_OFFSET, NavigationResult, Tour
-from bench.reports.figures import legend_outside
+from bench.reports.figures import labelled
 from bench.reports.files import save_figure
 from bench.frontend.scenario import Scenario
 
@@ -108,10 +108,7 @@ def figure(results: tuple[NavigationResult, ...], tour: Tour, walls: np.ndarray,
     for i, (gx, gy) in enumerate(tour.goals, start=1):
         ax.annotate(str(i), (gx, gy), textcoords="offset points", xytext=(6, 6))
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title("Closed-loop navigation: true paths (solid), estimates (dotted)")
-    legend_outside(ax, fontsize=8)
+    labelled(ax, "x (m)", "y (m)", "Closed-loop navigation: true paths (solid), estimates (dotted)")
     return save_figure(fig, path)
 
 

@@ -1,9 +1,10 @@
 """A benchmark's results as files a user keeps: a markdown table, CSV, metrics.json and TUM
 trajectories. Presentation only: the numbers come from `bench.core.runner.evaluate`.
 
-metrics.json is `{name: {"rmse", "max_error_x", "max_error_y", "landmark_rmse", "seconds",
-"robust"}}` in metres and seconds, null where a number does not exist (a failed run, no
-reference, no common landmark), "robust" the outlier policy the row ran under. The markdown table is headed by the data set, the stream hash, the reference,
+metrics.json is `{name: {"rmse", "max_error_x", "max_error_y", "landmark_rmse", "nees",
+"online_nees", "nis", "seconds", "robust"}}` in metres and seconds, null where a number does not
+exist (a failed run, no reference, no common landmark, no covariance, no truth), "robust" the
+outlier policy the row ran under (`bench.core.metrics.Metrics` says what each NEES is). The markdown table is headed by the data set, the stream hash, the reference,
 the machine and the exact command, since rows are comparable only on the same stream.
 """
 
@@ -19,10 +20,10 @@ from pathlib import Path
 from bench.core.errors import ConfigError
 from bench.core.machine import machine_line
 from bench.core.metrics import Metrics
-from bench.core.runner import Benchmark, RunResult, evaluate, policy_of
+from bench.core.runner import Benchmark, RunResult, evaluate
 from bench.data.tum import write_tum
 
-JSON_FIELDS = ("rmse", "max_error_x", "max_error_y", "landmark_rmse", "seconds")
+JSON_FIELDS = ("rmse", "max_error_x", "max_error_y", "landmark_rmse", "nees", "online_nees", "nis", "seconds")
 REFERENCE_FILE = "reference.tum"
 
 
@@ -47,12 +48,14 @@ def status(result: RunResult, benchmark: Benchmark) -> str:
 COLUMNS = (
     Column("name", "name", lambda r, m: r.name, ""),
     Column("status", "status", lambda r, m: None, ""),  # filled by `status`, which needs the benchmark
-    Column("outlier policy", "robust", lambda r, m: None, ""),  # filled by `policy_of`, likewise
+    Column("outlier policy", "robust", lambda r, m: r.robust, ""),
     Column("RMSE m", "rmse", lambda r, m: m.rmse),
     Column("max \\|e_x\\| m", "max_error_x", lambda r, m: m.max_error_x),
     Column("max \\|e_y\\| m", "max_error_y", lambda r, m: m.max_error_y),
     Column("landmark RMSE m", "landmark_rmse", lambda r, m: m.landmark_rmse),
     Column("NEES", "nees", lambda r, m: m.nees, ".2f"),
+    Column("online NEES", "online_nees", lambda r, m: m.online_nees, ".2f"),
+    Column("NIS per dof", "nis", lambda r, m: m.nis, ".2f"),
     Column("seconds", "seconds", lambda r, m: m.seconds, ".3g"),
     Column("s/step", "seconds_per_step", lambda r, m: m.seconds_per_step, ".2e"),
 )
@@ -63,14 +66,12 @@ def evaluated(benchmark: Benchmark) -> list[tuple[RunResult, Metrics]]:
 
 
 def metrics_json(benchmark: Benchmark) -> dict[str, dict[str, float | str | None]]:
-    return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": policy_of(r.name, benchmark.robust)}
-            for r, m in evaluated(benchmark)}
+    return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": r.robust} for r, m in evaluated(benchmark)}
 
 
 def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics) -> list:
     """One row's cells, in the order of COLUMNS."""
-    filled = {"status": lambda: status(result, benchmark), "robust": lambda: policy_of(result.name, benchmark.robust)}
-    return [filled[c.csv_name]() if c.csv_name in filled else c.value(result, metrics) for c in COLUMNS]
+    return [status(result, benchmark) if c.csv_name == "status" else c.value(result, metrics) for c in COLUMNS]
 
 
 def _cell(value, fmt: str) -> str:
@@ -98,9 +99,14 @@ def markdown(benchmark: Benchmark, command: str) -> str:
     bounds = next((m.nees_bounds for _, m in rows if m.nees_bounds is not None), None)
     if bounds is not None:
         lines.append(
-            f"- NEES: average pose NEES (3 dof) over the {benchmark.n_steps + 1} poses; a consistent "
-            f"estimator lies in [{bounds[0]:.3f}, {bounds[1]:.3f}] (95%); n/a: no cheap covariance"
+            f"- NEES: average pose NEES (3 dof) over the {benchmark.n_steps + 1} poses of the estimate (a "
+            f"smoother's final marginals); a consistent estimator lies in [{bounds[0]:.3f}, {bounds[1]:.3f}] (95%); "
+            "online NEES: of pose() as the run went (a filter's is its NEES; iSAM2 every "
+            "`pose_covariance_every` steps); n/a: no covariance"
         )
+    if any(m.nis is not None for _, m in rows):
+        lines.append("- NIS per dof: the normalised innovation squared summed over the updates, divided by its "
+                     "degrees of freedom (1 for a consistent filter; `bench.core.metrics.nis_bounds`)")
     lines += [
         "",
         "| " + " | ".join(c.heading for c in COLUMNS) + " |",

@@ -12,26 +12,37 @@ from dataclasses import asdict
 from pathlib import Path
 
 from bench.core.machine import machine_line
-from bench.reports.figures import figures
+from bench.reports.figures import figures, labelled, plot_estimators
+from bench.reports.files import save_figure
 from bench.reports.run import write_outputs
-from bench.experiments.table2 import Comparison, Row, Section, Table2, Table2Result
+from bench.experiments.table2 import Comparison, NeesCurve, Row, Section, Table2, Table2Result
 
 HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
-            "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "seconds", "status")
+            "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "online NEES (95% bounds)",
+            "NIS per dof (95% bounds)", "seconds", "status")
+NEES_FIGURE = "table2_nees.png"
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
     return "n/a" if value is None else format(value, fmt)
 
 
+def _bounded(value: float | None, bounds: tuple[float, float] | None, fmt: str = ".2f") -> str:
+    """A number with its 95 % bounds, "n/a" without one."""
+    return "n/a" if value is None else f"{value:{fmt}} [{bounds[0]:{fmt}}, {bounds[1]:{fmt}}]"
+
+
 def _cells(row: Row) -> list[str]:
     rmse = "n/a" if row.rmse_mean is None else f"{row.rmse_mean:.3f} ± {row.rmse_std:.3f}"
-    nees = "n/a" if row.nees is None else f"{row.nees:.2f} [{row.nees_bounds[0]:.2f}, {row.nees_bounds[1]:.2f}]"
     status = "ok" if row.ok else "failed: " + "; ".join(row.failures)
     inside = ("n/a" if row.nees_steps_inside is None else
               f"{100 * row.nees_steps_inside:.0f} % [{row.nees_step_bounds[0]:.2f}, {row.nees_step_bounds[1]:.2f}]")
+    online = _bounded(row.online_nees, row.online_nees_bounds)
+    if row.online_nees is not None and row.online_every not in (None, 1):
+        online += f", every {row.online_every} steps"
     return [row.name, row.robust, str(row.runs), rmse, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
-            _f(row.max_error_y), _f(row.landmark_rmse), nees, inside, _f(row.seconds, ".3g"), status]
+            _f(row.max_error_y), _f(row.landmark_rmse), _bounded(row.nees, row.nees_bounds), inside, online,
+            _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
 
 
 def _section_md(section: Section) -> list[str]:
@@ -84,9 +95,14 @@ def markdown(table: Table2, command: str) -> str:
     lines += _comparisons_md(table.comparisons)
     lines += ["RMSE is the paper's eq. 9 over all poses; max |e_x|, |e_y| the largest absolute error per "
               "axis (eq. 10/11; the paper shows 0.168 m and 0.494 m); NEES the average pose NEES "
-              "(3 dof) with its 95% chi-square bounds, n/a for smoothers and without ground truth; steps inside the "
+              "(3 dof) of the estimate the row reports (a filter's poses as it went, a smoother's final marginals) "
+              "with its 95% chi-square bounds, n/a without ground truth; steps inside the "
               "seeds' NEES bounds: Bar-Shalom's Monte Carlo test, the share of steps whose NEES averaged over the N "
-              "seeds lies inside chi2(3 N) / N's 95% bounds (95 % for a consistent filter).", ""]
+              "seeds lies inside chi2(3 N) / N's 95% bounds (95 % for a consistent estimator; over time in "
+              f"figures/{NEES_FIGURE}); online NEES: of pose() asked as the run went (a filter's equals its NEES; "
+              "iSAM2's at every hand-over); NIS per dof: the filters' normalised innovation squared over every "
+              "re-observation (before the outlier policy's weights), summed over the seeds' updates and divided by "
+              "its degrees of freedom, with its 95% chi-square bounds (1 for a consistent filter).", ""]
     return "\n".join(lines)
 
 
@@ -107,14 +123,17 @@ def csv_text(table: Table2) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["section", "estimator", "robust", "runs", "rmse_mean", "rmse_std", "paper_rmse", "max_error_x",
-                "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "seconds", "failures"])
+                "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "nees_steps_inside", "online_nees",
+                "online_every", "nis", "nis_low", "nis_high", "seconds", "failures"])
     for key, section in (("simulated", table.simulated), ("victoria_park", table.victoria_park)):
         if section is None:
             continue
         for r in section.rows:
             low, high = r.nees_bounds or (None, None)
+            nis_low, nis_high = r.nis_bounds or (None, None)
             w.writerow([key, r.name, r.robust, r.runs, r.rmse_mean, r.rmse_std, r.paper_rmse, r.max_error_x,
-                        r.max_error_y, r.landmark_rmse, r.nees, low, high, r.seconds, "; ".join(r.failures)])
+                        r.max_error_y, r.landmark_rmse, r.nees, low, high, r.nees_steps_inside, r.online_nees,
+                        r.online_every, r.nis, nis_low, nis_high, r.seconds, "; ".join(r.failures)])
     return buf.getvalue()
 
 
@@ -135,10 +154,37 @@ def write_table(table: Table2, out: Path, command: str) -> list[Path]:
     return [out / n for n in files]
 
 
+def nees_figure(curves: Sequence[NeesCurve], path: Path) -> Path:
+    """The NEES over time of each estimator (averaged over the seeds, log scale) with the 95 %
+    bounds of that average drawn: a consistent estimator's line stays between them."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    plot_estimators(ax, {c.name: (c.steps, c.average) for c in curves})
+    for bounds in sorted({(c.seeds, c.bounds) for c in curves}):
+        seeds, (low, high) = bounds
+        for level in (low, high):
+            ax.axhline(level, color="0.3", ls=":", lw=1.0)
+        ax.text(1.0, high, f" 95% bounds, {seeds} seeds", transform=ax.get_yaxis_transform(), va="bottom",
+                ha="right", fontsize=8, color="0.3")
+    ax.axhline(3.0, color="0.6", lw=0.8)
+    ax.set_yscale("log")
+    labelled(ax, "step", "pose NEES, averaged over the seeds",
+             "NEES over time on the building (3 dof; filters as they went, smoothers' final marginals)")
+    return save_figure(fig, path)
+
+
 def write_table2(result: Table2Result, out: Path, command: str) -> list[Path]:
-    """Everything Table 2 leaves under OUT: the table (md, csv, json), the paper's Figures 4-8 in
-    OUT/figures and seed 0's runs in OUT/runs/table2-seed0 (trajectories, metrics)."""
+    """Everything Table 2 leaves under OUT: the table (md, csv, json), the paper's Figures 4-8 and
+    the NEES over time in OUT/figures and seed 0's runs in OUT/runs/table2-seed0 (trajectories,
+    metrics)."""
     written = write_table(result.table, out, command)
+    curves = result.nees_curves()
+    if curves:
+        written.append(nees_figure(curves, out / "figures" / NEES_FIGURE))
     if result.seeds:
         seed0 = result.seeds[0][1]
         b = result.scenario.building
