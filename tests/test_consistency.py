@@ -14,6 +14,7 @@ from bench.core.run_cache import RunCache
 from bench.core.runner import evaluate, run_estimators
 from bench.data import Dataset, Step
 from bench.experiments.table2 import NeesCurve, estimate_nees, nees_curve, summarise
+from bench.recordings.rerun import tracks_of
 from bench.reports.run import metrics_json
 from bench.reports.table2 import nees_figure
 from estimators import Observation, Odometry
@@ -123,6 +124,8 @@ def test_isam2_is_asked_online_every_k_steps_and_reports_both_nees():
     assert metrics.online_nees is not None and metrics.nees is not None and metrics.online_nees != metrics.nees
     steps, values = estimate_nees(run, bench.reference.trajectory)
     assert len(steps) == 81 and np.isclose(values.mean(), metrics.nees)
+    (track,) = tracks_of(bench)  # the recording draws the smoothed path with its final marginals
+    np.testing.assert_array_equal(track.pose_covs, run.final_covariances)
 
 
 def test_the_run_cache_keeps_what_the_consistency_tests_need(tmp_path):
@@ -157,3 +160,25 @@ def test_table2_rows_and_curve_show_every_kind_of_consistency(tmp_path):
     assert np.isclose(curve.average.mean(), batch.nees)
     path = nees_figure([curve, nees_curve("ekf", benches)], tmp_path / "nees.png")
     assert path.stat().st_size > 10_000
+
+
+def test_answering_online_counts_in_the_seconds_of_an_estimator_whose_covariance_is_not_cheap():
+    import time
+
+    from bench.core.runner import run_one
+
+    class Slow(EKFSLAM):
+        cheap_pose_covariance = False
+        pose_covariance_every = 10
+
+        def pose(self):
+            time.sleep(0.05)
+            return super().pose()
+
+    class Cheap(Slow):
+        cheap_pose_covariance = True
+
+    data = world(6, n_steps=40)
+    slow, cheap = (run_one(n, f, data, progress="never") for n, f in (("slow", Slow), ("cheap", Cheap)))
+    assert len(slow.recorded_steps) == len(cheap.recorded_steps) == 5
+    assert slow.seconds >= 5 * 0.05 > cheap.seconds

@@ -6,14 +6,15 @@ Each estimator is created, reset to the data set's prior, given the initial obse
 the k-th odometry step (1-based, the pose index it reaches); "step 0" is the reset and the
 initial observations. `seconds` is the time spent inside the estimator (perf_counter): reset,
 every predict and update, and the final trajectory() and landmarks() calls (a smoother may
-optimise there); the per-step pose() calls recorded for NEES are not counted.
+optimise there); of the pose() calls recorded for the NEES, see below.
 
 What the consistency tests need is recorded as the estimator offers it (`estimators.protocol`):
 pose() after every update where the covariance is cheap (`cheap_pose_covariance`, the
 Kalman-type filters) or every `pose_covariance_every` steps (iSAM2), else not at all (the
 online NEES is n/a); the NIS of each update (`nis()`, the filters); the covariance of every
-final pose (`trajectory_covariances()`, the smoothers), asked after trajectory(). None of these
-queries is counted in `seconds`.
+final pose (`trajectory_covariances()`, the smoothers), asked after trajectory(). Of these only
+the pose() calls of an estimator whose covariance is not cheap count in `seconds`: answering
+them is its own work (iSAM2 settles), which its later calls then need not do.
 
 Whatever an estimator raises fails its run only, BaseException included (a plug-in calling
 sys.exit() fails its row with "called sys.exit(3)", the other rows finish): only the user
@@ -228,11 +229,15 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
             means, covs = np.empty((n // every + 1, 3)), np.empty((n // every + 1, 3, 3))
         if callable(getattr(estimator, "nis", None)):
             nis = np.empty((n + 1, 2))
+        counted = not getattr(estimator, "cheap_pose_covariance", False)
         with Progress(n, name, mode=progress) as bar:
             t0 = time.perf_counter()
             for k in dataset.feed(estimator):
+                asked = every and k % every == 0
+                if asked and counted:
+                    record(k, estimator)
                 seconds += time.perf_counter() - t0
-                if every and k % every == 0:
+                if asked and not counted:
                     record(k, estimator)
                 if nis is not None:
                     record_nis(k, estimator)

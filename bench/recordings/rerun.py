@@ -423,12 +423,15 @@ def write_recording(
 
 
 def tracks_of(benchmark: Benchmark) -> list[EstimatorTrack]:
-    """Every run of a benchmark as a track (its pose covariances where recorded, its final
-    landmarks; a failed run as an empty track saying why)."""
+    """Every run of a benchmark as a track (the covariance of each pose of its trajectory where
+    there is one: a smoother's final marginals, a filter's poses as recorded at every step; its
+    final landmarks; a failed run as an empty track saying why)."""
     out = []
     for r in benchmark.results:
         if r.ok:
-            out.append(EstimatorTrack(r.name, r.trajectory, r.pose_covariances, {r.n_steps: r.landmarks}, None))
+            every_step = r.pose_covariances if r.pose_steps is None else None
+            covariances = r.final_covariances if r.final_covariances is not None else every_step
+            out.append(EstimatorTrack(r.name, r.trajectory, covariances, {r.n_steps: r.landmarks}, None))
         else:
             out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
     return out
