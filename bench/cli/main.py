@@ -42,6 +42,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("bench.cli.run", "run estimators on one data set and write trajectories, metrics and a table"),
     "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and Victoria "
                "Park, with figures and a Rerun recording"),
+    "consistency": ("bench.cli.consistency", "the NEES and NIS of every estimator on the building's stream as built "
+                    "and on its observations redrawn from their stated covariances (results/consistency.md)"),
     "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
     "export-dlr": ("bench.cli.export",
                    "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),

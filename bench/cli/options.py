@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
+from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 
@@ -74,11 +75,12 @@ def estimator_option(parser: argparse.ArgumentParser, default: str = "every buil
     )
 
 
-def estimator_names(args: argparse.Namespace) -> list[str]:
-    """The estimators the options ask for: those named by --estimator, else every built-in, and
-    with --plugins every installed plug-in besides; checked against the registry."""
+def estimator_names(args: argparse.Namespace, default: Sequence[str] | None = None) -> list[str]:
+    """The estimators the options ask for: those named by --estimator, else `default` (every
+    built-in if None), and with --plugins every installed plug-in besides; checked against the
+    registry."""
     plugins = registry.plugins() if args.plugins else []
-    names = list(dict.fromkeys([*(args.estimators or registry.BUILTINS), *plugins]))
+    names = list(dict.fromkeys([*(args.estimators or default or registry.BUILTINS), *plugins]))
     known = registry.available()
     unknown = [n for n in names if n not in known]
     if unknown:

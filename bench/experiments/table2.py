@@ -188,6 +188,12 @@ def nees_curve(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> NeesCu
                      step_bounds(len(per_seed)))
 
 
+def nees_curves(rows: Sequence[Row], benchmarks: Sequence[tuple[int, Benchmark]]) -> tuple[NeesCurve, ...]:
+    """The NEES over time of every row that has one (a figure's lines)."""
+    curves = (nees_curve(r.name, benchmarks) for r in rows)
+    return tuple(c for c in curves if c is not None)
+
+
 def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
     """Aggregate one estimator's results over seeds (of one outlier policy)."""
     failures, metrics, n_poses, step_nees, online_poses, results = [], [], 0, [], 0, []
@@ -266,8 +272,7 @@ class Table2Result:
 
     def nees_curves(self) -> tuple[NeesCurve, ...]:
         """The building's NEES over time of every row that has one (the figure's lines)."""
-        curves = (nees_curve(r.name, self.seeds) for r in self.table.simulated.rows)
-        return tuple(c for c in curves if c is not None)
+        return nees_curves(self.table.simulated.rows, self.seeds)
 
     @property
     def failures(self) -> list[tuple[str, str]]:

@@ -45,7 +45,7 @@ def _cells(row: Row) -> list[str]:
             _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
 
 
-def _section_md(section: Section) -> list[str]:
+def section_md(section: Section) -> list[str]:
     lines = [f"### {section.title}", "",
              f"Reference: {section.reference}. Stream hashes (one per seed, odometry included): "
              + ", ".join(f"`{h}`" for h in section.stream_hashes), ""]
@@ -89,21 +89,26 @@ def markdown(table: Table2, command: str) -> str:
         "whitened residual for every estimator that takes a policy; each row says what it ran under.", "",
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
-    lines += _section_md(table.simulated)
+    lines += section_md(table.simulated)
     if table.victoria_park is not None:
-        lines += _section_md(table.victoria_park)
+        lines += section_md(table.victoria_park)
     lines += _comparisons_md(table.comparisons)
-    lines += ["RMSE is the paper's eq. 9 over all poses; max |e_x|, |e_y| the largest absolute error per "
-              "axis (eq. 10/11; the paper shows 0.168 m and 0.494 m); NEES the average pose NEES "
-              "(3 dof) of the estimate the row reports (a filter's poses as it went, a smoother's final marginals) "
-              "with its 95% chi-square bounds, n/a without ground truth; steps inside the "
-              "seeds' NEES bounds: Bar-Shalom's Monte Carlo test, the share of steps whose NEES averaged over the N "
-              "seeds lies inside chi2(3 N) / N's 95% bounds (95 % for a consistent estimator; over time in "
-              f"figures/{NEES_FIGURE}); online NEES: of pose() asked as the run went (a filter's equals its NEES; "
-              "iSAM2's at every hand-over); NIS per dof: the filters' normalised innovation squared over every "
-              "re-observation (before the outlier policy's weights), summed over the seeds' updates and divided by "
-              "its degrees of freedom, with its 95% chi-square bounds (1 for a consistent filter).", ""]
+    lines += [footnote(f"figures/{NEES_FIGURE}"), ""]
     return "\n".join(lines)
+
+
+def footnote(figure: str) -> str:
+    """What the columns of a Table 2 section mean; `figure` is the NEES-over-time figure's path."""
+    return ("RMSE is the paper's eq. 9 over all poses; max |e_x|, |e_y| the largest absolute error per "
+            "axis (eq. 10/11; the paper shows 0.168 m and 0.494 m); NEES the average pose NEES "
+            "(3 dof) of the estimate the row reports (a filter's poses as it went, a smoother's final marginals) "
+            "with its 95% chi-square bounds, n/a without ground truth; steps inside the "
+            "seeds' NEES bounds: Bar-Shalom's Monte Carlo test, the share of steps whose NEES averaged over the N "
+            "seeds lies inside chi2(3 N) / N's 95% bounds (95 % for a consistent estimator; over time in "
+            f"{figure}); online NEES: of pose() asked as the run went (a filter's equals its NEES; "
+            "iSAM2's at every hand-over); NIS per dof: the filters' normalised innovation squared over every "
+            "re-observation (before the outlier policy's weights), summed over the seeds' updates and divided by "
+            "its degrees of freedom, with its 95% chi-square bounds (1 for a consistent filter).")
 
 
 def _comparisons_md(comparisons: Sequence[Comparison]) -> list[str]:
@@ -154,7 +159,9 @@ def write_table(table: Table2, out: Path, command: str) -> list[Path]:
     return [out / n for n in files]
 
 
-def nees_figure(curves: Sequence[NeesCurve], path: Path) -> Path:
+def nees_figure(curves: Sequence[NeesCurve], path: Path,
+                title: str = "NEES over time on the building (3 dof; filters as they went, smoothers' final marginals)"
+                ) -> Path:
     """The NEES over time of each estimator (averaged over the seeds, log scale) with the 95 %
     bounds of that average drawn: a consistent estimator's line stays between them."""
     import matplotlib
@@ -172,8 +179,7 @@ def nees_figure(curves: Sequence[NeesCurve], path: Path) -> Path:
                 ha="right", fontsize=8, color="0.3")
     ax.axhline(3.0, color="0.6", lw=0.8)
     ax.set_yscale("log")
-    labelled(ax, "step", "pose NEES, averaged over the seeds",
-             "NEES over time on the building (3 dof; filters as they went, smoothers' final marginals)")
+    labelled(ax, "step", "pose NEES, averaged over the seeds", title)
     return save_figure(fig, path)
 
 
