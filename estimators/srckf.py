@@ -3,18 +3,24 @@ of the covariance, P = S S^T, which is never formed to be updated.
 
 The cubature points and regressions are the CKF's (`estimators.cubature`); only the storage
 differs. S is square and keeps one invariant: its first three columns are zero outside the pose
-rows (P = S S^T then reads "pose given the rest" in those columns). With it
-- a prediction is O(n): the pose rows become gain S[:3, 3:] and tria([gain S[:3, :3], noise]);
-- a new landmark appends two rows [gain S[:3, :], its noise factor] and two columns, and an
-  upper triangularisation (`tria_upper`) of the 5 x 5 block of the pose columns and the new
-  columns restores the invariant, O(n);
-- the update of one frame, m observations of k landmarks (H is 2m x n, nonzero in 3 + 2k
+rows (P = S S^T then reads "pose given the rest" in those columns). Its columns are otherwise
+arbitrary, and `estimators.local_factor` orders them so that the rows of a local area A (the pose
+and the landmarks near it) are zero right of the first d columns (d is at most about
+GROWTH (3 + 2 local_landmarks), `estimators.local_area`): every operation below touches only
+rows of A and so only the n x d block S[:, :d] (with no area, d = n). With it
+- a prediction is O(d): the pose rows become gain S[:3, 3:d] and tria([gain S[:3, :3], noise]);
+- a new landmark (it joins A) gets two rows [gain S[:3, :d], its noise factor] and two columns,
+  put at d, d + 1; an upper triangularisation (`tria_upper`) of the 5 x 5 block of the pose
+  columns and the new columns restores the invariant, O(n);
+- the update of one frame, m observations of k landmarks of A (H is 2m x n, nonzero in 3 + 2k
   columns), is the exact Kalman downdate P - P H^T W^-1 H P as S <- S Omega, where
-  Omega Omega^T = I - V W^-1 V^T, V = S^T H^T. Omega differs from I only on the
-  (3 + 2m)-dimensional span Q of the pose columns and V, where it is an upper-triangular factor
-  taken by QR from the array [[R^1/2, B^T], [0, J]] (B = Q^T V, J the exchange matrix), never by
-  subtraction; being upper triangular it keeps the invariant. Cost: S Q and one rank-(3 + 2m)
-  change of S, O(n^2).
+  Omega Omega^T = I - V W^-1 V^T, V = S^T H^T (zero below row d). Omega differs from I only on
+  the (3 + 2m)-dimensional span Q of the pose columns and V, where it is an upper-triangular
+  factor taken by QR from the array [[R^1/2, B^T], [0, J]] (B = Q^T V, J the exchange matrix),
+  never by subtraction; being upper triangular it keeps the invariant. Cost: S[:, :d] Q and one
+  rank-(3 + 2m) change of S[:, :d], O(n d m) (O(n^2 m) dense), every row of S updated exactly;
+- bringing an observed landmark into A, or choosing a smaller A, rotates columns of S
+  (`LocalFactor.focus`: O(n (n - d)) per admission call, O(n d^2) per new area).
 """
 
 from __future__ import annotations
@@ -23,9 +29,12 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.cubature import cholesky, measurement, motion, new_landmark, tria, tria_upper
-from estimators.gaussian import GaussianFilter, Stacked
+from estimators.gaussian import LOCAL_LANDMARKS, GaussianFilter, Stacked
+from estimators.local_area import local_landmarks_parameter
+from estimators.local_factor import LocalFactor
 from estimators.messages import Observation, Odometry
-from estimators.square_buffer import SquareBuffer, add_product
+from estimators.robust import DEFAULT, Robust
+from estimators.square_buffer import add_product
 
 
 def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,51 +53,73 @@ def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, 
 class SRCKFSLAM(GaussianFilter):
     """Square-root cubature Kalman filter SLAM storing a square root S of the covariance.
 
-    Parameters (initial_capacity, robust): see `GaussianFilter`.
+    local_landmarks: the landmarks of the local area whose rows alone occupy the first d
+    columns of S, so that updates touch only those (exact: see `estimators.local_factor`);
+    None keeps the whole S dense. Other parameters (initial_capacity, robust): see
+    `GaussianFilter`.
     """
 
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT,
+                 local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
+        self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
+        super().__init__(initial_capacity=initial_capacity, robust=robust)
+
+    @property
+    def admissions(self) -> int:
+        """Landmarks admitted into the local area since the last reset."""
+        return self._s.admissions
+
+    @property
+    def shrinks(self) -> int:
+        """How often the local area was chosen anew since the last reset."""
+        return self._s.shrinks
+
     def _init_cov(self, cov: np.ndarray) -> None:
-        self._s = SquareBuffer(cholesky(cov, "reset cov"), self._capacity)
+        self._s = LocalFactor(cholesky(cov, "reset cov"), self._capacity, self.local_landmarks)
+
+    def _focus(self, active: np.ndarray) -> None:
+        self._s.focus(active, self.x)
 
     def _marginal(self, indices: np.ndarray) -> np.ndarray:
-        rows = self._s.matrix[indices]
+        rows = self._s.rows(indices)
         return rows @ rows.T
 
     def _predict(self, odometry: Odometry) -> None:
-        s = self._s.matrix
+        s = self._s.active  # the pose rows are zero right of it
         reg = motion(self.x[:3], tria(s[:3]), odometry.delta, cholesky(odometry.cov, "odometry covariance"))
         self.x[:3] = reg.mean
         s[:3, :3] = tria(np.hstack([reg.gain @ s[:3, :3], reg.noise]))
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
     def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
-        s = self._s.matrix
-        s_a = s[st.active]  # (3 + 2k) x n
+        s = self._s.active  # n x d; `_focus` put the observed landmarks in the area
+        s_a = s[st.active]  # (3 + 2k) x d
         reg = measurement(self.x[st.active], tria(s_a), st.noise_sqrt(), st.slots)
-        v = s_a.T @ reg.gain.T  # n x 2m
+        v = s_a.T @ reg.gain.T  # d x 2m (the rows d.. of S^T H^T are zero)
         q_o = np.linalg.qr(v[3:])[0]  # with e_0..e_2 it spans every column of v
         b = np.vstack([v[:3], q_o.T @ v[3:]])  # v = Q b
         y = np.hstack([s[:, :3], s[:, 3:] @ q_o])  # S Q
         w, u = factor_downdate(reg.noise, b)
-        gain = y @ np.linalg.solve(w.T, np.linalg.solve(w, b.T)).T  # S V W^-1 = P H^T W^-1
-        self.x += gain @ (st.z - reg.mean)
-        change = y @ (u - np.eye(u.shape[0]))  # S <- S + S Q (U - I) Q^T
-        s[:, :3] += change[:, :3]
-        add_product(s[:, 3:], change[:, 3:], q_o)
+        # x += S V W^-1 innovation (S V W^-1 = P H^T W^-1, the gain), as y times a vector
+        self.x += y @ (np.linalg.solve(w.T, np.linalg.solve(w, b.T)).T @ (st.z - reg.mean))
+        u -= np.eye(u.shape[0])  # S <- S + S Q (U - I) Q^T; y[:, :3] is zero outside the pose
+        s[:3, :3] += y[:3, :3] @ u[:3, :3]  # rows, and U is upper triangular
+        add_product(s[:, 3:], y @ u[:, 3:], q_o)
 
     def _augment(self, obs: Observation) -> int:
         n = self.n
-        s_p = self._s.matrix[:3].copy()
+        s_p = self._s.active[:3].copy()  # the pose rows, zero right of the active columns
         reg = new_landmark(self.x[:3], tria(s_p), obs.xy, cholesky(obs.cov, "observation covariance"))
-        s = self._s.grow(2)
-        s[n:, 3:n] = reg.gain @ s_p[:, 3:]
-        # columns 0..2 and n, n + 1 are zero outside the pose and new rows: their block, with
+        c = self._s.append()  # the new columns are c, c + 1, the new rows n, n + 1
+        s = self._s.matrix
+        s[n:, 3:c] = reg.gain @ s_p[:, 3:]
+        # columns 0..2 and c, c + 1 are zero outside the pose and new rows: their block, with
         # the new landmark's noise, triangularised upwards, is zero in the new rows' 0..2
         block = np.zeros((5, 3 + reg.noise.shape[1]))
         block[:3, :3] = s_p[:, :3]
         block[3:, :3] = reg.gain @ s_p[:, :3]
         block[3:, 3:] = reg.noise
-        cols = np.r_[0:3, n : n + 2]
-        s[np.ix_(cols, cols)] = tria_upper(block)
+        rows, cols = np.r_[0:3, n : n + 2], np.r_[0:3, c : c + 2]
+        s[np.ix_(rows, cols)] = tria_upper(block)
         self.x = np.concatenate([self.x, reg.mean])
         return n

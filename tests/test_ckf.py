@@ -115,6 +115,7 @@ def test_ckf_and_srckf_agree_on_victoria_park():
     for name in ("ckf", "srckf"):
         est = data.drive(create(name))
         out.append(est.trajectory())
+    assert est.shrinks >= 5 and est.admissions >= 50, (est.shrinks, est.admissions)  # its area moved
     assert out[0].shape == (len(data.steps) + 1, 3)
     assert np.abs(out[0][:, :2] - out[1][:, :2]).max() < 1e-6
 

@@ -187,9 +187,9 @@ def test_a_read_outside_the_area_writes_it_back_and_is_exact():
 
 # -- the parameter ------------------------------------------------------------------------
 @pytest.mark.parametrize("bad", [0, -3, 2.5, True, "8"])
-@pytest.mark.parametrize("name", ["ekf", "ckf"])
+@pytest.mark.parametrize("name", ["ekf", "ckf", "srckf"])
 def test_local_landmarks_is_validated(name, bad):
-    owner = {"ekf": "EKFSLAM", "ckf": "CKFSLAM"}[name]
+    owner = {"ekf": "EKFSLAM", "ckf": "CKFSLAM", "srckf": "SRCKFSLAM"}[name]
     with pytest.raises(ValueError, match=f"{owner} local_landmarks: expected a positive int or None, got {bad!r}"):
         create(name, local_landmarks=bad)
 
