@@ -12,7 +12,7 @@ import pytest
 from bench.cli.main import main
 from bench.core.errors import ConfigError
 from bench.data.dlr import write_dlr
-from bench.experiments.perf import PerfResult, estimators_to_time, run_perf
+from bench.experiments.perf import BUILDING_FILTERS, PerfResult, estimators_to_time, run_building, run_perf
 from bench.experiments.perf_scaling import ScalingResult, run_scaling
 from bench.reports.perf import write_perf
 from test_runner import simulated
@@ -48,7 +48,8 @@ def small_scaling(spec: str) -> ScalingResult:
 
 @pytest.fixture(scope="module")
 def perf_result(tiny: str) -> PerfResult:
-    return run_perf(["ekf"], 1, 120.0, lambda: small_scaling(tiny), dataset=tiny)
+    return run_perf(["ekf"], 1, 120.0, lambda: small_scaling(tiny), dataset=tiny,
+                    building=lambda: run_building(1, 120.0, spec=tiny))  # the tiny data as the building
 
 
 def test_perf_runs_each_estimator_in_a_fresh_process(perf_result: PerfResult) -> None:
@@ -64,6 +65,17 @@ def test_perf_runs_each_estimator_in_a_fresh_process(perf_result: PerfResult) ->
     assert set(perf_result.scaling.full_runs) == {"ekf", "ckf", "srckf"}
 
 
+def test_perf_times_the_kalman_filters_on_the_building(perf_result: PerfResult) -> None:
+    building = perf_result.building
+    assert building is not None and perf_result.building_error is None
+    assert [e.name for e in building.estimators] == list(BUILDING_FILTERS) == ["ekf", "ekf-fej", "ckf", "srckf"]
+    for e in building.estimators:
+        assert len(e.runs) == 1 and e.runs[0].ok and e.runs[0].seconds > 0, (e.name, e.runs)
+        assert e.runs[0].stream_hash == building.data.stream_hash
+    assert building.data.steps == 40
+    assert 0.0 <= building.srckf_from_ckf < 1e-6
+
+
 def test_perf_report_writes_the_table_sections_and_plot(perf_result: PerfResult, tmp_path: Path) -> None:
     command = "vslam-bench perf --estimators ekf --repeats 1"
     written = write_perf(perf_result, tmp_path / "perf.md", command)
@@ -74,6 +86,11 @@ def test_perf_report_writes_the_table_sections_and_plot(perf_result: PerfResult,
     assert f"stream hash {perf_result.data.stream_hash}" in text
     ekf_row = next(line for line in text.splitlines() if line.startswith("| ekf | "))
     assert "| <= 2 s |" in ekf_row and ekf_row.endswith("| ok |")
+    building = text[text.index("## Kalman filters on the building"):text.index("## How the exact factor")]
+    srckf_row = next(line for line in building.splitlines() if line.startswith("| srckf | "))
+    assert srckf_row.endswith("| ok |") and len(srckf_row.split(" | ")) == 5
+    assert "- srckf / ekf = " in building and "(target <= 3: " in building
+    assert "(target <= 1e-06 m: met;" in building
     for heading in ("## How the exact factor is made fast", "## Cubature filters",
                     "### Full sim run (40 steps", "### Predicted moments"):
         assert heading in text, heading

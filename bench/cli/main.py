@@ -53,7 +53,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "filters": ("bench.cli.filters", "the light filter and detector evaluation (results/filters.md)"),
     "planning": ("bench.cli.planning", "A* against Dijkstra, BFS and DFS (results/planning.md)"),
     "perf": ("bench.cli.perf",
-             "speed and memory of each estimator on Victoria Park, per-update scaling (results/perf.md)"),
+             "speed and memory of each estimator on Victoria Park, the Kalman filters on the "
+             "building, per-update scaling (results/perf.md)"),
     "perf-table2": ("bench.cli.perf_table2", "wall time and peak memory of the main job, cold, warm and with "
                     "--recompute (results/perf_table2.md)"),
     "perf-recording": ("bench.cli.perf_recording",

@@ -1,4 +1,5 @@
-"""`vslam-bench perf`: speed and memory of each estimator on Victoria Park, per-update scaling (results/perf.md)."""
+"""`vslam-bench perf`: speed and memory of each estimator on Victoria Park, the Kalman filters on the
+simulated building, per-update scaling (results/perf.md)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 from bench.cli.exits import OK, failures
 from bench.cli.options import out_of, positive_int
-from bench.experiments.perf import BUILTIN, EstimatorRuns, estimators_to_time, run_perf
+from bench.experiments.perf import BUILTIN, EstimatorRuns, estimators_to_time, run_building, run_perf
 from bench.experiments.perf_scaling import run_scaling
 from bench.reports.perf import scaling_markdown, write_perf, write_scaling
 
@@ -26,9 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="only the per-update scaling section, written alone")
 
 
-def _said(runs: EstimatorRuns) -> None:
+def _said(runs: EstimatorRuns, where: str = "") -> None:
     times = ", ".join(f"{r.seconds:.2f} s" if r.ok else f"failed: {r.error}" for r in runs.runs)
-    print(f"perf: {runs.name} {times}", file=sys.stderr, flush=True)
+    print(f"perf: {runs.name}{where} {times}", file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -39,8 +40,11 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(scaling_markdown(scaling))
         return OK
     names = estimators_to_time(args.estimators)
-    result = run_perf(names, args.repeats, args.timeout, run_scaling, on_runs=_said)
+    result = run_perf(names, args.repeats, args.timeout, run_scaling, on_runs=_said,
+                      building=lambda: run_building(args.repeats, args.timeout,
+                                                    on_runs=lambda runs: _said(runs, " (building)")))
     write_perf(result, out, args.command)
-    if result.scaling_error is not None:
-        print(f"perf: the scaling section failed: {result.scaling_error}", file=sys.stderr)
+    for section, error in (("building", result.building_error), ("scaling", result.scaling_error)):
+        if error is not None:
+            print(f"perf: the {section} section failed: {error}", file=sys.stderr)
     return failures(result.failures)

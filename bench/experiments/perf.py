@@ -1,12 +1,14 @@
 """Seconds and peak memory of each built-in estimator's full Victoria Park run, each in a fresh
-subprocess (its own ru_maxrss is the honest peak), the measured alternatives for the exact xy
+subprocess (its own ru_maxrss is the honest peak), the Kalman filters' runs on the simulated
+building timed the same way (`run_building`), the measured alternatives for the exact xy
 factor, and the per-update scaling of `bench.experiments.perf_scaling`: `run_perf` returns a
 `PerfResult`, which `bench.reports.perf` writes to results/perf.md (`vslam-bench perf`).
 
 A run is timed from reset through every step to the final trajectory(), pose() and
 landmarks() (a batch solver optimises there); loading the data set is not timed. An estimator
 that fails gets a row saying why; the others still run. The fresh process is
-`python -m bench.experiments.perf NAME [DATASET]` (it prints one JSON line).
+`python -m bench.experiments.perf NAME [DATASET]` (it prints one JSON line); DATASET is a
+`bench.data.load` spec or BUILDING.
 """
 
 from __future__ import annotations
@@ -43,6 +45,19 @@ if TYPE_CHECKING:
 
 BUILTIN = ("ekf", "ckf", "srckf", "isam2", "batch")
 DATASET = "victoria-park"
+# The simulated building of Table 2, Monte Carlo seed 0 (`bench.frontend.scenario`), as a
+# DATASET of the fresh process, and the filters timed on it.
+BUILDING = "building"
+BUILDING_FILTERS = ("ekf", "ekf-fej", "ckf", "srckf")
+
+
+def dataset_of(spec: str) -> Dataset:
+    """The data set `spec`: BUILDING, or a `bench.data.load` spec."""
+    if spec == BUILDING:
+        from bench.frontend.scenario import Scenario
+
+        return Scenario().dataset(0)
+    return load(spec)
 
 
 def estimators_to_time(requested: Sequence[str] | None) -> list[str]:
@@ -85,7 +100,7 @@ def peak_kib() -> float:
 
 def child(name: str, spec: str = DATASET) -> None:
     """The fresh process's work: one timed run, printed as a JSON line."""
-    dataset = load(spec)
+    dataset = dataset_of(spec)
     seconds, _ = timed_run(name, dataset)
     print(json.dumps({"seconds": seconds, "peak_mib": peak_kib() / 1024, "hash": dataset.stream_hash()}))
 
@@ -234,11 +249,57 @@ class DataSummary:
     landmarks: int
     stream_hash: str
 
+    @classmethod
+    def of(cls, data: Dataset) -> DataSummary:
+        """The summary of `data`."""
+        return cls(data.name, len(data.steps), data.n_observations, len(data.landmark_ids()), data.stream_hash())
+
+
+def failures_of(estimators: Sequence[EstimatorRuns]) -> list[tuple[str, str]]:
+    """(estimator, reason) of each estimator none of whose runs succeeded."""
+    return [(e.name, e.runs[0].error) for e in estimators if not any(r.ok for r in e.runs)]
+
+
+def time_estimators(names: Sequence[str], repeats: int, timeout: float, spec: str,
+                    on_runs: Callable[[EstimatorRuns], None] | None = None) -> tuple[EstimatorRuns, ...]:
+    """`repeats` fresh-process runs of each of `names` over the data set `spec` (each at most
+    `timeout` seconds; `on_runs` is told each estimator's)."""
+    estimators = []
+    for name in names:
+        estimators.append(EstimatorRuns(name, tuple(run_child(name, timeout, spec) for _ in range(repeats))))
+        if on_runs is not None:
+            on_runs(estimators[-1])
+    return tuple(estimators)
+
+
+@dataclass(frozen=True)
+class BuildingResult:
+    """The Kalman filters' fresh-process runs on the simulated building (issue 12's SRCKF target
+    is a ratio to the EKF's time there), and the largest distance between the SRCKF's and the
+    CKF's positions along the run (m; one run each in this process)."""
+
+    data: DataSummary
+    repeats: int
+    estimators: tuple[EstimatorRuns, ...]
+    srckf_from_ckf: float
+
+
+def run_building(repeats: int, timeout: float, spec: str = BUILDING, names: Sequence[str] = BUILDING_FILTERS,
+                 on_runs: Callable[[EstimatorRuns], None] | None = None) -> BuildingResult:
+    """`repeats` fresh-process runs of each of `names` (which hold ckf and srckf) over the
+    building (or the data set `spec`), and how far the SRCKF's trajectory lies from the CKF's."""
+    data = dataset_of(spec)
+    estimators = time_estimators(names, repeats, timeout, spec, on_runs)
+    ckf, srckf = (feed(name, data).trajectory()[:, :2] for name in ("ckf", "srckf"))
+    return BuildingResult(DataSummary.of(data), repeats, estimators,
+                          float(np.linalg.norm(ckf - srckf, axis=1).max()))
+
 
 @dataclass(frozen=True)
 class PerfResult:
-    """Every estimator's fresh-process runs, the xy-factor measurements and the scaling section
-    (None, with `scaling_error` saying why, if it failed: its failure does not lose the rest)."""
+    """Every estimator's fresh-process runs, the xy-factor measurements, the building section and
+    the scaling section (either None, with `building_error` or `scaling_error` saying why, if it
+    failed: its failure does not lose the rest)."""
 
     data: DataSummary
     repeats: int
@@ -246,34 +307,40 @@ class PerfResult:
     factors: FactorResult
     scaling: ScalingResult | None
     scaling_error: str | None = None
+    building: BuildingResult | None = None
+    building_error: str | None = None
 
     @property
     def failures(self) -> list[tuple[str, str]]:
-        """(estimator, reason) of each estimator none of whose runs succeeded."""
-        return [(e.name, e.runs[0].error) for e in self.estimators if not any(r.ok for r in e.runs)]
+        """(estimator, reason) of each estimator none of whose runs succeeded (on the building too)."""
+        return failures_of(self.estimators + (self.building.estimators if self.building else ()))
+
+
+def _attempt(section: Callable[[], object] | None) -> tuple[object | None, str | None]:
+    """A section's result, or None and why it failed (its failure must not lose the table)."""
+    if section is None:
+        return None, None
+    try:
+        return section(), None
+    except Exception as exc:
+        return None, f"{type(exc).__name__}: {exc}"
 
 
 def run_perf(names: Sequence[str], repeats: int, timeout: float, scaling: Callable[[], ScalingResult],
-             dataset: str = DATASET, on_runs: Callable[[EstimatorRuns], None] | None = None) -> PerfResult:
+             dataset: str = DATASET, on_runs: Callable[[EstimatorRuns], None] | None = None,
+             building: Callable[[], BuildingResult] | None = None) -> PerfResult:
     """`repeats` fresh-process runs of each of `names` over the data set `dataset` (a
     `bench.data.load` spec; each run at most `timeout` seconds; `on_runs` is told each
-    estimator's), the xy-factor measurements on it, and `scaling()` (e.g.
-    `perf_scaling.run_scaling`; handed in, so that the fresh processes never load it)."""
+    estimator's), the xy-factor measurements on it, `building()` (e.g. `run_building`; none if
+    None) and `scaling()` (e.g. `perf_scaling.run_scaling`; handed in, so that the fresh
+    processes never load it)."""
     data = load(dataset)
-    estimators = []
-    for name in names:
-        estimators.append(EstimatorRuns(name, tuple(run_child(name, timeout, dataset) for _ in range(repeats))))
-        if on_runs is not None:
-            on_runs(estimators[-1])
+    estimators = time_estimators(names, repeats, timeout, dataset, on_runs)
     optimum = feed("batch", data).optimum().values
     factors = measure_factors(data, optimum)
-    try:
-        scaled, error = scaling(), None
-    except Exception as exc:  # its failure must not lose the table
-        scaled, error = None, f"{type(exc).__name__}: {exc}"
-    summary = DataSummary(data.name, len(data.steps), data.n_observations, len(data.landmark_ids()),
-                          data.stream_hash())
-    return PerfResult(summary, repeats, tuple(estimators), factors, scaled, error)
+    built, building_error = _attempt(building)
+    scaled, error = _attempt(scaling)
+    return PerfResult(DataSummary.of(data), repeats, estimators, factors, scaled, error, built, building_error)
 
 
 if __name__ == "__main__":  # the fresh process of run_child

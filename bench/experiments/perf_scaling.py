@@ -29,9 +29,9 @@ from estimators.models import compose, compose_jacobians, observe, rotation, wra
 
 VICTORIA = "victoria-park"
 OURS = ("ekf", "ckf", "srckf")
-# The P-form filters with their local area switched off: every update a downdate of the whole
-# P, the cost a local area saves (and what a flush of one costs).
-DENSE = {"ekf dense": ("ekf", {"local_landmarks": None}), "ckf dense": ("ckf", {"local_landmarks": None})}
+# The filters with their local area switched off: every update a downdate of the whole P (or
+# S), the cost a local area saves (and what a flush of one costs).
+DENSE = {name + " dense": (name, {"local_landmarks": None}) for name in OURS}
 TIMED = (*OURS, *DENSE)
 
 

@@ -10,11 +10,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from bench.core.machine import machine_line, package, usable_cpus
-from bench.experiments.perf import FactorResult, PerfResult
+from bench.experiments.perf import BuildingResult, EstimatorRuns, FactorResult, PerfResult
 from bench.experiments.perf_scaling import OURS, TIMED, ScalingResult, slope
 from bench.reports.files import save_figure, write_report
 
 TARGETS = {"ekf": "<= 2 s", "isam2": "<= 10 s", "batch": "<= 10 s"}
+# Issue 12 item 5: the SRCKF at most this many times the EKF's time per building run, on the
+# CKF's trajectory to this many metres.
+SRCKF_RATIO_TARGET = 3.0
+SRCKF_FROM_CKF_TARGET_M = 1e-6
 MEMORY_TARGET_MIB = 1024
 SCALING_COMMAND = "vslam-bench perf --scaling-only"
 FIGURE = Path("figures") / "perf_scaling.png"  # beside the markdown file
@@ -104,9 +108,11 @@ def scaling_markdown(scaling: ScalingResult, figure: Path = FIGURE) -> str:
         "Nebot's compressed filter, exact), so re-observing a landmark near the robot costs the "
         "same whatever the map's size; what grows with n there is only the O(n) mean update, and "
         "a write-back of the area into the whole P (O(n^2) per landmark of the area) when the robot "
-        "leaves it, which this one-landmark loop never triggers. The dense rows are the same "
-        "filters with `local_landmarks=None`: every update a downdate of the whole P, O(n^2); "
-        "srckf keeps a square-root factor S and has no local form, so it is always O(n^2).",
+        "leaves it, which this one-landmark loop never triggers. srckf keeps its square-root "
+        "factor S with the area's rows in its first d columns (`estimators.local_factor`, exact): "
+        "an update rotates those d columns of every row, O(n d), linear in n. The dense rows are "
+        "the same filters with `local_landmarks=None`: every update a downdate of the whole P or "
+        "S, O(n^2).",
         "",
     ]
     rows = []
@@ -149,19 +155,73 @@ def scaling_markdown(scaling: ScalingResult, figure: Path = FIGURE) -> str:
 
 
 # -- results/perf.md --------------------------------------------------------------------------
+def _median(runs: EstimatorRuns) -> float | None:
+    """The median seconds of an estimator's successful runs (None if none succeeded)."""
+    secs = [r.seconds for r in runs.runs if r.ok]
+    return statistics.median(secs) if secs else None
+
+
+def _status(runs, stream_hash: str) -> str:
+    ok = [r for r in runs if r.ok]
+    if not ok:
+        return f"failed: {runs[0].error}"
+    bad_hash = {r.stream_hash for r in ok} - {stream_hash}
+    if bad_hash:
+        return f"different stream hash {sorted(bad_hash)}"
+    return "ok" if len(ok) == len(runs) else f"{len(runs) - len(ok)} runs failed: {runs[0].error or ''}"
+
+
 def _status_row(name: str, runs, stream_hash: str) -> str:
     ok = [r for r in runs if r.ok]
     target = TARGETS.get(name, "")
     if not ok:
-        return f"| {name} | - | - | {target} | - | failed: {runs[0].error} |"
-    bad_hash = {r.stream_hash for r in ok} - {stream_hash}
-    status = "ok" if len(ok) == len(runs) else f"{len(runs) - len(ok)} runs failed: {runs[0].error or ''}"
-    if bad_hash:
-        status = f"different stream hash {sorted(bad_hash)}"
+        return f"| {name} | - | - | {target} | - | {_status(runs, stream_hash)} |"
     secs = [r.seconds for r in ok]
     peak = max(r.peak_mib for r in ok)
     return (f"| {name} | {statistics.median(secs):.2f} | {', '.join(f'{s:.2f}' for s in secs)} | {target} "
-            f"| {peak:.0f} (target <= {MEMORY_TARGET_MIB}) | {status} |")
+            f"| {peak:.0f} (target <= {MEMORY_TARGET_MIB}) | {_status(runs, stream_hash)} |")
+
+
+def _met(value: float, target: float) -> str:
+    return "met" if value <= target else "missed"
+
+
+def building_markdown(building: BuildingResult) -> str:
+    """The Kalman filters' section: their building runs against the EKF's, issue 12's SRCKF
+    targets."""
+    data = building.data
+    medians = {e.name: _median(e) for e in building.estimators}
+    ekf = medians.get("ekf")
+    rows = []
+    for e in building.estimators:
+        median, secs = medians[e.name], [f"{r.seconds:.2f}" for r in e.runs if r.ok]
+        ratio = f"{median / ekf:.2f}" if median is not None and ekf else "-"
+        rows.append([e.name, "-" if median is None else f"{median:.2f}", ", ".join(secs) or "-", ratio,
+                     _status(e.runs, data.stream_hash)])
+    lines = [
+        "## Kalman filters on the building",
+        "",
+        f"The simulated building of Table 2, Monte Carlo seed 0 ({data.name}: {data.steps} steps, "
+        f"{data.observations} observations, {data.landmarks} landmarks, stream hash {data.stream_hash}), "
+        f"timed as above: median of {building.repeats} fresh-process runs each.",
+        "",
+        *_table(["estimator", "seconds (median)", "all runs (s)", "x ekf", "status"], rows),
+        "",
+    ]
+    srckf = medians.get("srckf")
+    if srckf is not None and ekf:
+        ratio = srckf / ekf
+        lines.append(f"- srckf / ekf = {ratio:.2f} (target <= {SRCKF_RATIO_TARGET:g}: {_met(ratio, SRCKF_RATIO_TARGET)})")
+    gap = building.srckf_from_ckf
+    lines += [
+        f"- largest distance between the srckf's and the ckf's positions over the run: {gap:.1e} m "
+        f"(target <= {SRCKF_FROM_CKF_TARGET_M:g} m: {_met(gap, SRCKF_FROM_CKF_TARGET_M)}; one run each, in "
+        "the parent process)",
+        "",
+        "The srckf updates only the first d columns of its square-root factor, those the local area's "
+        "rows live in (`estimators.local_factor`, exact), where the whole factor cost it O(n^2) a frame.",
+    ]
+    return "\n".join(lines)
 
 
 def markdown(result: PerfResult, command: str, figure: Path = FIGURE) -> str:
@@ -187,9 +247,12 @@ def markdown(result: PerfResult, command: str, figure: Path = FIGURE) -> str:
         "| --- | --- | --- | --- | --- | --- |",
         *(_status_row(e.name, e.runs, data.stream_hash) for e in result.estimators),
         "",
-        factor_markdown(result.factors, data.name),
-        "",
     ]
+    if result.building is not None:
+        lines += [building_markdown(result.building), ""]
+    elif result.building_error is not None:  # its failure does not lose the table above
+        lines += [f"(bench.experiments.perf.run_building failed: {result.building_error})", ""]
+    lines += [factor_markdown(result.factors, data.name), ""]
     if result.scaling is not None:
         lines.append(scaling_markdown(result.scaling, figure))
     else:  # its failure does not lose the table above
