@@ -30,6 +30,14 @@ The area is chosen and grown as the P-form filters' (`estimators.local_area`: `n
 GROWTH); restricting the next area to the landmarks of the current one saves admitting the
 others. With no area (`local_landmarks=None`, or a map no larger than it) A is everything and
 d = n: the plain dense factor, operation for operation.
+
+Measured (simulated building, seed 0, 3355 steps, final n = 951, ~11 observations a frame;
+OPENBLAS_NUM_THREADS=1, the 2-core development machine shared with another process; one run
+each): dense 12.4 s, of which ~9 s in the update; local_landmarks = 16 / 24 / 32 / 48 take
+5.2 / 5.0 / 5.6 / 5.9 s with 120 / 49 / 31 / 20 shrinks and 770 / 638 / 575 / 556 landmarks
+admitted (`vslam-bench perf`: 5.75 s, the EKF 2.07 s). At 32, of ~5.5 s: the update of every
+row's d columns ~2 s, admissions ~1 s (memory-bound passes over S[:, d:]), the rest the models,
+QRs and Python the CKF has too.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ that fails gets a row saying why; the others still run. The fresh process is
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -26,6 +27,7 @@ import gtsam
 import numpy as np
 
 from bench.core.errors import ConfigError
+from bench.core.pool import BLAS_THREADS
 from bench.core.timing import median_seconds
 from bench.data import Dataset, load
 from estimators import available, create
@@ -125,11 +127,13 @@ class EstimatorRuns:
     runs: tuple[ChildRun, ...]
 
 
-def run_child(name: str, timeout: float, spec: str = DATASET) -> ChildRun:
-    """One fresh-process run of estimator `name` over the data set `spec`."""
+def run_child(name: str, timeout: float, spec: str = DATASET, single_blas: bool = False) -> ChildRun:
+    """One fresh-process run of estimator `name` over the data set `spec` (with one BLAS thread
+    if `single_blas`)."""
     cmd = [sys.executable, "-m", "bench.experiments.perf", name, spec]
+    env = {**os.environ, **dict.fromkeys(BLAS_THREADS, "1")} if single_blas else None
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
         return ChildRun(error=f"timed out after {timeout:.0f} s")
     if proc.returncode != 0:
@@ -261,12 +265,15 @@ def failures_of(estimators: Sequence[EstimatorRuns]) -> list[tuple[str, str]]:
 
 
 def time_estimators(names: Sequence[str], repeats: int, timeout: float, spec: str,
-                    on_runs: Callable[[EstimatorRuns], None] | None = None) -> tuple[EstimatorRuns, ...]:
+                    on_runs: Callable[[EstimatorRuns], None] | None = None,
+                    single_blas: bool = False) -> tuple[EstimatorRuns, ...]:
     """`repeats` fresh-process runs of each of `names` over the data set `spec` (each at most
-    `timeout` seconds; `on_runs` is told each estimator's)."""
+    `timeout` seconds, with one BLAS thread if `single_blas`; `on_runs` is told each
+    estimator's)."""
     estimators = []
     for name in names:
-        estimators.append(EstimatorRuns(name, tuple(run_child(name, timeout, spec) for _ in range(repeats))))
+        runs = tuple(run_child(name, timeout, spec, single_blas) for _ in range(repeats))
+        estimators.append(EstimatorRuns(name, runs))
         if on_runs is not None:
             on_runs(estimators[-1])
     return tuple(estimators)
@@ -275,8 +282,10 @@ def time_estimators(names: Sequence[str], repeats: int, timeout: float, spec: st
 @dataclass(frozen=True)
 class BuildingResult:
     """The Kalman filters' fresh-process runs on the simulated building (issue 12's SRCKF target
-    is a ratio to the EKF's time there), and the largest distance between the SRCKF's and the
-    CKF's positions along the run (m; one run each in this process)."""
+    is a ratio to the EKF's time there), each with one BLAS thread (the building's matrices are
+    small: a second thread only contends, measured ekf 13-14 s instead of 2-3 s with two while
+    another process ran on this 2-core machine), and the largest distance between the SRCKF's
+    and the CKF's positions along the run (m; one run each in this process)."""
 
     data: DataSummary
     repeats: int
@@ -287,9 +296,10 @@ class BuildingResult:
 def run_building(repeats: int, timeout: float, spec: str = BUILDING, names: Sequence[str] = BUILDING_FILTERS,
                  on_runs: Callable[[EstimatorRuns], None] | None = None) -> BuildingResult:
     """`repeats` fresh-process runs of each of `names` (which hold ckf and srckf) over the
-    building (or the data set `spec`), and how far the SRCKF's trajectory lies from the CKF's."""
+    building (or the data set `spec`), each with one BLAS thread, and how far the SRCKF's
+    trajectory lies from the CKF's."""
     data = dataset_of(spec)
-    estimators = time_estimators(names, repeats, timeout, spec, on_runs)
+    estimators = time_estimators(names, repeats, timeout, spec, on_runs, single_blas=True)
     ckf, srckf = (feed(name, data).trajectory()[:, :2] for name in ("ckf", "srckf"))
     return BuildingResult(DataSummary.of(data), repeats, estimators,
                           float(np.linalg.norm(ckf - srckf, axis=1).max()))

@@ -203,7 +203,9 @@ def building_markdown(building: BuildingResult) -> str:
         "",
         f"The simulated building of Table 2, Monte Carlo seed 0 ({data.name}: {data.steps} steps, "
         f"{data.observations} observations, {data.landmarks} landmarks, stream hash {data.stream_hash}), "
-        f"timed as above: median of {building.repeats} fresh-process runs each.",
+        f"timed as above, but each process with one BLAS thread (OPENBLAS_NUM_THREADS=1: with its small "
+        f"matrices a second thread only contends on a shared 2-core machine): median of {building.repeats} "
+        "fresh-process runs each.",
         "",
         *_table(["estimator", "seconds (median)", "all runs (s)", "x ekf", "status"], rows),
         "",
