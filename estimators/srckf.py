@@ -91,7 +91,7 @@ class SRCKFSLAM(GaussianFilter):
         s[:3, :3] = tria(np.hstack([reg.gain @ s[:3, :3], reg.noise]))
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray] | None) -> None:
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
         s = self._s.active  # n x d; `_focus` put the observed landmarks in the area
         s_a = s[st.active]  # (3 + 2k) x d
         reg = measurement(self.x[st.active], tria(s_a), st.noise_sqrt(), st.slots)
