@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import pytest
 
-from bench.experiments.table2 import Row, compare
-from bench.reports.table2 import _comparisons_md
+from bench.experiments.table2 import Row, Section, against, compare
+from bench.experiments.seed_statistics import mean_interval
+from bench.reports.table2 import _comparisons_md, section_md
 
 
 def row(name: str, rmse: tuple[float, ...], failures: tuple[str, ...] = ()) -> Row:
@@ -24,6 +25,9 @@ def test_a_pair_is_tested_seed_by_seed_and_five_seeds_cannot_reach_five_percent(
     assert first.median_difference == pytest.approx(-0.020)  # of -0.020, -0.010, -0.030, -0.025, -0.006
     assert (second.first, second.second, second.p_value) == ("ekf", "ckf", 1.0)  # identical: no difference
     assert (third.first, third.second, third.first_wins) == ("ekf-fej", "ckf", 0)
+    assert first.effect == -1.0 and third.effect == 1.0 and second.effect == 0.0  # rank-biserial
+    assert first.p_holm == pytest.approx(3 * 2 / 2**5)  # Holm: the smallest of 3 p-values times 3
+    assert third.p_holm == pytest.approx(3 * 2 / 2**5) and second.p_holm == 1.0
 
 
 def test_mixed_wins_give_a_larger_p_and_failed_rows_are_left_out():
@@ -65,3 +69,28 @@ def test_the_monte_carlo_nees_test_passes_a_consistent_filter_and_fails_an_overc
     overconfident = summarise("ekf", _benchmarks(0.25))  # covariances stated a quarter as large: NEES about 12
     assert overconfident.nees_steps_inside < 0.2
     assert summarise("ekf", _benchmarks(1.0, seeds=1)).nees_steps_inside is None  # one run: no Monte Carlo test
+
+
+def test_every_row_is_tested_against_the_papers_ekf_with_holms_correction():
+    ekf = row("ekf", (0.030, 0.031, 0.029, 0.032, 0.030, 0.031))
+    better = row("isam2", (0.010, 0.012, 0.011, 0.013, 0.009, 0.012))
+    mixed = row("ckf", (0.031, 0.030, 0.030, 0.031, 0.031, 0.030))
+    failed = row("srckf", (0.02,) * 6, failures=("seed 1: boom",))
+    tests = {t.first: t for t in against("ekf", [ekf, better, mixed, failed])}
+    assert set(tests) == {"isam2", "ckf"} and all(t.second == "ekf" for t in tests.values())
+    assert tests["isam2"].first_wins == 6 and tests["isam2"].effect == -1.0
+    assert tests["isam2"].p_value == pytest.approx(2 / 2**6) and tests["isam2"].p_holm == pytest.approx(2 * 2 / 2**6)
+    assert tests["ckf"].p_holm >= tests["ckf"].p_value and -1 < tests["ckf"].effect < 1
+    assert against("nope", [ekf, better]) == () and against("ekf", [row("ekf", (0.03,))]) == ()
+    text = "\n".join(section_md(Section("t", ("h",), "truth", tuple(range(6)), (ekf, better), against_paper=tuple(tests.values()))))
+    assert "against the paper's EKF" in text and "| isam2 | ekf | -0.0190 | 6/6 | 0.0312 | 0.0625 | -1.00 |" in text
+
+
+def test_the_mean_has_a_seeded_bootstrap_interval_that_covers_it():
+    values = (0.030, 0.031, 0.029, 0.035, 0.030)
+    low, high = mean_interval(values)
+    assert low < sum(values) / len(values) < high and 0.029 <= low and high <= 0.035
+    assert mean_interval(values) == (low, high)  # seeded
+    assert mean_interval((0.03,)) is None and mean_interval((0.03, 0.03)) == (0.03, 0.03)
+    wide = mean_interval((0.01, 0.05, 0.02, 0.09, 0.03))
+    assert wide[1] - wide[0] > 3 * (high - low)

@@ -144,6 +144,21 @@ def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, 
     assert (data["computed_runs"], data["cached_runs"]) == (4, 0) and "Runs: 4, 4 computed" in text
 
 
+def test_sweep_cells_carry_intervals_and_tests_against_the_papers_ekf(scenario, tmp_path: Path, capsys):
+    out = tmp_path / "sweep"
+    code = main(["sweep", "--lights", "1", "--seeds", "2", "--steps", "20", "--estimator", "ekf", "--estimator", "ckf",
+                 "--workers", "1", "--out", str(out), "--cache", str(scenario.cache_dir)])
+    assert code == 0
+    data = json.loads((out / "light_ablation.json").read_text())
+    for cell in data["cells"]:
+        ekf = cell["rows"][0]
+        assert ekf["rmse_ci"][0] <= ekf["rmse_mean"] <= ekf["rmse_ci"][1]
+        (test,) = cell["against_paper"]
+        assert (test["first"], test["second"], test["seeds"]) == ("ckf", "ekf", 2) and test["p_holm"] >= 0.5
+    text = (out / "light_ablation.md").read_text()
+    assert "Against ekf, paired by seed" in text and "| huber:3 | 1 | on | " in text and "(p " in text
+
+
 def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tmp_path: Path, capsys):
     from bench.data import load
 

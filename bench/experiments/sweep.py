@@ -15,6 +15,7 @@ from dataclasses import dataclass, replace
 from bench.frontend.scenario import Scenario
 from bench.core.jobs import EstimatorSpec, run_all
 from bench.core.run_cache import RunCache
+from bench.experiments.seed_statistics import Paired
 from bench.experiments.table2 import Row, section, simulated_title
 from estimators.robust import DEFAULT, Robust
 
@@ -31,6 +32,7 @@ class Cell:
     stream: str
     totals: dict
     rows: tuple[Row, ...]
+    against_paper: tuple[Paired, ...] = ()  # each row against the paper's EKF (`bench.experiments.table2.against`)
 
 
 @dataclass(frozen=True)
@@ -64,6 +66,7 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
         notes = list(outcome.cache_notes)  # the cache's list, over every policy so far
         for k, (sc, stream) in enumerate(zip(scenarios, streams)):
             benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]
-            rows = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks).rows
-            cells.append(Cell(sc.light, sc.use_filter, str(robust), stream.config_hash[:16], stream.totals(), rows))
+            sec = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks)
+            cells.append(Cell(sc.light, sc.use_filter, str(robust), stream.config_hash[:16], stream.totals(), sec.rows,
+                              sec.against_paper))
     return Sweep(tuple(cells), seeds, computed, cached, tuple(notes))

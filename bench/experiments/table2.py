@@ -20,6 +20,7 @@ from bench.core.metrics import nees as pose_nees
 from bench.core.metrics import nees_bounds, nis_bounds, nis_per_dof
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, RunResult, evaluate
+from bench.experiments.seed_statistics import Paired, holm, mean_interval, paired
 from bench.frontend.scenario import Scenario
 from estimators.robust import DEFAULT, Robust
 
@@ -29,6 +30,7 @@ PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
 # The filters whose ordering the paper claims (and the consistent EKF beside its own): each pair
 # of them present is compared seed by seed.
 COMPARED = ("ekf", "ekf-fej", "ckf", "srckf")
+PAPER_ESTIMATOR = "ekf"  # every row is also tested against it, seed by seed
 DEFAULT_SEEDS = 5
 VICTORIA = "victoria-park"
 
@@ -61,6 +63,7 @@ class Row:
     online_every: int | None = None  # steps between the online records (1: every step)
     nis: float | None = None  # NIS per degree of freedom over every seed's updates
     nis_bounds: tuple[float, float] | None = None
+    rmse_ci: tuple[float, float] | None = None  # the mean's bootstrap 95 % interval (`seed_statistics`)
 
     @property
     def ok(self) -> bool:
@@ -77,37 +80,28 @@ class Section:
     seeds: tuple[int, ...]
     rows: tuple[Row, ...]
     note: str = ""
+    against_paper: tuple[Paired, ...] = ()  # each row against the paper's EKF (`against`)
 
 
-@dataclass(frozen=True)
-class Comparison:
-    """Two rows' RMSE paired by seed: the median of first minus second (m; negative: the first
-    is better), how many seeds the first won, and the two-sided p-value of the Wilcoxon
-    signed-rank test of the paired differences (exact for these few seeds; 1.0 where every
-    difference is zero). With n seeds no p-value can fall below 2 / 2^n (0.0625 for 5)."""
-
-    first: str
-    second: str
-    seeds: int
-    median_difference: float
-    first_wins: int
-    p_value: float
-
-
-def compare(rows: Sequence[Row], names: Sequence[str] = COMPARED) -> tuple[Comparison, ...]:
-    """Every pair of `names` among the rows that ran on the same seeds without failing."""
+def compare(rows: Sequence[Row], names: Sequence[str] = COMPARED) -> tuple[Paired, ...]:
+    """Every pair of `names` among the rows that ran on the same seeds without failing, paired by
+    seed, as one family (Holm-corrected)."""
     by = {r.name: r for r in rows if r.ok and r.rmse_per_seed}
     present = [n for n in names if n in by]
-    out = []
-    for i, a in enumerate(present):
-        for b in present[i + 1:]:
-            x, y = np.array(by[a].rmse_per_seed), np.array(by[b].rmse_per_seed)
-            if len(x) != len(y):
-                continue
-            d = x - y
-            p = 1.0 if not d.any() else float(stats.wilcoxon(x, y, method="exact").pvalue)
-            out.append(Comparison(a, b, len(d), float(np.median(d)), int((d < 0).sum()), p))
-    return tuple(out)
+    return holm([paired(a, b, by[a].rmse_per_seed, by[b].rmse_per_seed)
+                 for i, a in enumerate(present) for b in present[i + 1:]
+                 if len(by[a].rmse_per_seed) == len(by[b].rmse_per_seed)])
+
+
+def against(reference: str, rows: Sequence[Row]) -> tuple[Paired, ...]:
+    """Each other row against `reference`'s (the paper's EKF), paired by seed, as one family
+    (Holm-corrected); () without two seeds or without the reference's row."""
+    by = {r.name: r for r in rows if r.ok and len(r.rmse_per_seed) > 1}
+    if reference not in by:
+        return ()
+    base = by[reference].rmse_per_seed
+    return holm([paired(r.name, reference, r.rmse_per_seed, base) for name, r in by.items()
+                 if name != reference and len(r.rmse_per_seed) == len(base)])
 
 
 @dataclass(frozen=True)
@@ -122,7 +116,7 @@ class Table2:
     computed_runs: int = 0
     cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
     cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
-    comparisons: tuple[Comparison, ...] = ()  # the simulated section's filters, paired by seed
+    comparisons: tuple[Paired, ...] = ()  # the simulated section's filters, paired by seed
 
 
 def _mean(values: list[float]) -> float | None:
@@ -228,6 +222,7 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         rmse_per_seed=tuple(rmse),
         rmse_mean=_mean(rmse),
         rmse_std=float(np.std(rmse)) if rmse else None,
+        rmse_ci=mean_interval(rmse),
         max_error_x=max((m.max_error_x for m in metrics if m.max_error_x is not None), default=None),
         max_error_y=max((m.max_error_y for m in metrics if m.max_error_y is not None), default=None),
         landmark_rmse=_mean([m.landmark_rmse for m in metrics if m.landmark_rmse is not None]),
@@ -251,7 +246,8 @@ def section(title: str, reference: str, seeds: Sequence[int], specs: Sequence[Es
     """The rows of `specs` over `benchmarks` (one per seed)."""
     pairs = list(zip(seeds, benchmarks))
     rows = tuple(summarise(spec_name(n), pairs) for n in specs)
-    return Section(title, tuple(b.stream_hash for b in benchmarks), reference, tuple(seeds), rows)
+    return Section(title, tuple(b.stream_hash for b in benchmarks), reference, tuple(seeds), rows,
+                   against_paper=against(PAPER_ESTIMATOR, rows))
 
 
 def simulated_title(scenario: Scenario, seeds: int) -> str:

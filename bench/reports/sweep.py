@@ -11,6 +11,7 @@ from pathlib import Path
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
 from bench.experiments.sweep import Cell, Sweep
+from bench.experiments.table2 import PAPER_ESTIMATOR
 from bench.reports.figures import legend_outside, plot_estimators
 from bench.reports.files import save_figure
 from bench.reports.table2 import runs_text
@@ -23,7 +24,8 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
     lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
              f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
              f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
-             "against ground truth (m), every estimator under the cell's outlier policy "
+             "[bootstrap 95% confidence interval of the mean] against ground truth (m), every estimator under the "
+             "cell's outlier policy "
              f"({', '.join(f'`{p}`' for p in policies)}). Each cell names its observation stream.", "",
              runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), ""]
     lines.append("| policy | light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
@@ -36,10 +38,12 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
             if r is None or r.rmse_mean is None:
                 vals.append("failed" if r is not None and r.failures else "n/a")
             else:
-                vals.append(f"{r.rmse_mean:.3f} ± {r.rmse_std:.3f}")
+                ci = "" if r.rmse_ci is None else f" [{r.rmse_ci[0]:.3f}, {r.rmse_ci[1]:.3f}]"
+                vals.append(f"{r.rmse_mean:.3f} ± {r.rmse_std:.3f}{ci}")
         lines.append(f"| {c.robust} | {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
                      f"{c.totals.get('matched', 0)} | {c.totals.get('clutter', 0)} | " + " | ".join(vals) + " |")
     lines.append("")
+    lines += _against_paper(cells, names)
     lines.append("Effect of the filter (RMSE off minus on, m; positive means the filter helped):")
     lines.append("")
     lines.append("| policy | light | " + " | ".join(names) + " |")
@@ -55,6 +59,23 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
                 diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
             lines.append(f"| {policy} | {light:g} | " + " | ".join(diffs) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _against_paper(cells: Sequence[Cell], names: Sequence[str]) -> list[str]:
+    """Per cell, each estimator against the paper's EKF paired by seed: the median RMSE
+    difference, the Holm-corrected Wilcoxon p and the effect size (`bench.experiments.table2.against`)."""
+    if not any(c.against_paper for c in cells):
+        return []
+    others = [n for n in names if any(t.first == n for c in cells for t in c.against_paper)]
+    lines = [f"Against {PAPER_ESTIMATOR}, paired by seed in each cell (median RMSE difference m, Holm-corrected "
+             "Wilcoxon p, rank-biserial effect; with n seeds no p falls below 2 / 2^n):", "",
+             "| policy | light | filter | " + " | ".join(others) + " |", "|" + "---|" * (3 + len(others))]
+    for c in cells:
+        by = {t.first: t for t in c.against_paper}
+        vals = [f"{by[n].median_difference:+.4f} (p {by[n].p_holm:.2g}, {by[n].effect:+.2f})" if n in by else "n/a"
+                for n in others]
+        lines.append(f"| {c.robust} | {c.light:g} | {'on' if c.use_filter else 'off'} | " + " | ".join(vals) + " |")
+    return lines + [""]
 
 
 def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:

@@ -15,9 +15,10 @@ from bench.core.machine import machine_line
 from bench.reports.figures import figures, labelled, plot_estimators
 from bench.reports.files import save_figure
 from bench.reports.run import write_outputs
-from bench.experiments.table2 import Comparison, NeesCurve, Row, Section, Table2, Table2Result
+from bench.experiments.seed_statistics import Paired
+from bench.experiments.table2 import NeesCurve, Row, Section, Table2, Table2Result
 
-HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
+HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "RMSE 95% CI (bootstrap)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
             "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "online NEES (95% bounds)",
             "NIS per dof (95% bounds)", "seconds", "status")
 NEES_FIGURE = "table2_nees.png"
@@ -40,7 +41,8 @@ def _cells(row: Row) -> list[str]:
     online = _bounded(row.online_nees, row.online_nees_bounds)
     if row.online_nees is not None and row.online_every not in (None, 1):
         online += f", every {row.online_every} steps"
-    return [row.name, row.robust, str(row.runs), rmse, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
+    ci = "n/a" if row.rmse_ci is None else f"[{row.rmse_ci[0]:.3f}, {row.rmse_ci[1]:.3f}]"
+    return [row.name, row.robust, str(row.runs), rmse, ci, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
             _f(row.max_error_y), _f(row.landmark_rmse), _bounded(row.nees, row.nees_bounds), inside, online,
             _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
 
@@ -54,7 +56,14 @@ def section_md(section: Section) -> list[str]:
     lines.append("| " + " | ".join(HEADINGS) + " |")
     lines.append("|" + "---|" * len(HEADINGS))
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in _cells(r)) + " |" for r in section.rows]
-    return lines + [""]
+    lines.append("")
+    if section.against_paper:
+        n = section.against_paper[0].seeds
+        lines += [f"Each row against the paper's EKF, paired by seed ({n} seeds; Wilcoxon signed-rank, two-sided, "
+                  "exact; Holm-corrected over the rows; effect: the matched-pairs rank-biserial correlation, -1 "
+                  "when the row beats the EKF on every seed):", ""]
+        lines += _paired_md(section.against_paper)
+    return lines
 
 
 def runs_text(computed: int, cached: int, notes: Sequence[str] = ()) -> str:
@@ -111,23 +120,29 @@ def footnote(figure: str) -> str:
             "its degrees of freedom, with its 95% chi-square bounds (1 for a consistent filter).")
 
 
-def _comparisons_md(comparisons: Sequence[Comparison]) -> list[str]:
+def _paired_md(tests: Sequence[Paired]) -> list[str]:
+    lines = ["| first | second | median RMSE difference m (first - second) | seeds the first won | p | Holm p | effect |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {t.first} | {t.second} | {t.median_difference:+.4f} | {t.first_wins}/{t.seeds} | {t.p_value:.3g} | "
+              f"{_f(t.p_holm, '.3g')} | {t.effect:+.2f} |" for t in tests]
+    return lines + [""]
+
+
+def _comparisons_md(comparisons: Sequence[Paired]) -> list[str]:
     if not comparisons:
         return []
     n = comparisons[0].seeds
-    lines = [f"Paired by seed (the building, {n} seeds; Wilcoxon signed-rank, two-sided, exact: with {n} seeds "
-             f"no p-value falls below {2 / 2**n:.3g}, so an ordering needs more seeds to be significant):", "",
-             "| first | second | median RMSE difference m (first - second) | seeds the first won | p |",
-             "|---|---|---|---|---|"]
-    lines += [f"| {c.first} | {c.second} | {c.median_difference:+.4f} | {c.first_wins}/{c.seeds} | {c.p_value:.3g} |"
-              for c in comparisons]
-    return lines + [""]
+    lines = [f"The filters paired by seed (the building, {n} seeds; Wilcoxon signed-rank, two-sided, exact, "
+             f"Holm-corrected over the pairs: with {n} seeds no p-value falls below {2 / 2**n:.3g}, so an "
+             "ordering needs more seeds to be significant):", ""]
+    return lines + _paired_md(comparisons)
 
 
 def csv_text(table: Table2) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["section", "estimator", "robust", "runs", "rmse_mean", "rmse_std", "paper_rmse", "max_error_x",
+    w.writerow(["section", "estimator", "robust", "runs", "rmse_mean", "rmse_std", "rmse_ci_low", "rmse_ci_high",
+                "paper_rmse", "max_error_x",
                 "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "nees_steps_inside", "online_nees",
                 "online_every", "nis", "nis_low", "nis_high", "seconds", "failures"])
     for key, section in (("simulated", table.simulated), ("victoria_park", table.victoria_park)):
@@ -136,7 +151,9 @@ def csv_text(table: Table2) -> str:
         for r in section.rows:
             low, high = r.nees_bounds or (None, None)
             nis_low, nis_high = r.nis_bounds or (None, None)
-            w.writerow([key, r.name, r.robust, r.runs, r.rmse_mean, r.rmse_std, r.paper_rmse, r.max_error_x,
+            ci_low, ci_high = r.rmse_ci or (None, None)
+            w.writerow([key, r.name, r.robust, r.runs, r.rmse_mean, r.rmse_std, ci_low, ci_high, r.paper_rmse,
+                        r.max_error_x,
                         r.max_error_y, r.landmark_rmse, r.nees, low, high, r.nees_steps_inside, r.online_nees,
                         r.online_every, r.nis, nis_low, nis_high, r.seconds, "; ".join(r.failures)])
     return buf.getvalue()
