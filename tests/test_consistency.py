@@ -128,6 +128,16 @@ def test_isam2_is_asked_online_every_k_steps_and_reports_both_nees():
     np.testing.assert_array_equal(track.pose_covs, run.final_covariances)
 
 
+def test_isam2_is_not_asked_online_where_no_truth_can_measure_it():
+    data = world(3, n_steps=40)
+    blind = Dataset("no truth", data.steps, initial_observations=data.initial_observations)
+    (run,) = run_estimators(blind, [("isam2", lambda: ISAM2SLAM(update_every=20, robust=None))], progress=False,
+                            reference=None).results[:1]
+    assert run.ok and run.pose_means is None and run.final_covariances.shape == (41, 3, 3)
+    (ekf,) = run_estimators(blind, ["ekf"], progress=False).results[:1]
+    assert ekf.pose_means.shape == (41, 3)  # a cheap covariance is still recorded (the recording draws it)
+
+
 def test_the_run_cache_keeps_what_the_consistency_tests_need(tmp_path):
     sources = [Inline(world(4, n_steps=60))]
     cache = RunCache(tmp_path)
