@@ -1,5 +1,6 @@
-"""The full MAP optimum of every factor so far: GTSAM Levenberg-Marquardt on the factors of
-`estimators.factors`, the reference wherever a data set has no ground truth.
+"""The full MAP optimum of every factor so far: GTSAM Levenberg-Marquardt (or Gauss-Newton, or
+Powell's Dogleg: `optimizer`) on the factors of `estimators.factors`, the reference wherever a
+data set has no ground truth.
 
 Started from dead reckoning, LM on Victoria Park stops in local minima tens of metres away, so
 it starts from an incremental solution: an `ISAM2SLAM` fed the same calls (run coarsely, since
@@ -21,6 +22,14 @@ from estimators.messages import Observation, Odometry
 from estimators.robust import DEFAULT, Robust
 
 
+# optimizer -> (its name in messages, its parameters, the optimizer) of GTSAM's nonlinear solvers
+OPTIMIZERS = {
+    "levenberg-marquardt": ("Levenberg-Marquardt", gtsam.LevenbergMarquardtParams, gtsam.LevenbergMarquardtOptimizer),
+    "gauss-newton": ("Gauss-Newton", gtsam.GaussNewtonParams, gtsam.GaussNewtonOptimizer),
+    "dogleg": ("Dogleg", gtsam.DoglegParams, gtsam.DoglegOptimizer),
+}
+
+
 class ConvergenceError(ValueError):
     """Levenberg-Marquardt stopped before converging; the message says how far it got."""
 
@@ -38,8 +47,9 @@ class Optimum:
 class BatchSLAM:
     """Batch smoothing and mapping: the optimum of all factors, by Levenberg-Marquardt.
 
-    max_iterations, relative_tolerance, absolute_tolerance: LM's stopping rules (it converged
-    if it stopped on a tolerance, not on the iteration cap nor on a diverging damping);
+    optimizer: "levenberg-marquardt" (default), "gauss-newton" or "dogleg" (`OPTIMIZERS`);
+    max_iterations, relative_tolerance, absolute_tolerance: its stopping rules (it converged
+    if it stopped on a tolerance, not on the iteration cap nor, for LM, on a diverging damping);
     update_every, relinearize_threshold, relinearize_skip: the incremental initialiser's
     settings (see `ISAM2SLAM`); robust: the outlier policy on every observation (see
     `ISAM2SLAM`): under one, this is the robust optimum (an M-estimator's, by LM on the
@@ -49,6 +59,7 @@ class BatchSLAM:
     def __init__(
         self,
         *,
+        optimizer: str = "levenberg-marquardt",
         max_iterations: int = 1000,
         relative_tolerance: float = 1e-9,
         absolute_tolerance: float = 1e-9,
@@ -57,7 +68,10 @@ class BatchSLAM:
         relinearize_skip: int = 10,
         robust: Robust | str | None = DEFAULT,
     ) -> None:
-        self.params = gtsam.LevenbergMarquardtParams()
+        if optimizer not in OPTIMIZERS:
+            raise ValueError(f"BatchSLAM optimizer: {optimizer!r} is not one of {', '.join(OPTIMIZERS)}")
+        self.optimizer = optimizer
+        self.params = OPTIMIZERS[optimizer][1]()
         self.params.setMaxIterations(int(max_iterations))
         self.params.setRelativeErrorTol(float(relative_tolerance))
         self.params.setAbsoluteErrorTol(float(absolute_tolerance))
@@ -119,16 +133,19 @@ class BatchSLAM:
 
     def _solve(self) -> Optimum:
         graph, start = self.factors, self.initializer.estimate()
-        optimizer = gtsam.LevenbergMarquardtOptimizer(graph, start, self.params)
+        title, _, solver = OPTIMIZERS[self.optimizer]
+        optimizer = solver(graph, start, self.params)
         values = optimizer.optimize()
         out = Optimum(values, graph.error(start), graph.error(values), optimizer.iterations())
+        damped = isinstance(optimizer, gtsam.LevenbergMarquardtOptimizer)
         stuck = (out.iterations >= self.params.getMaxIterations()
-                 or optimizer.lambda_() >= self.params.getlambdaUpperBound())
+                 or (damped and optimizer.lambda_() >= self.params.getlambdaUpperBound()))
         if stuck and out.cost > self.params.getAbsoluteErrorTol():  # a cost below the tolerance is converged
+            damping = f", damping {optimizer.lambda_():.3g}" if damped else ""
             raise ConvergenceError(
-                f"BatchSLAM: Levenberg-Marquardt did not converge on {graph.size()} factors after "
-                f"{out.iterations} iterations (cost {out.initial_cost:.6g} -> {out.cost:.6g}, "
-                f"damping {optimizer.lambda_():.3g}); raise max_iterations or check the data"
+                f"BatchSLAM: {title} did not converge on {graph.size()} factors after "
+                f"{out.iterations} iterations (cost {out.initial_cost:.6g} -> {out.cost:.6g}{damping}); "
+                "raise max_iterations or check the data"
             )
         return out
 

@@ -7,17 +7,24 @@ A third-party package declares, in its pyproject.toml,
 
 and `available()` lists it (after the built-ins; `plugins()` lists the plug-ins alone),
 `create("my-filter", **params)` builds it; nothing in this project changes.
+
+Every function taking a name also takes a configured one, "NAME[KEY=VALUE,...]"
+(`estimators.configuration`): NAME's factory with those constructor keywords bound.
+`configure` checks one (its keys against the constructor, its values by building it once)
+and returns the name it is shown and stored under.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 from collections.abc import Callable
 from importlib.metadata import entry_points
 
+from estimators.configuration import ConfigurationError, canonical, parse, values
 from estimators.protocol import Estimator
-from estimators.robust import Robust
+from estimators.robust import Robust, robust_of
 
 ENTRY_POINT_GROUP = "vslam_bench.estimators"
 
@@ -60,33 +67,68 @@ def _load(target: str) -> Callable[..., Estimator]:
     return getattr(importlib.import_module(module), attr)
 
 
+def _unknown(name: str) -> UnknownEstimatorError:
+    return UnknownEstimatorError(f"unknown estimator {name!r}; known: {', '.join(available()) or '(none)'}")
+
+
 def target(name: str) -> str:
-    """Where `name` is defined, as "module:attribute" (a built-in's or a plug-in's entry point)."""
-    if name in BUILTINS:
-        return BUILTINS[name]
+    """Where `name` (its base, for a configuration) is defined, as "module:attribute" (a
+    built-in's or a plug-in's entry point)."""
+    base, _ = parse(name)
+    if base in BUILTINS:
+        return BUILTINS[base]
     plugins = _plugins()
-    if name in plugins:
-        return plugins[name].value
-    raise UnknownEstimatorError(
-        f"unknown estimator {name!r}; known: {', '.join(available()) or '(none)'}"
-    )
+    if base in plugins:
+        return plugins[base].value
+    raise _unknown(base)
+
+
+def _base_factory(base: str) -> Callable[..., Estimator]:
+    if base in BUILTINS:
+        return _load(BUILTINS[base])
+    plugins = _plugins()
+    if base in plugins:
+        try:
+            return plugins[base].load()
+        except Exception as exc:  # a broken plug-in must say which one it is
+            raise ImportError(
+                f"estimator plug-in {base!r} ({plugins[base].value}) failed to load: {exc}"
+            ) from exc
+    raise _unknown(base)
+
+
+def _settings(name: str) -> tuple[Callable[..., Estimator], dict[str, object]]:
+    """The base factory of `name` and the keywords its configuration sets."""
+    base, params = parse(name)
+    built = _base_factory(base)
+    return built, values(built, params, repr(name))
 
 
 def factory(name: str) -> Callable[..., Estimator]:
-    """The class or factory registered under `name`."""
-    if name in list(BUILTINS):
-        return _load(BUILTINS[name])
-    plugins = _plugins()
-    if name in plugins:
+    """The class or factory registered under `name` (for a configuration, with its keywords
+    bound; it keeps the base's `ignores_robust`)."""
+    built, settings = _settings(name)
+    if not settings:
+        return built
+    bound = functools.partial(built, **settings)
+    if getattr(built, IGNORES_ROBUST, False):
+        setattr(bound, IGNORES_ROBUST, True)
+    return bound
+
+
+def configure(name: str) -> str:
+    """The name `name` is shown and stored under (a configuration's keys sorted), once its base
+    is known, its keys are the constructor's and it builds (else UnknownEstimatorError or
+    ConfigurationError saying what is wrong and what is accepted)."""
+    base, params = parse(name)
+    built = _base_factory(base)
+    settings = values(built, params, repr(name))
+    if settings:
         try:
-            return plugins[name].load()
-        except Exception as exc:  # a broken plug-in must say which one it is
-            raise ImportError(
-                f"estimator plug-in {name!r} ({plugins[name].value}) failed to load: {exc}"
-            ) from exc
-    raise UnknownEstimatorError(
-        f"unknown estimator {name!r}; known: {', '.join(available()) or '(none)'}"
-    )
+            built(**settings)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"estimator {name!r}: {exc}") from None
+    return canonical(base, params)
 
 
 def create(name: str, **params) -> Estimator:
@@ -123,11 +165,17 @@ def receives_robust(name: str) -> bool:
 
 
 def create_under(name: str, robust: Robust, **params) -> Estimator:
-    """A new estimator `name` under the outlier policy `robust` (unless it ignores policies)."""
-    built = factory(name)
-    return built(**({"robust": robust} if takes_robust(built, f"{name!r} ({target(name)})") else {}), **params)
+    """A new estimator `name` under the outlier policy `robust` (unless it ignores policies, or
+    its configuration sets one of its own, which wins)."""
+    built, settings = _settings(name)
+    given = takes_robust(built, f"{name!r} ({target(name)})") and "robust" not in settings
+    return factory(name)(**({"robust": robust} if given else {}), **params)
 
 
 def policy_label(name: str, robust: Robust) -> str:
-    """What `name` runs under `robust`: its spelling, or "ignored" (see `receives_robust`)."""
-    return str(robust) if receives_robust(name) else "ignored"
+    """What `name` runs under `robust`: its spelling (its configuration's own, where it sets
+    one), or "ignored" (see `receives_robust`)."""
+    if not receives_robust(name):
+        return "ignored"
+    own = _settings(name)[1]
+    return str(robust_of(own["robust"], repr(name))) if "robust" in own else str(robust)

@@ -3,8 +3,9 @@ error boundary.
 
 Each command is a module of `bench.cli` with `configure(parser)` and `run(args) -> exit code`;
 adding one is adding it to COMMANDS, with its help. The boundary, as evo's launcher has it: the
-project's own errors (`bench.core.errors.BenchError` and its children, an unknown estimator, a
-file that cannot be opened) are the user's to mend and become one line on stderr with exit 2;
+project's own errors (`bench.core.errors.BenchError` and its children, an unknown estimator or a
+configuration of one that cannot be built, a file that cannot be opened) are the user's to mend
+and become one line on stderr with exit 2;
 any other exception is a bug and keeps its traceback, with exit 3. Exit 1: some estimator
 failed (its row says why, the others finished), or the reference the metrics need did. SIGINT
 (Ctrl-C) and SIGTERM are the user's decision: they raise `Interrupted` where the command is,
@@ -29,6 +30,7 @@ from types import FrameType
 from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
 from bench.cli.options import version_option
 from bench.core.errors import BenchError, Interrupted
+from estimators.configuration import ConfigurationError
 from estimators.registry import UnknownEstimatorError
 
 DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static environment\" measured: "
@@ -93,7 +95,7 @@ def chosen(argv: Sequence[str]) -> list[str]:
 
 def user_error(exc: BaseException) -> str | None:
     """The one-line message of an error the user can mend, or None for a bug."""
-    if isinstance(exc, (BenchError, UnknownEstimatorError)):
+    if isinstance(exc, (BenchError, UnknownEstimatorError, ConfigurationError)):
         return str(exc)
     if isinstance(exc, OSError) and exc.filename is not None:  # the file system said no
         return f"{exc.filename}: {exc.strerror or exc}"

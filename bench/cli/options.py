@@ -66,7 +66,9 @@ def estimator_option(parser: argparse.ArgumentParser, default: str = "every buil
     a command runs by default does not depend on whatever else is installed."""
     parser.add_argument(
         "--estimator", action="append", dest="estimators", metavar="NAME",
-        help=f"an estimator to run, built in or an installed plug-in (repeatable; default: {default})",
+        help=f"an estimator to run, built in or an installed plug-in, or a configuration of one: "
+             f"NAME[KEY=VALUE,...] with its constructor's keywords, e.g. 'isam2[relinearize_skip=1]' "
+             f"(repeatable; default: {default})",
     )
     parser.add_argument(
         "--plugins", action="store_true",
@@ -77,14 +79,12 @@ def estimator_option(parser: argparse.ArgumentParser, default: str = "every buil
 
 def estimator_names(args: argparse.Namespace, default: Sequence[str] | None = None) -> list[str]:
     """The estimators the options ask for: those named by --estimator, else `default` (every
-    built-in if None), and with --plugins every installed plug-in besides; checked against the
-    registry."""
+    built-in if None), and with --plugins every installed plug-in besides; each checked by the
+    registry (a configuration, NAME[KEY=VALUE,...], against its constructor too) and named as
+    it is shown and stored (`estimators.registry.configure`)."""
     plugins = registry.plugins() if args.plugins else []
-    names = list(dict.fromkeys([*(args.estimators or default or registry.BUILTINS), *plugins]))
-    known = registry.available()
-    unknown = [n for n in names if n not in known]
-    if unknown:
-        raise ConfigError(f"unknown estimator {unknown[0]!r}; known: {', '.join(known) or '(none)'}")
+    names = list(dict.fromkeys(registry.configure(n) for n in [*(args.estimators or default or registry.BUILTINS),
+                                                               *plugins]))
     if not names:
         raise ConfigError("no estimator is available")
     return names

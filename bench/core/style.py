@@ -49,7 +49,9 @@ FALLBACK_MARKERS: tuple[str, ...] = ("P", "X", "*", "h", "<", ">")
 
 def base_of(name: str) -> str:
     """The estimator a variant is a variant of ("ekf-fej" -> "ekf", "my-plugin-huber" ->
-    "my-plugin"), else name."""
+    "my-plugin", a configuration "isam2[relinearize_skip=1]" -> "isam2"), else name."""
+    if name.endswith("]") and "[" in name:
+        return name[: name.index("[")]
     for suffix in VARIANT_SUFFIXES:
         if name.endswith(suffix) and len(name) > len(suffix):
             return name[: -len(suffix)]

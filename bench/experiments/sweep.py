@@ -12,14 +12,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from bench.frontend.scenario import Scenario
 from bench.core.jobs import EstimatorSpec, run_all
 from bench.core.run_cache import RunCache
+from bench.core.runner import Benchmark, evaluate
+from bench.data import SpecSource
 from bench.experiments.seed_statistics import Paired
-from bench.experiments.table2 import Row, section, simulated_title
+from bench.experiments.table2 import Row, Section, section, simulated_title
+from bench.frontend.scenario import Scenario
 from estimators.robust import DEFAULT, Robust
 
 DEFAULT_LIGHTS = (0.0, 0.5, 1.0, 2.0)
+BUILDING = "building"  # the simulated building's name as a data set of a grid
 
 
 @dataclass(frozen=True)
@@ -36,29 +39,79 @@ class Cell:
 
 
 @dataclass(frozen=True)
+class RunRecord:
+    """One run as a row of the tidy long-format table (every axis a column, then its metrics):
+    the data set ("building" for the simulated one), its light, filter and seed (None for a data
+    set read from a file), the estimator, the outlier policy of the run (`robust`: what the row
+    ran under, e.g. "ignored") and of its cell (`policy`), and what `bench.core.runner.evaluate`
+    measured (None where it does not apply, every metric None after a failure)."""
+
+    dataset: str
+    light: float | None
+    filter: bool | None
+    seed: int | None
+    estimator: str
+    policy: str
+    robust: str
+    ok: bool
+    error: str
+    stream_hash: str
+    reference: str
+    rmse: float | None
+    max_error_x: float | None
+    max_error_y: float | None
+    landmark_rmse: float | None
+    nees: float | None
+    online_nees: float | None
+    nis: float | None
+    seconds: float | None
+
+
+def records_of(bench: Benchmark, dataset: str, policy: str, light: float | None = None, use_filter: bool | None = None,
+               seed: int | None = None) -> list[RunRecord]:
+    """Every run of one benchmark as `RunRecord`s."""
+    out = []
+    reference = bench.reference.source if bench.reference is not None else bench.reference_note
+    for r in bench.results:
+        m = evaluate(r, bench.reference)
+        out.append(RunRecord(dataset, light, use_filter, seed, r.name, policy, r.robust, r.ok, r.error or "",
+                             bench.stream_hash, reference, m.rmse, m.max_error_x, m.max_error_y, m.landmark_rmse,
+                             m.nees, m.online_nees, m.nis, m.seconds))
+    return out
+
+
+@dataclass(frozen=True)
 class Sweep:
-    """Every cell, the seeds per cell, and where the runs came from (see `bench.core.jobs.Outcome`)."""
+    """Every cell, the seeds per cell, every run as a `RunRecord`, and where the runs came from
+    (see `bench.core.jobs.Outcome`); `datasets`: the rows of each data set read from a file, by
+    (data set, policy)."""
 
     cells: tuple[Cell, ...]
     seeds: int
     computed_runs: int
     cached_runs: int
     cache_notes: tuple[str, ...]
+    records: tuple[RunRecord, ...] = ()
+    datasets: tuple[tuple[str, str, Section], ...] = ()
 
 
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
               workers: int | None = None, cache: RunCache | None = None, timeout: float | None = None,
-              policies: Sequence[Robust] = (DEFAULT,)) -> Sweep:
-    """Every (light, filter, policy) cell's rows; each policy's runs share one pool (and all the
-    run cache), each run limited to `timeout` seconds (None: no limit)."""
+              policies: Sequence[Robust] = (DEFAULT,), filters: Sequence[bool] = (True, False),
+              datasets: Sequence[str] = ()) -> Sweep:
+    """Every (light, filter, policy) cell's rows, and each data set of `datasets` (loader specs,
+    `bench.data.load`) under each policy; each policy's runs share one pool (and all the run
+    cache), each run limited to `timeout` seconds (None: no limit). With no light, only the
+    data sets run."""
     base = base or Scenario()
-    scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in (True, False)]
+    scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in filters]
     streams = [sc.stream() for sc in scenarios]
     seed_list = list(range(seeds))
     sources = [src for sc, st in zip(scenarios, streams) for src in sc.sources(st, seed_list)]
+    sources += [SpecSource(d) for d in datasets]
     labels = [f"light {sc.light:g} filter {'on' if sc.use_filter else 'off'} seed {s}"
-              for sc in scenarios for s in seed_list]
-    cells, computed, cached, notes = [], 0, 0, []
+              for sc in scenarios for s in seed_list] + list(datasets)
+    cells, computed, cached, notes, records, files = [], 0, 0, [], [], []
     for robust in policies:
         outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label=f"sweep {robust}",
                           names=labels, robust=robust)
@@ -69,4 +122,10 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
             sec = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks)
             cells.append(Cell(sc.light, sc.use_filter, str(robust), stream.config_hash[:16], stream.totals(), sec.rows,
                               sec.against_paper))
-    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes))
+            for seed, bench in zip(seed_list, benchmarks):
+                records += records_of(bench, BUILDING, str(robust), sc.light, sc.use_filter, seed)
+        for d, bench in zip(datasets, outcome.benchmarks[len(scenarios) * seeds:]):
+            reference = bench.reference.source if bench.reference is not None else bench.reference_note
+            files.append((d, str(robust), section(d, reference, [0], names, [bench])))
+            records += records_of(bench, d, str(robust))
+    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files))

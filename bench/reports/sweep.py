@@ -1,33 +1,48 @@
-"""The light ablation as files a user keeps: results/light_ablation.{md,json,png}.
-Presentation only: the numbers come from `bench.experiments.sweep`."""
+"""The light ablation (or a grid's study) as files a user keeps: results/light_ablation.{md,json,png}
+and the tidy table of its runs, light_ablation_runs.{csv,jsonl}. Presentation only: the numbers
+come from `bench.experiments.sweep`."""
 
 from __future__ import annotations
 
+import csv
 import json
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, fields
 from pathlib import Path
 
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
-from bench.experiments.sweep import Cell, Sweep
+from bench.experiments.sweep import Cell, RunRecord, Sweep
 from bench.experiments.table2 import PAPER_ESTIMATOR
 from bench.reports.figures import legend_outside, plot_estimators
 from bench.reports.files import save_figure
-from bench.reports.table2 import runs_text
+from bench.reports.table2 import runs_text, section_md
+
+TITLE = "Light ablation: RMSE against light intensity, filter on and off"
+STEM = "light_ablation"
 
 
-def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
+def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str, title: str = TITLE, stem: str = STEM) -> str:
+    """STEM.md: the cells' tables, then each data set read from a file, pointing at the tidy table."""
     names = [spec_name(s) for s in specs]
+    lines = [f"# {title}", "", f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
+             runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), "",
+             f"Every run is a row of `{stem}_runs.csv` and `{stem}_runs.jsonl` beside this file (a column per "
+             "axis, then its metrics: ready for pandas).", ""]
+    if sweep.cells:
+        lines += _cells_md(sweep, names)
+    for dataset, policy, section in sweep.datasets:
+        lines += [f"## {dataset}, policy `{policy}`", ""] + section_md(section)
+    return "\n".join(lines) + "\n"
+
+
+def _cells_md(sweep: Sweep, names: list[str]) -> list[str]:
     cells, seeds = sweep.cells, sweep.seeds
     policies = list(dict.fromkeys(c.robust for c in cells))
-    lines = ["# Light ablation: RMSE against light intensity, filter on and off", "",
-             f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
-             f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
+    lines = [f"Simulated building, {seeds} Monte Carlo seeds per cell (odometry noise), RMSE mean ± std "
              "[bootstrap 95% confidence interval of the mean] against ground truth (m), every estimator under the "
-             "cell's outlier policy "
-             f"({', '.join(f'`{p}`' for p in policies)}). Each cell names its observation stream.", "",
-             runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), ""]
+             f"cell's outlier policy ({', '.join(f'`{p}`' for p in policies)}). Each cell names its observation "
+             "stream.", ""]
     lines.append("| policy | light | filter | stream | observations | clutter | " + " | ".join(names) + " |")
     lines.append("|" + "---|" * (6 + len(names)))
     for c in cells:
@@ -58,7 +73,7 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str) -> str:
                 ok = a is not None and b is not None and a.rmse_mean is not None and b.rmse_mean is not None
                 diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
             lines.append(f"| {policy} | {light:g} | " + " | ".join(diffs) + " |")
-    return "\n".join(lines) + "\n"
+    return lines + [""]
 
 
 def _against_paper(cells: Sequence[Cell], names: Sequence[str]) -> list[str]:
@@ -107,11 +122,26 @@ def plot(cells: Sequence[Cell], specs: list[EstimatorSpec], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-def write_sweep(sweep: Sweep, names: list[str], out: Path, command: str) -> list[Path]:
+def write_sweep(sweep: Sweep, names: list[str], out: Path, command: str, stem: str = STEM,
+                title: str = TITLE) -> list[Path]:
+    """OUT/STEM.md, STEM.json, STEM_runs.csv and STEM_runs.jsonl (the tidy table: a row per run)
+    and, with building cells, STEM.png."""
     out.mkdir(parents=True, exist_ok=True)
-    md = out / "light_ablation.md"
-    md.write_text(markdown(sweep, names, command))
-    js = out / "light_ablation.json"
+    runs = f"{stem}_runs"
+    md = out / f"{stem}.md"
+    md.write_text(markdown(sweep, names, command, title, stem))
+    js = out / f"{stem}.json"
     js.write_text(json.dumps({"command": command, "machine": machine_line(), **asdict(sweep)},
                              indent=2, default=float) + "\n")
-    return [md, js, plot(sweep.cells, names, out / "light_ablation.png")]
+    rows = [asdict(r) for r in sweep.records]
+    table = out / f"{runs}.csv"
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[field.name for field in fields(RunRecord)], lineterminator="\n")
+        writer.writeheader()
+        writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
+    lines = out / f"{runs}.jsonl"
+    lines.write_text("".join(json.dumps(row) + "\n" for row in rows))
+    written = [md, js, table, lines]
+    if sweep.cells:
+        written.append(plot(sweep.cells, names, out / f"{stem}.png"))
+    return written
