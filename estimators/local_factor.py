@@ -26,18 +26,27 @@ marginal) can be read at any time.
   factor of a QR of its transpose (again Householder reflections, applied at once) rotates the
   columns [3, d) of every row so that A' lives in the first d' = 3 + |A'| columns,
   O(n d |A'|). The landmarks still missing are then admitted.
+- the rows of B owe the update's transform rather than take it at once (`defer`): what a frame
+  does to them is S_B[:, :d] <- S_B[:, :d] Omega_d (Omega_d = I + Q (U - I) Q^T on the first d
+  columns), and all the filter needs of them meanwhile is the mean's change x_B += S_B Q g, a
+  matrix-vector product. So the store keeps M, the product of the Omega_d owed since the rows of
+  B were last settled (d x d, O(d^2 m) a frame), and settles them (S_B[:, :d] M, O(n d^2)) only
+  when the area changes (`_shrink`; an admitted row settles alone) or a row of B is read: a frame
+  then costs O(n_A d m + n d + d^2 m) instead of O(n d m). M keeps Omega's block-triangular
+  shape (M[3:, :3] = 0), so the settled rows keep I1.
 The area is chosen and grown as the P-form filters' (`estimators.local_area`: `nearest_area`,
 GROWTH); restricting the next area to the landmarks of the current one saves admitting the
 others. With no area (`local_landmarks=None`, or a map no larger than it) A is everything and
 d = n: the plain dense factor, operation for operation.
 
 Measured (simulated building, seed 0, 3355 steps, final n = 951, ~11 observations a frame;
-OPENBLAS_NUM_THREADS=1, the 2-core development machine shared with another process; one run
-each): dense 12.4 s, of which ~9 s in the update; local_landmarks = 16 / 24 / 32 / 48 take
-5.2 / 5.0 / 5.6 / 5.9 s with 120 / 49 / 31 / 20 shrinks and 770 / 638 / 575 / 556 landmarks
-admitted (`vslam-bench perf`: 5.75 s, the EKF 2.07 s). At 32, of ~5.5 s: the update of every
-row's d columns ~2 s, admissions ~1 s (memory-bound passes over S[:, d:]), the rest the models,
-QRs and Python the CKF has too.
+OPENBLAS_NUM_THREADS=1, the 2-core development machine, medians of 3 runs in one process): dense
+12.4 s, of which ~9 s in the update; with the area but every row updated at once (no `defer`),
+local_landmarks = 16 / 24 / 32 / 48 took 5.2 / 5.0 / 5.6 / 5.9 s (120 / 49 / 31 / 20 shrinks,
+770 / 638 / 575 / 556 landmarks admitted); with `defer` 16 / 24 / 32 take 5.1 / 4.8 / 5.2 s
+against the EKF's 2.3 s (48 / 64 / 96: slower, M's O(d^2 m) grows), so 32 stays, the CKF's.
+What remains at 32, of ~5 s: admissions ~0.9 s (memory-bound passes over S[:, d:]), the
+update and `defer` ~0.8 s, the rest the models, QRs and Python the CKF has too.
 """
 
 from __future__ import annotations
@@ -65,11 +74,53 @@ class LocalFactor:
         self.in_area = np.ones(n, dtype=bool)  # by state index
         self.admissions = 0
         self.shrinks = 0
+        self._owed: np.ndarray | None = None  # M, d x d: the transform the rows outside the area owe
 
     @property
     def matrix(self) -> np.ndarray:
-        """S, n x n (a view)."""
+        """S as stored, n x n (a view): the rows outside the area may still owe a transform of
+        their first d columns (`settle` pays it)."""
         return self._s.matrix
+
+    @property
+    def area_rows(self) -> np.ndarray:
+        """The state indices of the area, in state order (pose first)."""
+        return np.flatnonzero(self.in_area)
+
+    def settle(self, rows: np.ndarray | None = None) -> None:
+        """Apply the owed transform to `rows` outside the area (all of them if None)."""
+        if self._owed is None:
+            return
+        s = self._s.matrix
+        if rows is None:
+            rows = np.flatnonzero(~self.in_area)
+            s[rows, : self.d] = s[rows, : self.d] @ self._owed
+            self._owed = None
+        else:
+            s[rows, : self.d] = s[rows, : self.d] @ self._owed
+
+    def defer(self, q_o: np.ndarray, u: np.ndarray, g: np.ndarray, x: np.ndarray) -> None:
+        """The rows outside the area's share of an update S <- S Omega_d (Omega_d = I + Q u Q^T,
+        Q = [e_0, e_1, e_2, q_o] on the first d columns, u = U - I): their mean moves now,
+        x_B += S_B Q g, their factor owes Omega_d."""
+        outside = ~self.in_area
+        if not outside.any():
+            return
+        d = self.d
+        owed = np.eye(d) if self._owed is None else self._owed
+        qg = np.concatenate([g[:3], q_o @ g[3:]])
+        x[outside] += (self._s.matrix[:, :d] @ (owed @ qg))[outside]
+        mq = np.hstack([owed[:, :3], owed[:, 3:] @ q_o])  # M Q
+        change = mq @ u
+        owed[:, :3] += change[:, :3]
+        owed[:, 3:] += change[:, 3:] @ q_o.T
+        self._owed = owed
+
+    def _widen_owed(self, extra: int) -> None:
+        """The owed transform over `extra` new active columns, where the rows outside are current."""
+        if self._owed is not None:
+            self._owed = np.pad(self._owed, ((0, extra), (0, extra)))
+            self._owed[-extra:, -extra:] = np.eye(extra)
 
     @property
     def active(self) -> np.ndarray:
@@ -84,7 +135,10 @@ class LocalFactor:
         """S[indices] as far as they are nonzero (a view or copy): P[indices][:, indices] is its
         Gram matrix."""
         s = self._s.matrix
-        return s[indices, : self.d] if self.in_area[indices].all() else s[indices]
+        if self.in_area[indices].all():
+            return s[indices, : self.d]
+        self.settle()
+        return s[indices]
 
     # -- the area -------------------------------------------------------------------------------
     def focus(self, indices: np.ndarray, x: np.ndarray) -> None:
@@ -102,6 +156,7 @@ class LocalFactor:
             self._admit(missing)
 
     def _shrink(self, required: np.ndarray, x: np.ndarray, k: int) -> None:
+        self.settle()  # the rotation below and the rows leaving the area need every row current
         area = np.flatnonzero(self.in_area)  # pose first, in state order: laid out as x
         keep = area[nearest_area(x[area], k, np.searchsorted(area, required))]
         if 3 + keep.shape[0] < self.d:
@@ -112,8 +167,11 @@ class LocalFactor:
 
     def _admit(self, rows: np.ndarray) -> None:
         """Add `rows` (not in the area) and the columns they need to the area."""
+        self.settle(rows)  # they join the area: current from now on (the columns right of d owe nothing)
         if self.d < self.n:
-            self.d += self._concentrate(rows, self.d, self.n)
+            added = self._concentrate(rows, self.d, self.n)
+            self.d += added
+            self._widen_owed(added)
         self.in_area[rows] = True
         self.admissions += rows.shape[0] // 2
 
@@ -148,5 +206,6 @@ class LocalFactor:
             s[:n, n + 2 - moved :] = s[:n, c : c + moved]
             s[:n, c : c + moved] = 0.0
         self.d = c + 2
+        self._widen_owed(2)
         self.in_area = np.concatenate([self.in_area, [True, True]])
         return c

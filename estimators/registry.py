@@ -118,16 +118,19 @@ def factory(name: str) -> Callable[..., Estimator]:
 
 def configure(name: str) -> str:
     """The name `name` is shown and stored under (a configuration's keys sorted), once its base
-    is known, its keys are the constructor's and it builds (else UnknownEstimatorError or
-    ConfigurationError saying what is wrong and what is accepted)."""
+    is known and, for a configuration, its keys are the constructor's and it builds (else
+    UnknownEstimatorError or ConfigurationError saying what is wrong and what is accepted)."""
     base, params = parse(name)
+    if not params:  # a plain name is not loaded here: a broken plug-in fails its own row
+        if base not in available():
+            raise _unknown(base)
+        return base
     built = _base_factory(base)
     settings = values(built, params, repr(name))
-    if settings:
-        try:
-            built(**settings)
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"estimator {name!r}: {exc}") from None
+    try:
+        built(**settings)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"estimator {name!r}: {exc}") from None
     return canonical(base, params)
 
 

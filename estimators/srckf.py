@@ -18,7 +18,9 @@ rows of A and so only the n x d block S[:, :d] (with no area, d = n). With it
   the (3 + 2m)-dimensional span Q of the pose columns and V, where it is an upper-triangular
   factor taken by QR from the array [[R^1/2, B^T], [0, J]] (B = Q^T V, J the exchange matrix),
   never by subtraction; being upper triangular it keeps the invariant. Cost: S[:, :d] Q and one
-  rank-(3 + 2m) change of S[:, :d], O(n d m) (O(n^2 m) dense), every row of S updated exactly;
+  rank-(3 + 2m) change of S[:, :d], exact: the area's rows take it at once, O(n_A d m), the
+  others' means at once and their factor later (`LocalFactor.defer`: O(n d + d^2 m) a frame,
+  O(n d^2) when the area changes; O(n^2 m) dense);
 - bringing an observed landmark into A, or choosing a smaller A, rotates columns of S
   (`LocalFactor.focus`: O(n (n - d)) per admission call, O(n d^2) per new area).
 """
@@ -34,7 +36,6 @@ from estimators.local_area import local_landmarks_parameter
 from estimators.local_factor import LocalFactor
 from estimators.messages import Observation, Odometry
 from estimators.robust import DEFAULT, Robust
-from estimators.square_buffer import add_product
 
 
 def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -92,19 +93,25 @@ class SRCKFSLAM(GaussianFilter):
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
     def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
-        s = self._s.active  # n x d; `_focus` put the observed landmarks in the area
+        store = self._s
+        s = store.active  # n x d; `_focus` put the observed landmarks in the area
         s_a = s[st.active]  # (3 + 2k) x d
         reg = measurement(self.x[st.active], tria(s_a), st.noise_sqrt(), st.slots)
         v = s_a.T @ reg.gain.T  # d x 2m (the rows d.. of S^T H^T are zero)
         q_o = np.linalg.qr(v[3:])[0]  # with e_0..e_2 it spans every column of v
         b = np.vstack([v[:3], q_o.T @ v[3:]])  # v = Q b
-        y = np.hstack([s[:, :3], s[:, 3:] @ q_o])  # S Q
         w, u = factor_downdate(reg.noise, b)
-        # x += S V W^-1 innovation (S V W^-1 = P H^T W^-1, the gain), as y times a vector
-        self.x += y @ (np.linalg.solve(w.T, np.linalg.solve(w, b.T)).T @ (st.z - reg.mean))
-        u -= np.eye(u.shape[0])  # S <- S + S Q (U - I) Q^T; y[:, :3] is zero outside the pose
-        s[:3, :3] += y[:3, :3] @ u[:3, :3]  # rows, and U is upper triangular
-        add_product(s[:, 3:], y @ u[:, 3:], q_o)
+        # x += S V W^-1 innovation (S V W^-1 = P H^T W^-1, the gain) = S Q g
+        g = np.linalg.solve(w.T, np.linalg.solve(w, b.T)).T @ (st.z - reg.mean)
+        u -= np.eye(u.shape[0])  # S <- S + S Q (U - I) Q^T, the area's rows now
+        area = store.area_rows
+        rows = s[area]
+        y = np.hstack([rows[:, :3], rows[:, 3:] @ q_o])  # their S Q
+        self.x[area] += y @ g
+        rows[:, :3] += y[:, :3] @ u[:3, :3]  # y[:, :3] is zero outside the pose rows, U upper triangular
+        rows[:, 3:] += (y @ u[:, 3:]) @ q_o.T
+        s[area] = rows
+        store.defer(q_o, u, g, self.x)  # the other rows: their mean now, their factor later
 
     def _augment(self, obs: Observation) -> int:
         n = self.n

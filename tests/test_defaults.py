@@ -104,8 +104,8 @@ def test_every_command_that_runs_estimators_chooses_them_alike(command, plugins)
 def test_list_marks_the_plugins_and_says_how_to_run_them(plugins, capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    assert all(f"  {name}  (plug-in)\n" in out for name in plugins)
-    assert all(f"  {name}\n" in out for name in BUILT_INS)
+    assert all(f"  {name}  (plug-in)  keys: " in out for name in plugins)
+    assert all(f"  {name}  keys: " in out for name in BUILT_INS)
     assert PLUGINS_WHEN in out and "--estimator NAME" in PLUGINS_WHEN and "--plugins" in PLUGINS_WHEN
 
 

@@ -129,18 +129,24 @@ def test_the_light_ablation_keeps_its_legend_off_coinciding_estimators(drawn, tm
         _assert_told_apart(looks, ax.get_title())
 
 
-def test_the_nees_figure_tells_the_coinciding_filters_apart_and_draws_the_bounds(drawn, tmp_path):
+def test_the_nees_figure_gives_each_estimator_a_panel_with_its_bounds(drawn, tmp_path):
     from bench.experiments.table2 import NeesCurve, step_bounds
 
     rng = np.random.default_rng(5)
-    shared = 3.0 + rng.gamma(3.0, 0.6, 60)  # the Kalman filters: one line
+    shared = np.r_[1e-20, 3.0 + rng.gamma(3.0, 0.6, 59)]  # the Kalman filters: one line; step 0 known exactly
     curves = [NeesCurve(n, np.arange(60), shared, 5, step_bounds(5)) for n in KALMAN]
     curves += [NeesCurve(n, np.arange(60), rng.gamma(3.0, 1.0, 60), 5, step_bounds(5)) for n in ("isam2", "batch")]
     table2_module.nees_figure(curves, tmp_path / "table2_nees.png")
-    ax = drawn["table2_nees.png"].axes[0]
-    _assert_told_apart(_looks(ax), "table2_nees.png")
-    levels = {round(line.get_ydata()[0], 6) for line in ax.get_lines() if line.get_label().startswith("_")}
-    assert {round(b, 6) for b in step_bounds(5)} <= levels, levels
+    fig = drawn["table2_nees.png"]
+    assert len(fig.axes) == len(curves)
+    low, high = step_bounds(5)
+    for ax, curve in zip(fig.axes, curves):
+        (line,) = [line for line in ax.get_lines() if not line.get_label().startswith("_")]
+        assert line.get_label() == curve.name and len(line.get_xdata()) == 59  # from step 1
+        levels = {round(line.get_ydata()[0], 6) for line in ax.get_lines() if line.get_label().startswith("_")}
+        assert {round(low, 6), round(high, 6)} <= levels, levels
+        assert ax.get_ylim()[0] >= 0.1  # the known start does not squash the scale
+        assert any(f"{curve.name}: " in t.get_text() and "% of steps inside" in t.get_text() for t in ax.texts)
 
 
 def test_the_navigation_map_keeps_its_legend_off_the_paths(drawn, tmp_path):

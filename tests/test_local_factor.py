@@ -35,13 +35,14 @@ def test_area_equals_dense_and_the_ckf_where_areas_switch(k, world):
     dense, ckf, local = SRCKFSLAM(local_landmarks=None), CKFSLAM(local_landmarks=None), SRCKFSLAM(local_landmarks=k)
     for est in (dense, ckf, local):
         est.reset(prior_pose, prior_cov)
-    widths = []
+    widths, owing = [], 0
     for step, (odometry, observations) in enumerate(steps):
         for est in (dense, ckf, local):
             est.predict(odometry)
             est.update(observations)
         assert_invariants(local._s)
         widths.append(local._s.d)
+        owing += local._s._owed is not None  # the rows outside the area owe an update (`defer`)
         np.testing.assert_allclose(local.x, dense.x, rtol=0, atol=1e-9)
         np.testing.assert_allclose(local.x, ckf.x, rtol=0, atol=1e-9)
         assert_close_cov(local.pose()[1], dense.pose()[1])
@@ -50,6 +51,7 @@ def test_area_equals_dense_and_the_ckf_where_areas_switch(k, world):
             assert_close_cov(local.covariance(), want, f"step {step}")
             assert_close_cov(ckf.covariance(), want, f"step {step}")
     assert local.shrinks >= 20 and local.admissions >= 10, (local.shrinks, local.admissions)
+    assert owing > len(steps) // 4, owing  # the comparisons above ran while rows were owing
     assert dense.shrinks == dense.admissions == 0 and dense._s.d == dense.n
     assert len(local.index) >= 100 and max(widths[100:]) < local.n / 4  # the area stays small
     np.testing.assert_allclose(local.trajectory(), ckf.trajectory(), rtol=0, atol=1e-9)

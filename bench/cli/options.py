@@ -83,8 +83,11 @@ def estimator_names(args: argparse.Namespace, default: Sequence[str] | None = No
     registry (a configuration, NAME[KEY=VALUE,...], against its constructor too) and named as
     it is shown and stored (`estimators.registry.configure`)."""
     plugins = registry.plugins() if args.plugins else []
-    names = list(dict.fromkeys(registry.configure(n) for n in [*(args.estimators or default or registry.BUILTINS),
-                                                               *plugins]))
+    try:
+        names = list(dict.fromkeys(registry.configure(n) for n in [*(args.estimators or default or registry.BUILTINS),
+                                                                   *plugins]))
+    except registry.UnknownEstimatorError as exc:
+        raise ConfigError(str(exc)) from None
     if not names:
         raise ConfigError("no estimator is available")
     return names

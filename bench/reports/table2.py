@@ -11,8 +11,11 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from bench.core.machine import machine_line
-from bench.reports.figures import figures, labelled, plot_estimators
+from bench.core.style import mpl_colour
+from bench.reports.figures import figures, legend_outside
 from bench.reports.files import save_figure
 from bench.reports.run import write_outputs
 from bench.experiments.seed_statistics import Paired
@@ -179,24 +182,35 @@ def write_table(table: Table2, out: Path, command: str) -> list[Path]:
 def nees_figure(curves: Sequence[NeesCurve], path: Path,
                 title: str = "NEES over time on the building (3 dof; filters as they went, smoothers' final marginals)"
                 ) -> Path:
-    """The NEES over time of each estimator (averaged over the seeds, log scale) with the 95 %
-    bounds of that average drawn: a consistent estimator's line stays between them."""
+    """The NEES over time of each estimator, a panel each (averaged over the seeds, log scale,
+    from step 1: the start pose is known), with the 95 % bounds of that average drawn as a band
+    and the share of steps inside it: a consistent estimator's line stays in the band."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(9, 4))
-    plot_estimators(ax, {c.name: (c.steps, c.average) for c in curves})
-    for bounds in sorted({(c.seeds, c.bounds) for c in curves}):
-        seeds, (low, high) = bounds
+    fig, axes = plt.subplots(len(curves), 1, figsize=(9, 1.5 * len(curves) + 1.0), sharex=True, sharey=True,
+                             squeeze=False)
+    top = max(30.0, *(float(np.percentile(c.average[1:], 99.5)) for c in curves if c.average.size > 1))
+    for ax, curve in zip(axes[:, 0], curves):
+        low, high = curve.bounds
+        values = curve.average[1:]
+        inside = float(np.mean((values >= low) & (values <= high))) if values.size else 0.0
+        ax.axhspan(low, high, color="0.88", lw=0)
         for level in (low, high):
-            ax.axhline(level, color="0.3", ls=":", lw=1.0)
-        ax.text(1.0, high, f" 95% bounds, {seeds} seeds", transform=ax.get_yaxis_transform(), va="bottom",
-                ha="right", fontsize=8, color="0.3")
-    ax.axhline(3.0, color="0.6", lw=0.8)
-    ax.set_yscale("log")
-    labelled(ax, "step", "pose NEES, averaged over the seeds", title)
+            ax.axhline(level, color="0.45", ls=":", lw=0.8)
+        ax.axhline(3.0, color="0.6", lw=0.6)
+        ax.plot(curve.steps[1:], values, color=mpl_colour(curve.name), lw=0.7, label=curve.name)
+        ax.set_yscale("log")
+        ax.set_ylim(0.1, top)
+        ax.text(0.01, 0.92, f"{curve.name}: {100 * inside:.0f} % of steps inside [{low:.2f}, {high:.2f}] "
+                f"({curve.seeds} seeds)", transform=ax.transAxes, va="top", fontsize=8)
+    axes[-1, 0].set_xlabel("step")
+    fig.supylabel("pose NEES, averaged over the seeds")
+    axes[0, 0].set_title(title)
+    legend_outside(axes[0, 0], handles=[line for ax in axes[:, 0] for line in ax.get_lines()
+                                        if not line.get_label().startswith("_")], fontsize=8)
     return save_figure(fig, path)
 
 
