@@ -221,7 +221,9 @@ def building_markdown(building: BuildingResult) -> str:
         "the parent process)",
         "",
         "The srckf updates only the first d columns of its square-root factor, those the local area's "
-        "rows live in (`estimators.local_factor`, exact), where the whole factor cost it O(n^2) a frame.",
+        "rows live in, and only the area's rows at once: the others' means move at once, their factor "
+        "settles when the area changes (`estimators.local_factor`, exact), where the whole factor cost "
+        "it O(n^2) a frame.",
     ]
     return "\n".join(lines)
 
