@@ -25,7 +25,7 @@ from estimators.messages import Observation, Odometry
 class CKFSLAM(CovarianceFilter):
     """Cubature Kalman filter SLAM storing the covariance P itself.
 
-    Parameters (initial_capacity, robust, local_landmarks): see `CovarianceFilter`.
+    Parameters (initial_capacity, robust, local_landmarks): see `GaussianFilter`.
     """
 
     def _predict(self, odometry: Odometry) -> None:

@@ -24,7 +24,7 @@ from estimators.models import compose, compose_jacobians, inverse_observe, inver
 class EKFSLAM(CovarianceFilter):
     """Extended Kalman filter SLAM over [pose, landmarks] (the paper's estimator).
 
-    Parameters (initial_capacity, robust, local_landmarks): see `CovarianceFilter`.
+    Parameters (initial_capacity, robust, local_landmarks): see `GaussianFilter`.
     """
 
     def _predict(self, odometry: Odometry) -> None:

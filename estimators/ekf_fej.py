@@ -31,7 +31,7 @@ def fej_propagation_jacobian(first_pose: np.ndarray, predicted: np.ndarray) -> n
 class FEJEKFSLAM(EKFSLAM):
     """EKF-SLAM with first-estimates Jacobians (the registry's "ekf-fej").
 
-    Parameters (initial_capacity, robust, local_landmarks): see `CovarianceFilter`.
+    Parameters (initial_capacity, robust, local_landmarks): see `GaussianFilter`.
     """
 
     def reset(self, pose, cov) -> None:

@@ -38,6 +38,9 @@ class GaussianFilter(ABC):
     """A filter whose belief is one Gaussian over [pose, landmarks].
 
     initial_capacity: landmarks the covariance buffer holds before it first grows;
+    local_landmarks: the landmarks of the local area the updates work on (exact: the P-form's
+    `estimators.local_area`, the factor's `estimators.local_factor`); None keeps the whole
+    covariance (or factor) dense;
     robust: the outlier policy (`estimators.robust`) on each re-observation's innovation,
     whitened by its predicted covariance: an observation of weight w is fused with its
     covariance divided by w (left out at w = 0), so under Huber an outlier's pull stays bounded
@@ -49,7 +52,9 @@ class GaussianFilter(ABC):
 
     cheap_pose_covariance = True  # pose() is a 3x3 read: the runner may call it every step
 
-    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT) -> None:
+    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT,
+                 local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
+        self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
         self._capacity = state_capacity(initial_capacity, type(self).__name__)
         self.robust = robust_of(robust, type(self).__name__)
         self.reset(np.zeros(3), PRIOR_COV)
@@ -269,17 +274,10 @@ def whiten(h: np.ndarray, s: np.ndarray, innovation: np.ndarray, what: str) -> t
 
 
 class CovarianceFilter(GaussianFilter):
-    """A filter storing the covariance P itself (EKF, CKF), in a `LocalCovariance`.
-
-    local_landmarks: the landmarks of the local area the updates work on between write-backs
-    (Guivant & Nebot's compressed filter, exact: see `estimators.local_area`); None keeps the
-    whole P dense. Other parameters: see `GaussianFilter`.
+    """A filter storing the covariance P itself (EKF, CKF), in a `LocalCovariance` (Guivant &
+    Nebot's compressed filter, exact: see `estimators.local_area`). Parameters: see
+    `GaussianFilter`.
     """
-
-    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT,
-                 local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
-        self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
-        super().__init__(initial_capacity=initial_capacity, robust=robust)
 
     @property
     def flushes(self) -> int:

@@ -31,11 +31,9 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.cubature import cholesky, measurement, motion, new_landmark, tria, tria_upper
-from estimators.gaussian import LOCAL_LANDMARKS, GaussianFilter, Stacked
-from estimators.local_area import local_landmarks_parameter
+from estimators.gaussian import GaussianFilter, Stacked
 from estimators.local_factor import LocalFactor
 from estimators.messages import Observation, Odometry
-from estimators.robust import DEFAULT, Robust
 
 
 def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,18 +50,11 @@ def factor_downdate(noise_sqrt: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, 
 
 
 class SRCKFSLAM(GaussianFilter):
-    """Square-root cubature Kalman filter SLAM storing a square root S of the covariance.
-
-    local_landmarks: the landmarks of the local area whose rows alone occupy the first d
-    columns of S, so that updates touch only those (exact: see `estimators.local_factor`);
-    None keeps the whole S dense. Other parameters (initial_capacity, robust): see
+    """Square-root cubature Kalman filter SLAM storing a square root S of the covariance, whose
+    local area's rows alone occupy its first d columns, so that updates touch only those (exact:
+    see `estimators.local_factor`). Parameters (initial_capacity, robust, local_landmarks): see
     `GaussianFilter`.
     """
-
-    def __init__(self, *, initial_capacity: int = 16, robust: Robust | str | None = DEFAULT,
-                 local_landmarks: int | None = LOCAL_LANDMARKS) -> None:
-        self.local_landmarks = local_landmarks_parameter(local_landmarks, type(self).__name__)
-        super().__init__(initial_capacity=initial_capacity, robust=robust)
 
     @property
     def admissions(self) -> int:

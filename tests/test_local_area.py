@@ -46,6 +46,15 @@ def assert_close_cov(got: np.ndarray, want: np.ndarray, what: str = "") -> None:
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max(), err_msg=what)
 
 
+def assert_same_map(local, dense) -> None:
+    """The two filters' landmarks: the same ids, means to 1e-9 m, covariances to rounding."""
+    lms, want = local.landmarks(), dense.landmarks()
+    assert lms.keys() == want.keys()
+    for lid, (mean, cov) in lms.items():
+        np.testing.assert_allclose(mean, want[lid][0], rtol=0, atol=1e-9)
+        assert_close_cov(cov, want[lid][1], f"landmark {lid}")
+
+
 def full_covariance(est) -> np.ndarray:
     return est.covariance()
 
@@ -71,11 +80,7 @@ def test_compressed_equals_dense_where_areas_switch(cls, k, world):
     assert local.flushes >= 10 and local._p.admissions >= 4, (local.flushes, local._p.admissions)
     assert dense.flushes == 0 and len(local.index) >= 100
     np.testing.assert_allclose(local.trajectory(), dense.trajectory(), rtol=0, atol=1e-9)
-    lms, want = local.landmarks(), dense.landmarks()
-    assert lms.keys() == want.keys()
-    for lid, (mean, cov) in lms.items():
-        np.testing.assert_allclose(mean, want[lid][0], rtol=0, atol=1e-9)
-        assert_close_cov(cov, want[lid][1], f"landmark {lid}")
+    assert_same_map(local, dense)
     assert_close_cov(full_covariance(local), full_covariance(dense))
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_local_area import assert_close_cov, spread_world
+from test_local_area import assert_close_cov, assert_same_map, spread_world
 
 from estimators.ckf import CKFSLAM
 from estimators.local_area import GROWTH
@@ -55,11 +55,7 @@ def test_area_equals_dense_and_the_ckf_where_areas_switch(k, world):
     assert dense.shrinks == dense.admissions == 0 and dense._s.d == dense.n
     assert len(local.index) >= 100 and max(widths[100:]) < local.n / 4  # the area stays small
     np.testing.assert_allclose(local.trajectory(), ckf.trajectory(), rtol=0, atol=1e-9)
-    lms, want = local.landmarks(), dense.landmarks()
-    assert lms.keys() == want.keys()
-    for lid, (mean, cov) in lms.items():
-        np.testing.assert_allclose(mean, want[lid][0], rtol=0, atol=1e-9)
-        assert_close_cov(cov, want[lid][1], f"landmark {lid}")
+    assert_same_map(local, dense)
 
 
 def test_conformance_with_a_tiny_area():
