@@ -104,16 +104,20 @@ def _settings(name: str) -> tuple[Callable[..., Estimator], dict[str, object]]:
     return built, values(built, params, repr(name))
 
 
-def factory(name: str) -> Callable[..., Estimator]:
-    """The class or factory registered under `name` (for a configuration, with its keywords
-    bound; it keeps the base's `ignores_robust`)."""
-    built, settings = _settings(name)
+def _bound(built: Callable[..., Estimator], settings: dict[str, object]) -> Callable[..., Estimator]:
+    """`built` with a configuration's keywords bound (keeping its `ignores_robust`)."""
     if not settings:
         return built
     bound = functools.partial(built, **settings)
     if getattr(built, IGNORES_ROBUST, False):
         setattr(bound, IGNORES_ROBUST, True)
     return bound
+
+
+def factory(name: str) -> Callable[..., Estimator]:
+    """The class or factory registered under `name` (for a configuration, with its keywords
+    bound; it keeps the base's `ignores_robust`)."""
+    return _bound(*_settings(name))
 
 
 def configure(name: str) -> str:
@@ -162,23 +166,18 @@ def takes_robust(built: Callable[..., Estimator], label: str) -> bool:
     return True
 
 
-def receives_robust(name: str) -> bool:
-    """`takes_robust` of the factory registered under `name`."""
-    return takes_robust(factory(name), f"{name!r} ({target(name)})")
-
-
 def create_under(name: str, robust: Robust, **params) -> Estimator:
     """A new estimator `name` under the outlier policy `robust` (unless it ignores policies, or
     its configuration sets one of its own, which wins)."""
     built, settings = _settings(name)
     given = takes_robust(built, f"{name!r} ({target(name)})") and "robust" not in settings
-    return factory(name)(**({"robust": robust} if given else {}), **params)
+    return _bound(built, settings)(**({"robust": robust} if given else {}), **params)
 
 
 def policy_label(name: str, robust: Robust) -> str:
     """What `name` runs under `robust`: its spelling (its configuration's own, where it sets
-    one), or "ignored" (see `receives_robust`)."""
-    if not receives_robust(name):
+    one), or "ignored" (see `takes_robust`)."""
+    built, own = _settings(name)
+    if not takes_robust(built, f"{name!r} ({target(name)})"):
         return "ignored"
-    own = _settings(name)[1]
     return str(robust_of(own["robust"], repr(name))) if "robust" in own else str(robust)

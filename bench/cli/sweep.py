@@ -13,7 +13,7 @@ from bench.cli.options import estimator_names, out_of, robust_option
 from bench.core.errors import ConfigError
 from bench.experiments.grid import read_grid
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
-from bench.reports.sweep import markdown, write_sweep
+from bench.reports.sweep import STEM, TITLE, markdown, write_sweep
 from estimators.robust import DEFAULT
 
 DEFAULT_SEEDS = 2
@@ -50,11 +50,10 @@ def run(args: argparse.Namespace) -> int:
         sweep = run_sweep(names, args.lights or DEFAULT_LIGHTS, args.seeds or DEFAULT_SEEDS, scenario_of(args),
                           args.workers, run_cache_of(args), timeout=args.timeout,
                           policies=list(dict.fromkeys(args.robust)))
-        stem, title = None, None
+        stem, title = STEM, TITLE
     damaged(sweep.cache_notes)
-    named = {} if stem is None else {"stem": stem, "title": title}
-    written = write_sweep(sweep, names, out, args.command, **named)
-    print(markdown(sweep, names, args.command, **named), end="")
+    written = write_sweep(sweep, names, out, args.command, stem, title)
+    print(markdown(sweep, names, args.command, title, stem), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     rows = [r for c in sweep.cells for r in c.rows] + [r for _, _, sec in sweep.datasets for r in sec.rows]
     return failures(dict.fromkeys((r.name, "; ".join(r.failures)) for r in rows if not r.ok))

@@ -97,11 +97,11 @@ def nees_bounds(n_poses: int, dof: int = 3, confidence: float = 0.95) -> tuple[f
 
 def nis_bounds(dof: int, confidence: float = 0.95) -> tuple[float, float]:
     """Two-sided `confidence` bounds of the NIS per degree of freedom of a consistent filter
-    over `dof` degrees of freedom in all: chi2(dof) quantiles divided by dof."""
+    over `dof` degrees of freedom in all: chi2(dof) quantiles divided by dof (`nees_bounds` of
+    dof one-dimensional terms)."""
     if dof < 1:
         raise ValueError(f"nis_bounds needs at least one degree of freedom, got {dof}")
-    tail = (1.0 - confidence) / 2.0
-    return chi2_quantile(tail, dof) / dof, chi2_quantile(1.0 - tail, dof) / dof
+    return nees_bounds(dof, dof=1, confidence=confidence)
 
 
 def nis_per_dof(nis: np.ndarray) -> tuple[float, int] | None:
@@ -135,9 +135,30 @@ class Metrics:
     nis_bounds: tuple[float, float] | None = None
 
 
-def average_nees(estimate: np.ndarray, covariances: np.ndarray, truth: np.ndarray) -> tuple[float, tuple[float, float]]:
-    """The average pose NEES over the poses of `estimate` and its 95% bounds."""
-    return float(np.mean(nees(estimate, covariances, truth))), nees_bounds(len(truth))
+def recorded_nees(pose_means: np.ndarray | None, pose_covariances: np.ndarray | None, pose_steps: np.ndarray | None,
+                  truth: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, NEES at each) of the pose() recorded online at `pose_steps` (every step if None);
+    None without a record."""
+    if pose_means is None or pose_covariances is None:
+        return None
+    steps = np.arange(len(truth)) if pose_steps is None else pose_steps
+    return steps, nees(pose_means, pose_covariances, truth[steps])
+
+
+def reported_nees(trajectory: np.ndarray | None, final_covariances: np.ndarray | None,
+                  pose_means: np.ndarray | None, pose_covariances: np.ndarray | None, pose_steps: np.ndarray | None,
+                  truth: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(steps, NEES at each) of the estimate a row reports: the trajectory with its final
+    covariances where there are some (a smoother's marginals), else the pose() recorded online
+    (a filter's trajectory); None without either."""
+    if trajectory is not None and final_covariances is not None:
+        return np.arange(len(truth)), nees(trajectory, final_covariances, truth)
+    return recorded_nees(pose_means, pose_covariances, pose_steps, truth)
+
+
+def _average(found: tuple[np.ndarray, np.ndarray] | None) -> tuple[float | None, tuple[float, float] | None]:
+    """The average of a (steps, NEES) and its 95% bounds, (None, None) without one."""
+    return (None, None) if found is None else (float(np.mean(found[1])), nees_bounds(len(found[1])))
 
 
 def compute_metrics(
@@ -160,13 +181,10 @@ def compute_metrics(
     (never against a reference that is itself an estimate)."""
     on_path = trajectory is not None and reference is not None
     max_x, max_y = max_abs_errors(trajectory, reference) if on_path else (None, None)
-    online = final = None
-    if truth is not None and pose_means is not None and pose_covariances is not None:
-        steps = np.arange(len(truth)) if pose_steps is None else pose_steps
-        online = average_nees(pose_means, pose_covariances, truth[steps])
-    if truth is not None and trajectory is not None and final_covariances is not None:
-        final = average_nees(trajectory, final_covariances, truth)
-    shown = final or online
+    shown = online = (None, None)
+    if truth is not None:
+        shown = _average(reported_nees(trajectory, final_covariances, pose_means, pose_covariances, pose_steps, truth))
+        online = _average(recorded_nees(pose_means, pose_covariances, pose_steps, truth))
     innovations = None if nis is None else nis_per_dof(nis)
     return Metrics(
         rmse=position_rmse(trajectory, reference) if on_path else None,
@@ -177,12 +195,12 @@ def compute_metrics(
             if landmarks is not None and reference_landmarks is not None
             else None
         ),
-        nees=None if shown is None else shown[0],
-        nees_bounds=None if shown is None else shown[1],
+        nees=shown[0],
+        nees_bounds=shown[1],
         seconds=seconds,
         seconds_per_step=seconds / n_steps if seconds is not None and n_steps else None,
-        online_nees=None if online is None else online[0],
-        online_nees_bounds=None if online is None else online[1],
+        online_nees=online[0],
+        online_nees_bounds=online[1],
         nis=None if innovations is None else innovations[0],
         nis_bounds=None if innovations is None else nis_bounds(innovations[1]),
     )

@@ -140,6 +140,11 @@ class Benchmark:
         return tuple(r for r in self.results if not r.ok)
 
     @property
+    def reference_text(self) -> str:
+        """What the metrics are measured against: the reference's source, or why there is none."""
+        return self.reference.source if self.reference is not None else self.reference_note
+
+    @property
     def reference_note(self) -> str:
         """The reference line of a table without one: that it failed, why, and what that leaves."""
         return f"FAILED: {self.reference_error}, so every metric is n/a"

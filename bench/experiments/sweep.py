@@ -71,12 +71,11 @@ def records_of(bench: Benchmark, dataset: str, policy: str, light: float | None 
                seed: int | None = None) -> list[RunRecord]:
     """Every run of one benchmark as `RunRecord`s."""
     out = []
-    reference = bench.reference.source if bench.reference is not None else bench.reference_note
     for r in bench.results:
         m = evaluate(r, bench.reference)
         out.append(RunRecord(dataset, light, use_filter, seed, r.name, policy, r.robust, r.ok, r.error or "",
-                             bench.stream_hash, reference, m.rmse, m.max_error_x, m.max_error_y, m.landmark_rmse,
-                             m.nees, m.online_nees, m.nis, m.seconds))
+                             bench.stream_hash, bench.reference_text, m.rmse, m.max_error_x, m.max_error_y,
+                             m.landmark_rmse, m.nees, m.online_nees, m.nis, m.seconds))
     return out
 
 
@@ -125,7 +124,6 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
             for seed, bench in zip(seed_list, benchmarks):
                 records += records_of(bench, BUILDING, str(robust), sc.light, sc.use_filter, seed)
         for d, bench in zip(datasets, outcome.benchmarks[len(scenarios) * seeds:]):
-            reference = bench.reference.source if bench.reference is not None else bench.reference_note
-            files.append((d, str(robust), section(d, reference, [0], names, [bench])))
+            files.append((d, str(robust), section(d, bench.reference_text, [0], names, [bench])))
             records += records_of(bench, d, str(robust))
     return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files))

@@ -16,8 +16,7 @@ from scipy import stats
 
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
-from bench.core.metrics import nees as pose_nees
-from bench.core.metrics import nees_bounds, nis_bounds, nis_per_dof
+from bench.core.metrics import nees_bounds, nis_bounds, nis_per_dof, reported_nees
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, RunResult, evaluate
 from bench.experiments.seed_statistics import Paired, holm, mean_interval, paired
@@ -131,9 +130,13 @@ def monte_carlo_nees(per_seed: Sequence[np.ndarray], confidence: float = 0.95
     n = len(per_seed)
     if n < 2 or len({len(x) for x in per_seed}) != 1:
         return None
-    average = np.mean(np.stack(per_seed), axis=0)
-    low, high = step_bounds(n, confidence)
-    return float(np.mean((average >= low) & (average <= high))), (low, high)
+    bounds = step_bounds(n, confidence)
+    return share_inside(np.mean(np.stack(per_seed), axis=0), bounds), bounds
+
+
+def share_inside(average: np.ndarray, bounds: tuple[float, float]) -> float:
+    """The share of steps whose NEES averaged over the runs lies inside `bounds`."""
+    return float(np.mean((average >= bounds[0]) & (average <= bounds[1])))
 
 
 def step_bounds(runs: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -146,12 +149,8 @@ def step_bounds(runs: int, confidence: float = 0.95) -> tuple[float, float]:
 def estimate_nees(result: RunResult, truth: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """(steps, NEES at each) of the estimate a row reports: the trajectory with the smoother's
     final marginals where it gives them, else the pose() recorded online; None without either."""
-    if result.final_covariances is not None:
-        return np.arange(len(truth)), pose_nees(result.trajectory, result.final_covariances, truth)
-    steps = result.recorded_steps
-    if steps is None:
-        return None
-    return steps, pose_nees(result.pose_means, result.pose_covariances, truth[steps])
+    return reported_nees(result.trajectory, result.final_covariances, result.pose_means, result.pose_covariances,
+                         result.pose_steps, truth)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +163,11 @@ class NeesCurve:
     average: np.ndarray
     seeds: int
     bounds: tuple[float, float]
+
+    @property
+    def inside(self) -> float:
+        """The share of its steps inside the bounds (the row's Monte Carlo test, `monte_carlo_nees`)."""
+        return share_inside(self.average, self.bounds)
 
 
 def nees_curve(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> NeesCurve | None:
@@ -295,8 +299,8 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
     sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
     vp = None
     if vp_bench is not None:
-        reference = vp_bench.reference.source if vp_bench.reference is not None else vp_bench.reference_note
-        vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", reference, [0], names, [vp_bench])
+        vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", vp_bench.reference_text, [0], names,
+                     [vp_bench])
     table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
                    str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows))
     return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)

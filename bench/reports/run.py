@@ -82,17 +82,13 @@ def _cell(value, fmt: str) -> str:
     return format(value, fmt)
 
 
-def reference_text(benchmark: Benchmark) -> str:
-    return benchmark.reference.source if benchmark.reference is not None else benchmark.reference_note
-
-
 def markdown(benchmark: Benchmark, command: str) -> str:
     rows = evaluated(benchmark)
     lines = [
         f"# {benchmark.dataset}",
         "",
         f"- stream hash: `{benchmark.stream_hash}` ({benchmark.n_steps} steps)",
-        f"- reference: {reference_text(benchmark)}",
+        f"- reference: {benchmark.reference_text}",
         f"- machine: {machine_line()}",
         f"- command: `{command}`",
     ]
@@ -123,7 +119,7 @@ def csv_text(benchmark: Benchmark) -> str:
     writer.writerow([c.csv_name for c in COLUMNS] + ["stream_hash", "reference"])
     for r, m in evaluated(benchmark):
         values = _values(benchmark, r, m)
-        writer.writerow(["" if v is None else v for v in values] + [benchmark.stream_hash, reference_text(benchmark)])
+        writer.writerow(["" if v is None else v for v in values] + [benchmark.stream_hash, benchmark.reference_text])
     return out.getvalue()
 
 

@@ -196,7 +196,6 @@ def nees_figure(curves: Sequence[NeesCurve], path: Path,
     for ax, curve in zip(axes[:, 0], curves):
         low, high = curve.bounds
         values = curve.average[1:]
-        inside = float(np.mean((values >= low) & (values <= high))) if values.size else 0.0
         ax.axhspan(low, high, color="0.88", lw=0)
         for level in (low, high):
             ax.axhline(level, color="0.45", ls=":", lw=0.8)
@@ -204,7 +203,7 @@ def nees_figure(curves: Sequence[NeesCurve], path: Path,
         ax.plot(curve.steps[1:], values, color=mpl_colour(curve.name), lw=0.7, label=curve.name)
         ax.set_yscale("log")
         ax.set_ylim(0.1, top)
-        ax.text(0.01, 0.92, f"{curve.name}: {100 * inside:.0f} % of steps inside [{low:.2f}, {high:.2f}] "
+        ax.text(0.01, 0.92, f"{curve.name}: {100 * curve.inside:.0f} % of steps inside [{low:.2f}, {high:.2f}] "
                 f"({curve.seeds} seeds)", transform=ax.transAxes, va="top", fontsize=8)
     axes[-1, 0].set_xlabel("step")
     fig.supylabel("pose NEES, averaged over the seeds")
