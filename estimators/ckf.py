@@ -50,7 +50,7 @@ class CKFSLAM(CovarianceFilter):
                           st.noise_sqrt(), st.slots)
         return reg, reg.covariance(p_aa)
 
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> None:
         reg, z_cov = self._regression(st)
         self._kalman(st.active, reg.gain, z_cov, st.z - reg.mean, "CKF innovation covariance")
 

@@ -40,8 +40,8 @@ class EKFSLAM(CovarianceFilter):
         the latest estimate (a first-estimates filter evaluates it elsewhere)."""
         return f
 
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
-        self._kalman(st.active, lin[0], self._innovation_covariance(st, lin), lin[1], "EKF innovation covariance")
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> None:
+        self._kalman(st.active, lin[0], s, lin[1], "EKF innovation covariance")
 
     def _augment(self, obs: Observation) -> int:
         pose = self.x[:3]

@@ -129,12 +129,12 @@ class GaussianFilter(ABC):
         """The state size."""
         return self.x.shape[0]
 
-    def _innovation_covariance(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-        """S = H P_active H^T + R (2m x 2m) of the linearised measurement model `lin` = (H,
-        innovation): the same for every filter alike (pose and landmark marginal, the models'
-        Jacobians), what the outlier policy and the NIS judge an innovation by."""
+    def _projected(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """H P_active H^T (2m x 2m) of the linearised measurement model `lin` = (H, innovation):
+        with R added, the innovation covariance S every filter alike judges an innovation by (the
+        outlier policy, the NIS) and the EKF updates with."""
         h = lin[0]
-        return h @ self._marginal(st.active) @ h.T + st.noise()
+        return h @ self._marginal(st.active) @ h.T
 
     def _weights(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> np.ndarray:
         """The policy's weight of each stacked observation: observation j's innovation whitened
@@ -151,7 +151,8 @@ class GaussianFilter(ABC):
             return
         st = self._stacked(observations)
         lin = self._linearise(st)
-        s = self._innovation_covariance(st, lin)
+        projected = self._projected(st, lin)
+        s = projected + st.noise()
         l = cholesky(0.5 * (s + s.T), "innovation covariance")
         white = np.linalg.solve(l, lin[1])
         self._nis = (self._nis[0] + float(white @ white), self._nis[1] + white.shape[0])
@@ -165,8 +166,10 @@ class GaussianFilter(ABC):
                     return
                 st, w = self._stacked(observations), w[w > 0]
                 lin = self._linearise(st)
+                projected = self._projected(st, lin)
             st = replace(st, covs=st.covs / w[:, None, None])
-        self._correct(st, lin)
+            s = projected + st.noise()
+        self._correct(st, lin, s)
         self.x[2] = wrap_angle(self.x[2])
 
     def _stacked(self, observations: list[Observation]) -> Stacked:
@@ -193,10 +196,10 @@ class GaussianFilter(ABC):
         """Move the pose x[:3] by odometry and propagate the uncertainty."""
 
     @abstractmethod
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> None:
         """Fuse, jointly, the stacked observations `st` of landmarks in the state (their
         covariances already divided by the policy's weights); `lin` is the filter's
-        `_linearise(st)`."""
+        `_linearise(st)`, `s` its innovation covariance H P H^T + R with those covariances."""
 
     @abstractmethod
     def _augment(self, obs: Observation) -> int:

@@ -83,7 +83,7 @@ class SRCKFSLAM(GaussianFilter):
         s[:3, :3] = tria(np.hstack([reg.gain @ s[:3, :3], reg.noise]))
         s[:3, 3:] = reg.gain @ s[:3, 3:]
 
-    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray]) -> None:
+    def _correct(self, st: Stacked, lin: tuple[np.ndarray, np.ndarray], s: np.ndarray) -> None:
         store = self._s
         s = store.active  # n x d; `_focus` put the observed landmarks in the area
         s_a = s[st.active]  # (3 + 2k) x d

@@ -92,7 +92,7 @@ class NonSymmetricLandmarks(EKFSLAM):
 
 
 class NeverCorrects(EKFSLAM):
-    def _correct(self, st, lin):
+    def _correct(self, st, lin, s):
         pass
 
 

@@ -47,7 +47,7 @@ def test_a_filter_weighs_an_innovation_as_gtsam_weighs_the_same_residual(policy)
         gaussian = gtsam.noiseModel.Gaussian.Covariance(s)
         robust = gtsam.noiseModel.Robust.Create(kernel(policy), gaussian)
         expected = robust.weight(gaussian.whiten(innovation))
-        assert est._weights(st, (h, innovation), est._innovation_covariance(st, (h, innovation)))[0] == pytest.approx(expected, rel=1e-9), (str(policy), shift)
+        assert est._weights(st, (h, innovation), est._projected(st, (h, innovation)) + st.noise())[0] == pytest.approx(expected, rel=1e-9), (str(policy), shift)
 
 
 def test_tukey_leaves_a_gross_outlier_out_and_huber_bounds_its_pull():
