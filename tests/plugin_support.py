@@ -24,7 +24,8 @@ REPO = Path(__file__).resolve().parents[1]
 PLUGIN_NAME = "dead-reckoning"
 ENTRY_POINTS = '[project.entry-points."vslam_bench.estimators"]'
 
-# A module of estimators that misbehave in their update of step 3 (dead reckoning until then).
+# A module of estimators that misbehave in their update of step 3 (dead reckoning until then),
+# and one that is slow.
 MISBEHAVING = {"vsb_misbehaving": '''
 import sys
 import time
@@ -53,9 +54,17 @@ class Exits(Misbehaving):
 class Interrupts(Misbehaving):
     def misbehave(self):
         raise KeyboardInterrupt
+
+
+class Slow(DeadReckoning):
+    """Dead reckoning at a twentieth of a second a step: runs long enough to be interrupted."""
+
+    def update(self, observations):
+        time.sleep(0.05)
+        super().update(observations)
 '''}
 MISBEHAVING_ESTIMATORS = {"hangs": "vsb_misbehaving:Hangs", "exits": "vsb_misbehaving:Exits",
-                          "interrupts": "vsb_misbehaving:Interrupts"}
+                          "interrupts": "vsb_misbehaving:Interrupts", "slow": "vsb_misbehaving:Slow"}
 
 
 def install_plugin(workdir: Path, modules: Mapping[str, str] | None = None,

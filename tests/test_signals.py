@@ -20,7 +20,7 @@ from plugin_support import REPO, gone, install_misbehaving, worker_processes
 
 from bench.cli import run as run_command
 from bench.cli.main import main
-from bench.core.pool import parallel_pool
+from bench.core.engine import Engine
 from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_one
 from bench.data.dlr import write_dlr
@@ -95,17 +95,17 @@ def test_a_signal_stops_table2_keeps_the_finished_runs_and_leaves_no_process(
     assert all(gone(w) for w in workers)  # ended by the command itself, before it exited
 
 
-def test_an_exception_leaving_a_parallel_pool_ends_its_workers_without_waiting():
+def test_an_exception_leaving_an_engine_ends_its_workers_without_waiting():
     class Stop(Exception):
         pass
 
     start = time.monotonic()
     with pytest.raises(Stop):
-        with parallel_pool(2) as pool:
-            for _ in range(4):  # two running, two queued: waiting for them would take a minute
-                pool.submit(time.sleep, 30)
-            poll(lambda: len(worker_processes(os.getpid())) == 2, "two workers")
+        with Engine(workers=2) as engine:
+            futures = [engine.client.submit(time.sleep, 30, pure=False) for _ in range(4)]  # waiting: a minute
+            poll(lambda: sum(map(len, engine.client.processing().values())) >= 2, "two running tasks")
             workers = worker_processes(os.getpid())
+            assert len(workers) == 2 and futures
             raise Stop  # as a signal's Interrupted would
     assert time.monotonic() - start < 15
     assert all(gone(w) for w in workers)

@@ -99,7 +99,7 @@ def test_a_run_past_its_limit_is_killed_and_the_next_runs_go_on():
 def test_a_worker_that_dies_fails_its_own_run_only():
     outcome = run_all([Built(simulated(n_steps=20))], [("dies", DiesAtStep3), ("dr", DeadReckoning)], workers=2)
     dies, dr = outcome.benchmarks[0].results
-    assert dies.error == "its worker process exited with code 5"
+    assert dies.error == "its worker process exited with code 5 (each of the 4 times it ran: a crash, or the process killed from outside)"
     assert dr.ok
 
 

@@ -45,7 +45,7 @@ def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: 
     parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
     estimator_option(parser)
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
-    workers_option(parser, "parallel processes (default: CPU count)")
+    workers_option(parser, "worker processes of the Dask LocalCluster (default: CPU count)")
     timeout_option(parser)
     parser.add_argument("--recompute", action="store_true",
                         help="run every estimator again instead of reading runs made earlier by the same "

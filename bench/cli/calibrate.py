@@ -17,7 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--every", type=positive_int, default=1,
                         help="score every EVERY-th frame of the route (default 1: all; the stream's own "
                              "calibration is only complete with 1)")
-    workers_option(parser, "parallel processes (default: CPU count)")
+    workers_option(parser, "worker processes of the Dask LocalCluster (default: CPU count)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -29,6 +29,7 @@ from types import FrameType
 
 from bench.cli.exits import BAD_INPUT, BUG, PROG, STOP_SIGNALS, interrupted
 from bench.cli.options import version_option
+from bench.core import engine
 from bench.core.errors import BenchError, Interrupted
 from estimators.configuration import ConfigurationError
 from estimators.registry import UnknownEstimatorError
@@ -136,10 +137,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def handle(args: argparse.Namespace) -> int:
-    """Run the command; the project's own errors as one line (exit 2), any other exception with
-    its traceback (exit 3)."""
+    """Run the command, its parallel steps on one Dask cluster (`bench.core.engine.session`);
+    the project's own errors as one line (exit 2), any other exception with its traceback
+    (exit 3)."""
     try:
-        return args.handler(args)
+        with engine.session(getattr(args, "scheduler", None)):
+            return args.handler(args)
     except Exception as exc:
         message = user_error(exc)
         if message is None:

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 
+from bench.core.engine import SCHEDULER_VARIABLE
 from bench.core.errors import ConfigError
 from estimators import registry
 from estimators.robust import DEFAULT, DEFAULT_THRESHOLDS, Robust
@@ -132,8 +133,17 @@ def report_option(parser: argparse.ArgumentParser, name: str, beside: str = "") 
                         help=f"the markdown report (default results/{name}){beside}")
 
 
-def workers_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+def workers_option(parser: argparse.ArgumentParser, help_text: str, cluster: bool = True) -> None:
+    """--workers (with `cluster`: the size of the Dask LocalCluster started for the command)
+    and, with `cluster`, --scheduler (a Dask cluster running elsewhere instead), into
+    args.workers and args.scheduler."""
     parser.add_argument("--workers", type=positive_int, help=help_text)
+    if not cluster:
+        return
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help=f"run on the Dask cluster of this scheduler, e.g. tcp://10.0.0.5:8786, instead of "
+                             f"worker processes started here (default: ${SCHEDULER_VARIABLE} if set); its workers "
+                             "need this package installed, no shared disk")
 
 
 def workers_of(args: argparse.Namespace) -> int:

@@ -19,7 +19,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--corpus", type=Path, default=CORPUS,
                         help="the bad-input corpus: MANIFEST.csv, its files, make_corpus.py (default: the checkout's "
                              "tests/data/bad_inputs)")
-    workers_option(parser, "bad-input commands run at once (default: CPU count)")
+    workers_option(parser, "bad-input commands run at once (default: CPU count)", cluster=False)
 
 
 def _said(case: CaseResult) -> None:

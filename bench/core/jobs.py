@@ -1,21 +1,22 @@
-"""Many estimators on many data sets at once: every (data set, estimator) run is one job in one
-pool of worker processes, so two cores stay busy until the last run (a pool of whole Monte Carlo
-seeds left one core idle while the odd seed ran alone), and runs already made by the same code on
-the same stream come from the run cache (`bench.core.run_cache`) instead of being repeated.
+"""Many estimators on many data sets at once: every (data set, estimator) run is one task of the
+engine (`bench.core.engine`, Dask), so every worker stays busy until the last run (a pool of
+whole Monte Carlo seeds left one core idle while the odd seed ran alone), and runs already made by
+the same code on the same stream come from the run cache (`bench.core.run_cache`) instead of
+being repeated.
 
 A data set is named by a `Source`, any picklable object with a `dataset()` method (a Monte
 Carlo seed of the simulated scenario, `bench.frontend.scenario.SeedSource`; a loader spec,
-`bench.data.SpecSource`), and built
-once in the parent (for the stream hashes the cache keys on; a data set that cannot be built
-is bad input, raised before any run) and once per worker; the observation stream of a simulated
-source travels to each worker once, in the pool's start-up arguments. A run's failure, a
-worker's crash, or a run past the time limit (`timeout`: its worker is killed) becomes that
-run's failed result: the other runs still finish. With one worker and no time limit the runs
-are made here, in this process; otherwise each in a worker process (`bench.core.pool.WorkerPool`).
+`bench.data.SpecSource`). Every data set is built here, once (for the stream hashes the cache
+keys on; a data set that cannot be built is bad input, raised before any run), and sent to the
+cluster once: the workers read no file and need no disk shared with this process, which keeps
+the run cache. A run's failure, a worker's crash (Dask retries the run on another worker first),
+or a run past the time limit (`timeout`: its worker is killed) becomes that run's failed result:
+the other runs still finish. With one worker, no time limit and no cluster named the runs are
+made here, in this process.
 
-Every finished run is in the run cache as soon as it finishes, so a command stopped by a signal
-(`Interrupted`) keeps them: `run_all` ends its workers and lets the `Interrupted` go on, saying
-how many it kept.
+Every finished run is in the run cache as soon as it arrives, so a command stopped by a signal
+(`Interrupted`) keeps them, and the same command run again resumes where it stopped: `run_all`
+ends its workers and lets the `Interrupted` go on, saying how many it kept.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from bench.core.dataset import Dataset
-from bench.core.pool import WorkerPool
+from bench.core import engine
 from bench.core.run_cache import RunCache
 from bench.core.errors import Interrupted
 from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
@@ -42,14 +43,14 @@ def spec_name(spec: EstimatorSpec) -> str:
 
 
 class Source(Protocol):
-    """Where one data set comes from (built in the parent and in each worker: picklable)."""
+    """Where one data set comes from (built here, once)."""
 
     def dataset(self) -> Dataset: ...
 
 
 @dataclass(frozen=True, eq=False)
 class Built:
-    """A data set already built, as a `Source` (it travels to each worker pickled)."""
+    """A data set already built, as a `Source`."""
 
     data: Dataset
 
@@ -69,22 +70,10 @@ class Outcome:
 
 
 # -- the worker side -------------------------------------------------------------------------
-_SOURCES: tuple[Source, ...] = ()
-_DATASETS: dict[int, Dataset] = {}
-
-
-def _start(sources: tuple[Source, ...]) -> None:
-    global _SOURCES
-    _SOURCES = sources
-    _DATASETS.clear()
-
-
-def _run_job(index: int, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
-    """Run `spec` under the outlier policy `robust` on source `index` (in a worker, or inline)."""
-    if index not in _DATASETS:
-        _DATASETS[index] = _SOURCES[index].dataset()
+def _run_job(data: Dataset, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
+    """Run `spec` under the outlier policy `robust` on `data` (in a worker, or inline)."""
     name, factory, policy = named_spec(spec, robust)
-    return run_one(name, factory, _DATASETS[index], progress=progress, robust=policy)
+    return run_one(name, factory, data, progress=progress, robust=policy)
 
 
 # -- the parent side -------------------------------------------------------------------------
@@ -142,17 +131,14 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
 
     workers = min(workers or os.cpu_count() or 1, len(jobs))
     try:
-        if workers <= 1 and timeout is None:
-            _start(tuple(sources))
-            _DATASETS.update(enumerate(datasets))  # built above: not again
-            try:
-                for i, spec in jobs:
-                    finish(i, spec, _run_job(i, spec, robust, progress))
-            finally:
-                _start(())
+        if engine.inline(workers, timeout):
+            for i, spec in jobs:
+                finish(i, spec, _run_job(datasets[i], spec, robust, progress))
         elif jobs:
-            with WorkerPool(workers, _run_job, _start, (tuple(sources),), timeout=timeout) as pool:
-                for (i, spec, *_), end in pool.run((i, s, robust, progress) for i, s in jobs):
+            with engine.lease(workers) as runner:
+                data = {i: runner.share(datasets[i]) for i in sorted({i for i, _ in jobs})}
+                tasks = (((i, spec), (data[i], spec, robust, progress)) for i, spec in jobs)
+                for (i, spec), end in runner.run(_run_job, tasks, timeout):
                     finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
     except Interrupted as stop:
         raise Interrupted(stop.signum, kept()) from None

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize, stats
 
-from bench.core.pool import parallel_pool
+from bench.core import engine
 from bench.frontend.pipeline import (FEATURES, NoiseModel, StreamConfig, detection_features, floor_covariance,
                                      process_frame)
 from bench.frontend.scenario import Scenario
@@ -186,11 +186,11 @@ def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence
     keys = [(float(light), int(seed)) for light in lights for seed in seeds]
     chunks = np.array_split(np.array(frames), max(1, workers))
     jobs = [(scenario, light, seed, tuple(int(t) for t in c)) for light, seed in keys for c in chunks if len(c)]
-    if workers <= 1:
+    if engine.inline(workers):
         parts = [_sample_frames(*job) for job in jobs]
     else:
-        with parallel_pool(workers) as pool:
-            parts = list(pool.map(_sample_frames, *zip(*jobs)))
+        with engine.lease(workers) as runner:
+            parts = list(runner.map(_sample_frames, *zip(*jobs)))
     out = {}
     for key in keys:
         mine = [p for job, p in zip(jobs, parts) if (job[1], job[2]) == key]

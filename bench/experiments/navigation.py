@@ -32,7 +32,7 @@ from bench.core.errors import ConfigError
 from bench.frontend.frames import CameraFrame, frame_record
 from bench.frontend.pipeline import process_frame
 from bench.frontend.stream import exposures
-from bench.core.pool import parallel_pool
+from bench.core import engine
 from bench.core.runner import Factory, named_spec
 from bench.sim.building import CENTRE_X, RING, Building
 from bench.sim.render import render
@@ -323,7 +323,8 @@ def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario,
                   + ("" if r.ok else f", failed: {r.error}"), file=sys.stderr)
         return r
 
-    if workers <= 1 or len(jobs) <= 1:
+    workers = min(workers, len(jobs))
+    if engine.inline(workers):
         return tour, tuple(report(_drive(*job)) for job in jobs)
-    with parallel_pool(min(workers, len(jobs))) as pool:
-        return tour, tuple(report(r) for r in pool.map(_drive, *zip(*jobs)))
+    with engine.lease(workers) as runner:
+        return tour, tuple(report(r) for r in runner.map(_drive, *zip(*jobs)))

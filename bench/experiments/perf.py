@@ -27,7 +27,7 @@ import gtsam
 import numpy as np
 
 from bench.core.errors import ConfigError
-from bench.core.pool import BLAS_THREADS
+from bench.core.engine import BLAS_THREADS
 from bench.core.timing import median_seconds
 from bench.data import Dataset, load
 from estimators import available, create

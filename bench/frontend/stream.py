@@ -20,7 +20,7 @@ import numpy as np
 
 from bench.core.dataset import Dataset, Step
 from bench.core.errors import DataError
-from bench.core.pool import parallel_pool
+from bench.core import engine
 from bench.frontend.pipeline import StreamConfig, process_frame
 from bench.frontend.stream_cache import load_stream, save_stream
 from bench.sim.render import World, render
@@ -152,11 +152,11 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str,
     exposure = stream_exposures(len(poses), config)
     bounds = np.linspace(0, len(poses), max(1, min(workers, len(poses))) + 1).astype(int)
     chunks = [(world, poses[a:b], config, int(a), exposure[a:b]) for a, b in zip(bounds[:-1], bounds[1:])]
-    if len(chunks) == 1:
-        parts = [_compute_chunk(*chunks[0])]
+    if engine.inline(len(chunks)):
+        parts = [_compute_chunk(*chunk) for chunk in chunks]
     else:
-        with parallel_pool(len(chunks)) as pool:
-            parts = list(pool.map(_compute_chunk, *zip(*chunks)))
+        with engine.lease(len(chunks)) as runner:
+            parts = list(runner.map(_compute_chunk, *zip(*chunks)))
     observations = [obs for part_obs, _ in parts for obs in part_obs]
     return Stream(tuple(observations), np.concatenate([c for _, c in parts]), digest)
 

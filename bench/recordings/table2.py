@@ -13,7 +13,7 @@ from pathlib import Path
 
 from bench.frontend.frames import frame_record
 from bench.frontend.stream import render_frame, stream_exposures
-from bench.core.pool import parallel_pool
+from bench.core import engine
 from bench.experiments.table2 import Table2Result
 from bench.frontend.frames import CameraFrame
 from bench.recordings.rerun import PlanLayer, tracks_of, write_recording
@@ -28,26 +28,15 @@ def camera_frame(scenario: Scenario, k: int, exposure: float) -> CameraFrame:
     return frame_record(frame, pose, k, scenario.world, config)[0]
 
 
-_SCENARIO: list[Scenario] = []  # a worker's scenario (set once, at its start)
-
-
-def _start(scenario: Scenario) -> None:
-    _SCENARIO[:] = [scenario]
-
-
-def _frame_in_worker(k: int, exposure: float) -> CameraFrame:
-    return camera_frame(_SCENARIO[0], k, exposure)
-
-
 def camera_frames(scenario: Scenario, every: int, workers: int = 1) -> Iterator[CameraFrame]:
     """Every `every`-th frame of the route in order, rendered in `workers` processes."""
     steps = list(range(0, len(scenario.route.truth), every))
     exposure = stream_exposures(len(scenario.route.truth), scenario.stream_config)[steps]
-    if workers <= 1:
+    if engine.inline(workers):
         yield from (camera_frame(scenario, k, e) for k, e in zip(steps, exposure))
         return
-    with parallel_pool(workers, _start, (scenario,)) as pool:
-        yield from pool.map(_frame_in_worker, steps, exposure, chunksize=8)
+    with engine.lease(workers) as runner:
+        yield from runner.map(camera_frame, steps, exposure, shared=scenario)
 
 
 def record_table2(result: Table2Result, path: Path, frame_every: int = 5, workers: int = 1) -> Path:
