@@ -150,3 +150,37 @@ def test_work_is_done_here_only_with_one_worker_no_limit_and_no_cluster_named(mo
     assert engine.inline(1) and not engine.inline(2) and not engine.inline(1, timeout=5.0)
     monkeypatch.setenv(SCHEDULER_VARIABLE, "tcp://10.0.0.5:8786")
     assert not engine.inline(1)
+
+
+def test_the_ledger_counts_idle_time_between_the_tasks_of_one_worker_only():
+    from bench.core.engine import Ledger, _Done
+
+    ledger = Ledger(starting=1.0, handing_over=0.5, workers=2)
+    ledger.add([_Done(None, "a", 0.0, 2.0, 0.25), _Done(None, "a", 2.5, 4.0, 0.0),  # a: idle 0.5 s between
+                _Done(None, "b", 0.1, 5.0, 0.25)])  # b: one task, no gap
+    assert ledger.tasks == 3 and ledger.idle == pytest.approx(0.5) and ledger.unpickling == pytest.approx(0.5)
+    assert ledger.working == pytest.approx(2.0 - 0.25 + 1.5 + 4.9 - 0.25)
+    assert ledger.cost == pytest.approx(1.0 + 0.5 + (0.5 + 0.5) / 2)
+
+
+def test_a_command_writes_its_engines_ledger_where_the_variable_says(cache, tmp_path, monkeypatch):
+    path = tmp_path / "ledger.jsonl"
+    monkeypatch.setenv(engine.LEDGER_VARIABLE, str(path))
+    table2(cache, tmp_path / "out", "--workers", "2")
+    (line,) = path.read_text().splitlines()
+    said = json.loads(line)
+    assert said["tasks"] == 4 and said["workers"] == 2  # two seeds of two estimators, the stream cached
+    assert said["working"] > 0 and said["starting"] > 0 and said["cost"] >= said["starting"]
+
+
+def test_perf_engine_times_the_same_sweep_on_one_worker_and_on_two():
+    from bench.experiments.perf_engine import run_perf_engine
+    from bench.reports.perf_engine import markdown
+
+    result = run_perf_engine(("ekf",), (1.0,), seeds=2, steps=STEPS)
+    assert [(t.workers, t.runs, t.failed) for t in result.timings] == [(1, 4, 0), (2, 4, 0)]
+    assert all(t.ledger.tasks == 4 and t.ledger.workers == t.workers for t in result.timings)  # on the cluster
+    text = markdown(result, "vslam-bench perf-engine")
+    assert "| 2 | 4 | 0 |" in text and "Target: scaling efficiency >= 90% at 2 workers" in text
+    with pytest.raises(ValueError, match="must start with 1"):
+        run_perf_engine(("ekf",), (1.0,), seeds=1, steps=STEPS, workers=(2,))

@@ -62,6 +62,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
              "building, per-update scaling (results/perf.md)"),
     "perf-table2": ("bench.cli.perf_table2", "wall time and peak memory of the main job, cold, warm and with "
                     "--recompute (results/perf_table2.md)"),
+    "perf-engine": ("bench.cli.perf_engine", "a demonstration sweep of 510 runs on the Dask LocalCluster with 1 "
+                    "and 2 workers: runs per minute, scaling efficiency, the engine's cost (results/engine.md)"),
     "perf-recording": ("bench.cli.perf_recording",
                        "size and write time of a full-length Rerun recording (results/recording_size.md)"),
     "perf-memory": ("bench.cli.perf_memory", "peak memory of `run` per estimator, each in a fresh process, on "

@@ -238,6 +238,7 @@ class Engine:
         self._deaths = _Deaths()
         self._lock = threading.Lock()
         self.ledger = Ledger()
+        self.in_process = True  # whether one worker's work without a time limit is done here (`inline`)
 
     # -- life --------------------------------------------------------------------------------
     @property
@@ -370,7 +371,7 @@ class Engine:
 
     def _submit(self, function: Callable[..., Any], args: tuple) -> Any:
         start = time.perf_counter()
-        future = self._client.submit(_call, function, *args, pure=False)
+        future = self.client.submit(_call, function, *args, pure=False)
         self.ledger.handing_over += time.perf_counter() - start
         return future
 
@@ -382,8 +383,7 @@ class Engine:
         and its worker killed."""
         from distributed import wait
 
-        client = self.client
-        running = {self._submit(function, args): label for label, args in tasks}
+        running = {self._submit(function, args): label for label, args in tasks}  # the cluster starts here
         done: list[_Done] = []
         try:
             while running:
@@ -400,7 +400,8 @@ class Engine:
                 for future in self._overdue(running, timeout):
                     yield running.pop(future), Finished(failure=self._kill(future, timeout))
         finally:
-            client.cancel(list(running), force=True)
+            if running:
+                self._client.cancel(list(running), force=True)
             self.ledger.add(done)
 
     def _poll(self, running: dict[Any, Any], timeout: float | None) -> float | None:
@@ -467,10 +468,12 @@ _SESSION: list[Engine] = []
 
 
 @contextmanager
-def session(address: str | None = None) -> Iterator[Engine]:
+def session(address: str | None = None, in_process: bool = True) -> Iterator[Engine]:
     """Inside, every `lease` gets this engine: on the cluster at `address` (else
-    DASK_SCHEDULER_ADDRESS), or on one LocalCluster started by the first lease."""
+    DASK_SCHEDULER_ADDRESS), or on one LocalCluster started by the first lease. `in_process`
+    False: even one worker's work goes to the cluster (a benchmark of the engine)."""
     with Engine(scheduler_address(address)) as engine:
+        engine.in_process = in_process
         _SESSION.append(engine)
         try:
             yield engine
@@ -479,8 +482,11 @@ def session(address: str | None = None) -> Iterator[Engine]:
 
 
 def remote() -> bool:
-    """Whether work goes to a cluster named by its address (so never inline)."""
-    return (not _SESSION[-1].local) if _SESSION else scheduler_address() is not None
+    """Whether work goes to a cluster, whatever its size: one named by its address, or the
+    session's when it keeps no work in this process."""
+    if _SESSION:
+        return not (_SESSION[-1].local and _SESSION[-1].in_process)
+    return scheduler_address() is not None
 
 
 def inline(workers: int, timeout: float | None = None) -> bool:

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -92,35 +92,42 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
     "source i"); `progress`: each run's progress bar (`bench.core.progress.MODES`)."""
     cache = cache or RunCache(None)
     names = list(names) if names is not None else [f"source {i}" for i in range(len(sources))]
-    datasets = [s.dataset() for s in sources]
     spec_names = [spec_name(s) for s in specs]
     if len(set(spec_names)) != len(spec_names):
         raise ValueError(f"estimator names must be unique, got {spec_names}")
-    wanted: list[tuple[int, EstimatorSpec]] = [(i, s) for i in range(len(sources)) for s in specs]
-    wanted += [(i, REFERENCE_ESTIMATOR) for i, d in enumerate(datasets) if needs_batch(d, spec_names)]
+    datasets: list[Dataset] = []
     results: dict[tuple[int, str], RunResult] = {}
     keys: dict[tuple[int, str], str | None] = {}
-    jobs = []
-    for i, spec in wanted:
-        name = spec_name(spec)
-        key = cache.key(name, datasets[i].stream_hash(), named_spec(spec, robust)[2]) if isinstance(spec, str) else None
-        hit = cache.get(key, name)
-        if hit is not None:
-            results[(i, name)] = hit
-        else:
-            keys[(i, name)] = key
-            jobs.append((i, spec))
-    cached = len(results)
-    if cached:
-        print(f"{label}: {cached} of {len(wanted)} runs read from the run cache {cache.directory} "
-              "(same stream, same code; --recompute runs them again)", file=sys.stderr)
+    jobs: list[tuple[int, EstimatorSpec]] = []
+    hits = 0
+
+    def missing() -> Iterator[tuple[int, EstimatorSpec]]:
+        """The runs the cache does not hold, each as soon as its data set is built (so that the
+        workers start on the first while the others are built)."""
+        nonlocal hits
+        for i, source in enumerate(sources):
+            datasets.append(data := source.dataset())
+            for spec in [*specs, *([REFERENCE_ESTIMATOR] if needs_batch(data, spec_names) else [])]:
+                name = spec_name(spec)
+                key = cache.key(name, data.stream_hash(), named_spec(spec, robust)[2]) if isinstance(spec, str) else None
+                hit = cache.get(key, name)
+                if hit is not None:
+                    results[(i, name)] = hit
+                    hits += 1
+                else:
+                    keys[(i, name)] = key
+                    jobs.append((i, spec))
+                    yield i, spec
+        if hits:
+            print(f"{label}: {hits} of {hits + len(jobs)} runs read from the run cache {cache.directory} "
+                  "(same stream, same code; --recompute runs them again)", file=sys.stderr)
 
     def finish(i: int, spec: EstimatorSpec, result: RunResult) -> None:
         name = spec_name(spec)
         results[(i, name)] = result
         cache.put(keys[(i, name)], result)
         state = f"{result.seconds:.1f} s" if result.ok else "FAILED"
-        print(f"{label}: {len(results) - cached}/{len(jobs)} {name} on {names[i]} done ({state})", file=sys.stderr)
+        print(f"{label}: {len(results) - hits}/{len(jobs)} {name} on {names[i]} done ({state})", file=sys.stderr)
 
     def kept() -> str:
         """What an interruption leaves: the finished runs stored in the cache."""
@@ -129,15 +136,21 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
         n = sum(1 for k, r in results.items() if keys.get(k) is not None and r.ok)  # as cache.put stores
         return f"{n} finished run{'' if n == 1 else 's'} kept in the run cache {cache.directory}"
 
-    workers = min(workers or os.cpu_count() or 1, len(jobs))
+    workers = min(workers or os.cpu_count() or 1, len(sources) * (len(specs) + 1))
     try:
         if engine.inline(workers, timeout):
-            for i, spec in jobs:
+            for i, spec in list(missing()):  # every data set built before any run
                 finish(i, spec, _run_job(datasets[i], spec, robust, progress))
-        elif jobs:
+        else:  # the cluster starts with the first run the cache does not hold, if any
             with engine.lease(workers) as runner:
-                data = {i: runner.share(datasets[i]) for i in sorted({i for i, _ in jobs})}
-                tasks = (((i, spec), (data[i], spec, robust, progress)) for i, spec in jobs)
+                shared: dict[int, engine.Shared] = {}
+
+                def data_of(i: int) -> engine.Shared:  # pickled once, with its first run
+                    if i not in shared:
+                        shared[i] = runner.share(datasets[i])
+                    return shared[i]
+
+                tasks = (((i, spec), (data_of(i), spec, robust, progress)) for i, spec in missing())
                 for (i, spec), end in runner.run(_run_job, tasks, timeout):
                     finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
     except Interrupted as stop:
@@ -146,4 +159,4 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
         benchmark_of(d, tuple(results[(i, n)] for n in spec_names), robust, results.get((i, REFERENCE_ESTIMATOR)))
         for i, d in enumerate(datasets)
     )
-    return Outcome(benchmarks, len(jobs), cached, tuple(cache.unreadable))
+    return Outcome(benchmarks, len(jobs), hits, tuple(cache.unreadable))

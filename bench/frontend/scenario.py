@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +27,19 @@ from estimators.models import between
 
 DEFAULT_LIGHT = 1.0  # "strong office lighting", the renderer's documented level 1
 DATASET_NAME = "dlr-sim"
+
+
+@lru_cache(maxsize=4)
+def _building(world_seed: int) -> Building:
+    """The building of `world_seed`, built once per process for all the scenarios in it (a
+    sweep's differ in light and filter only)."""
+    return build(seed=world_seed)
+
+
+@lru_cache(maxsize=4)
+def _route(world_seed: int) -> Route:
+    """The route through the building of `world_seed`, planned and driven once per process."""
+    return plan_and_drive(_building(world_seed))
 
 
 def world_of(building: Building) -> World:
@@ -63,7 +76,7 @@ class Scenario:
 
     @cached_property
     def building(self) -> Building:
-        return build(seed=self.world_seed)
+        return _building(self.world_seed)
 
     @cached_property
     def world(self) -> World:
@@ -71,7 +84,7 @@ class Scenario:
 
     @cached_property
     def route(self) -> Route:
-        route = plan_and_drive(self.building)
+        route = _route(self.world_seed)
         if self.max_steps is not None:
             route = replace(route, truth=route.truth[: self.max_steps + 1])
         return route

@@ -1,0 +1,91 @@
+"""Benchmark of the engine (issue 13): a demonstration sweep of at least 500 estimator runs on
+a LocalCluster of one worker, then of two, the same runs each time: runs per minute, the scaling
+efficiency (the rate with two workers over twice the rate with one; the target is >= 90 %) and
+the engine's own account of its cost (`bench.core.engine.Ledger`).
+
+The sweep is `bench.experiments.sweep.run_sweep` itself, on the first `steps` steps of the
+simulated building: every light of `lights` with the light filter on and off, `seeds` Monte
+Carlo seeds and the estimators of `estimators`, every run made again (no run cache). The
+observation streams are built first, apart from the timing. Even one worker's runs go to the
+cluster (`engine.session(in_process=False)`), so both rates are the cluster's.
+
+`run_perf_engine` returns a `PerfEngineResult`; `bench.reports.perf_engine` writes it to
+results/engine.md (`vslam-bench perf-engine`).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from bench.core import engine
+from bench.core.engine import Ledger
+from bench.core.run_cache import RunCache
+from bench.experiments.sweep import run_sweep
+from bench.frontend.scenario import Scenario
+
+ESTIMATORS = ("ekf", "ckf", "ekf-fej", "srckf", "isam2")
+LIGHTS = (0.0, 1.0, 2.0)
+SEEDS = 17  # 3 lights x 2 filter settings x 17 seeds x 5 estimators = 510 runs
+STEPS = 200
+WORKERS = (1, 2)
+
+
+@dataclass(frozen=True)
+class SweepTiming:
+    """One timed sweep: its workers, runs, failed runs, wall seconds and the engine's ledger."""
+
+    workers: int
+    runs: int
+    failed: int
+    seconds: float
+    ledger: Ledger
+
+    @property
+    def per_minute(self) -> float:
+        return 60.0 * self.runs / self.seconds
+
+
+@dataclass(frozen=True)
+class PerfEngineResult:
+    estimators: tuple[str, ...]
+    lights: tuple[float, ...]
+    seeds: int
+    steps: int
+    timings: tuple[SweepTiming, ...]
+
+    def efficiency(self, workers: int) -> float:
+        """The rate with `workers` workers over `workers` times the rate with one."""
+        rate = {t.workers: t.per_minute for t in self.timings}
+        return rate[workers] / (workers * rate[1])
+
+
+def run_perf_engine(estimators: Sequence[str] = ESTIMATORS, lights: Sequence[float] = LIGHTS, seeds: int = SEEDS,
+                    steps: int = STEPS, workers: Sequence[int] = WORKERS,
+                    on_timing: Callable[[SweepTiming], None] | None = None) -> PerfEngineResult:
+    """The sweep once per worker count of `workers` (the first must be 1), timed."""
+    if not workers or workers[0] != 1:
+        raise ValueError(f"the worker counts must start with 1 (the rate efficiency is measured against), got {workers}")
+    timings = []
+    with tempfile.TemporaryDirectory() as tmp:
+        base = Scenario(cache_dir=Path(tmp) / "streams", max_steps=steps)
+        for light in lights:  # the streams first, apart from the timing
+            for use_filter in (True, False):
+                replace(base, light=light, use_filter=use_filter).stream(quiet=True)
+        for n in workers:
+            with engine.session(in_process=False) as cluster:
+                cluster.grow(n)
+                cluster.client  # started before the clock: its start-up is in the ledger, not the rate
+                start = time.perf_counter()
+                sweep = run_sweep(list(estimators), lights, seeds, base, workers=n, cache=RunCache(None))
+                seconds = time.perf_counter() - start
+                ledger = replace(cluster.ledger)
+            records = sweep.records
+            timing = SweepTiming(n, len(records), sum(1 for r in records if not r.ok), seconds, ledger)
+            timings.append(timing)
+            if on_timing is not None:
+                on_timing(timing)
+    return PerfEngineResult(tuple(estimators), tuple(lights), seeds, steps, tuple(timings))
