@@ -6,8 +6,9 @@ An `Engine` is a Dask client: on a `LocalCluster` it starts itself, one single-t
 per CPU by default (single-threaded BLAS: two processes each spinning two OpenBLAS threads on a
 2-core machine ran a seed several times slower), or on a cluster already running, named by its
 scheduler's address (`--scheduler ADDRESS`, else the DASK_SCHEDULER_ADDRESS variable, Dask's own).
-Everything a task needs travels with it (scattered once, not read from a disk the workers
-share), and everything it returns comes back to this process, which keeps the run cache.
+Everything a task needs travels with it (what many tasks take, e.g. a data set, pickled once
+here: `Shared`; nothing is read from a disk the workers would have to share), and everything it
+returns comes back to this process, which keeps the run cache.
 
 What Dask does not do, this module adds:
 
@@ -22,7 +23,8 @@ What Dask does not do, this module adds:
   is this process's decision) and stay quiet: Dask's own logging below errors is silenced.
 
 `session` makes one engine the one every step of a command shares (its cluster starts at the
-first step that needs one); outside a session, `lease` starts a cluster for one step.
+first step that needs one); outside a session, `lease` starts a cluster for one step. Each
+engine keeps a `Ledger` of what it cost (results/perf_table2.md and results/engine.md quote it).
 """
 
 from __future__ import annotations
