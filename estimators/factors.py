@@ -170,6 +170,14 @@ def pose_marginal(values: gtsam.Values, marginal: Callable[[int], np.ndarray], s
     return mean, pose_cov_from_gtsam(mean, marginal(key))
 
 
+def online_pose(solver, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pose after `step` steps and its world-frame covariance as an incremental `solver`
+    (an `ISAM2`, a fixed-lag smoother) estimates it now, read without solving for anything else."""
+    key = pose_key(step)
+    mean = pose_array(solver.calculateEstimatePose2(key))
+    return mean, pose_cov_from_gtsam(mean, solver.marginalCovariance(key))
+
+
 def pose_covariances(values: gtsam.Values, marginal: Callable[[int], np.ndarray], steps: int) -> np.ndarray:
     """(steps + 1, 3, 3): the world-frame covariance of every pose X(0..steps) of a solution
     (`pose_marginal`'s), a smoother's `trajectory_covariances`."""
@@ -203,7 +211,6 @@ class GraphBuilder:
         self.all_factors = gtsam.NonlinearFactorGraph()
         self._factors = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
-        self._observed_steps = 0  # steps with observations among the pending ones
         self.guess = pose
         self._add(prior_factor(pose, cov))
         self._values.insert(pose_key(0), gtsam.Pose2(*pose))
@@ -226,23 +233,20 @@ class GraphBuilder:
             if obs.landmark not in self.landmark_ids:
                 self.landmark_ids.add(obs.landmark)
                 self._values.insert(landmark_key(obs.landmark), inverse_observe(self.guess, obs.xy))
-        self._observed_steps += bool(observations)
 
     @property
     def pending(self) -> bool:
         """Whether factors await a solver."""
         return self._factors.size() > 0
 
-    @property
-    def pending_observed_steps(self) -> int:
-        """How many of the pending steps carry observations."""
-        return self._observed_steps
+    def peek(self) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+        """The pending factors and the initial guesses of their new variables, left pending."""
+        return self._factors, self._values
 
     def take(self) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
         """The pending factors and the initial guesses of their new variables; clears them."""
         out = self._factors, self._values
         self._factors, self._values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        self._observed_steps = 0
         return out
 
     def pose_keys(self) -> list[int]:

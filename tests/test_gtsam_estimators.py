@@ -332,14 +332,14 @@ def _run_querying(est, scenario):
 
 @pytest.mark.parametrize(
     "settings, feed",
-    [({}, run), ({"update_every": 5}, run), ({"settle_growth": 0.0}, _run_querying)],
-    ids=["one hand-over", "many hand-overs", "a query every step"],
+    [({}, run), ({"update_every": 5}, run), ({"update_every": 5}, _run_querying)],
+    ids=["one hand-over", "many hand-overs", "a pose() every step"],
 )
 def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
     """iSAM2 under Huber, on its coarse incremental settings plus a settle that relinearises
     everything, lands on the batch's Huber optimum: queried once at the end after one hand-over (the default
-    batching on 96 steps) or many, or queried at every step with every query settling fully (so
-    that iSAM2 carries on from each restart). Tolerance: the settle stops once a pass moves no
+    batching on 96 steps) or many, or with its online pose() asked at every step as well (which
+    settles nothing). Tolerance: the settle stops once a pass moves no
     pose by more than 1 mm and the passes contract (Gauss-Newton reweighting, ratio below 1/2
     here), so what is left is below 1 mm; LM stops at 1e-9 relative. 2 mm leaves a factor 2;
     without the full settle the same settings end more than 1 cm away, so the check tells the
@@ -356,6 +356,53 @@ def test_huber_settle_reaches_the_batch_huber_optimum(settings, feed) -> None:
 
     assert distance(feed(create("isam2", robust=Robust("huber"), **settings), dirty)) < 2e-3
     assert distance(feed(create("isam2", robust=Robust("huber"), **settings, settle_all=False), dirty)) > 1e-2
+
+
+def _answers(est) -> dict[str, np.ndarray]:
+    """Every settled answer of a smoother: path, landmarks and their covariances."""
+    out = {"trajectory": est.trajectory(), "trajectory covariances": est.trajectory_covariances()}
+    for lid, (mean, cov) in est.landmarks().items():
+        out[f"landmark {lid}"] = np.concatenate([mean, cov.ravel()])
+    return out
+
+
+@pytest.mark.parametrize("robust", [None, Robust("huber", 3.0)], ids=["gaussian", "huber:3"])
+def test_asking_online_changes_no_answer(robust) -> None:
+    """The settled answers do not depend on how often anyone asked along the way: a run asked
+    pose() at every step, and trajectory() and landmarks() every 10 steps, ends exactly where a
+    run never asked ends (the queries work on copies; the hand-over schedule alone feeds
+    iSAM2). Before, each query settled into iSAM2, so a run asked every 50 steps on the
+    building ended 0.6 mm of RMSE away from one never asked."""
+    problem = square_loop(2, noise=1.0, seed=3)
+    quiet = run(ISAM2SLAM(robust=robust, update_every=7), problem)
+    asked = ISAM2SLAM(robust=robust, update_every=7)
+    online = []
+    for k in feed(asked, problem.prior_pose, problem.prior_cov, problem.initial_observations, problem.steps):
+        online.append(asked.pose()[0])
+        if k % 10 == 5:
+            asked.trajectory(), asked.landmarks()
+    expected, got = _answers(quiet), _answers(asked)
+    assert got.keys() == expected.keys()
+    for key in expected:
+        np.testing.assert_allclose(got[key], expected[key], rtol=0, atol=1e-12, err_msg=key)
+    np.testing.assert_allclose(online[-1], quiet.pose()[0], rtol=0, atol=1e-12)
+
+
+def test_the_online_answer_settles_nothing_and_is_near_the_settled_one(monkeypatch) -> None:
+    """pose() answers from the incremental iSAM2 with what is pending, never from a settle; on
+    a noisy loop under the default policy its mean is within 5 cm of the settled last pose (it
+    has not reweighted every observation; measured: 1.5 cm) and its covariance a symmetric
+    positive definite 3 x 3 within 20 % of the settled marginal (measured: 8 %)."""
+    est = run(ISAM2SLAM(update_every=7), square_loop(2, noise=1.0, seed=3))
+    monkeypatch.setattr(est, "_settle", lambda: pytest.fail("pose() settled"))
+    mean, cov = est.pose()
+    monkeypatch.undo()
+    assert cov.shape == (3, 3) and np.allclose(cov, cov.T, rtol=0, atol=1e-15)
+    assert np.linalg.eigvalsh(cov).min() > 0
+    settled_mean, settled_cov = est.trajectory()[-1], est.trajectory_covariances()[-1]
+    assert 0 < _wrapped_max_diff(mean, settled_mean) < 0.05
+    assert np.linalg.norm(cov - settled_cov) < 0.2 * np.linalg.norm(settled_cov)
+    np.testing.assert_array_equal(est.pose()[0], mean)  # the settle left the online answer as it was
 
 
 def test_time_series_equals_reading_each_pose() -> None:

@@ -14,9 +14,9 @@ Kalman-type filters) or every `pose_covariance_every` steps (iSAM2), else not at
 online NEES is n/a); the NIS of each update (`nis()`, the filters); the covariance of every
 final pose (`trajectory_covariances()`, the smoothers), asked after trajectory(). Of these only
 the pose() calls of an estimator whose covariance is not cheap count in `seconds`: answering
-them is its own work (iSAM2 settles), which its later calls then need not do; and such an
-estimator is asked only on a data set with ground truth, the one kind an online NEES can be
-measured on (Victoria Park's iSAM2 is not slowed for nothing).
+them is its own work (iSAM2 computes a marginal); and such an estimator is asked only on a data
+set with ground truth, the one kind an online NEES can be measured on (Victoria Park's iSAM2 is
+not slowed for nothing).
 
 Whatever an estimator raises fails its run only, BaseException included (a plug-in calling
 sys.exit() fails its row with "called sys.exit(3)", the other rows finish): only the user
