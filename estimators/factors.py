@@ -207,7 +207,8 @@ class GraphBuilder:
         pose, cov = prior(pose, cov)
         self.prior_pose, self.prior_cov = pose, cov
         self.step = 0
-        self.landmark_ids: set[int] = set()
+        self.landmark_ids: set[int] = set()  # every landmark seen since the reset
+        self._dropped: set[int] = set()  # seen, but their variables gone from the solver
         self.all_factors = gtsam.NonlinearFactorGraph()
         self._factors = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
@@ -230,9 +231,15 @@ class GraphBuilder:
             landmark_key(obs.landmark)  # validates the id before anything is added
         for obs in observations:
             self._add(xy_factor(self.step, obs, self.robust))
-            if obs.landmark not in self.landmark_ids:
+            if obs.landmark not in self.landmark_ids or obs.landmark in self._dropped:
                 self.landmark_ids.add(obs.landmark)
+                self._dropped.discard(obs.landmark)
                 self._values.insert(landmark_key(obs.landmark), inverse_observe(self.guess, obs.xy))
+
+    def drop_landmark(self, landmark: int) -> None:
+        """The solver has dropped this landmark's variable (a fixed-lag smoother marginalised
+        it): its next sighting brings a new initial guess."""
+        self._dropped.add(landmark)
 
     @property
     def pending(self) -> bool:

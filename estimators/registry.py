@@ -6,7 +6,8 @@ A third-party package declares, in its pyproject.toml,
     my-filter = "my_package.module:MyFilter"
 
 and `available()` lists it (after the built-ins; `plugins()` lists the plug-ins alone),
-`create("my-filter", **params)` builds it; nothing in this project changes.
+`create("my-filter", **params)` builds it; nothing in this project changes. `defaults()` are the
+built-ins a command runs when none is named (all but `WHEN_NAMED`).
 
 Every function taking a name also takes a configured one, "NAME[KEY=VALUE,...]"
 (`estimators.configuration`): NAME's factory with those constructor keywords bound.
@@ -37,7 +38,12 @@ BUILTINS: dict[str, str] = {
     "srckf": "estimators.srckf:SRCKFSLAM",
     "isam2": "estimators.isam2:ISAM2SLAM",
     "batch": "estimators.batch:BatchSLAM",
+    "fixed-lag": "estimators.fixed_lag:FixedLagSLAM",
 }
+# Built-ins that run only when asked for (by name or configuration), as a plug-in does: the
+# fixed-lag smoother is a family whose members are its lags (`vslam-bench factor-graphs`), and
+# running one by default would change every default table and its time.
+WHEN_NAMED = frozenset({"fixed-lag"})
 
 
 class UnknownEstimatorError(KeyError):
@@ -55,6 +61,11 @@ def plugins() -> list[str]:
     """The installed plug-ins, sorted by name (an entry point named like a built-in is not one:
     the built-in wins)."""
     return sorted(n for n in _plugins() if n not in BUILTINS)
+
+
+def defaults() -> list[str]:
+    """The built-ins a command runs when none is named: every one but those in WHEN_NAMED."""
+    return [name for name in BUILTINS if name not in WHEN_NAMED]
 
 
 def available() -> list[str]:

@@ -19,7 +19,7 @@ from estimators import registry
 
 WORKING, BROKEN = "dead-reckoning", "broken-plugin"
 STEPS = 5  # the simulated building's first steps: enough for a row, cheap to build
-BUILT_INS = list(registry.BUILTINS)
+BUILT_INS = registry.defaults()  # what runs when none is named
 
 
 @pytest.fixture

@@ -13,7 +13,7 @@ from bench.data.dlr import read_dlr, truth_path, write_dlr
 from bench.data.parsing import LANDMARK_ID
 from estimators import Observation, Odometry
 from estimators.models import between, compose, inverse_observe, observe, wrap_angle
-from estimators.registry import BUILTINS
+from estimators.registry import defaults
 
 STEP_LINE = "STEP img.0000.pgm 0.001 -0.15 0.01 1.6e-05 -2e-09 1.4e-05 2.1e-05 -4e-08 0.00026"
 LANDMARK_LINE = "LANDMARK_C -0.25 -3.1 0.93 0.0017 0.00016 0.0037 4"
@@ -297,4 +297,4 @@ def test_the_readmes_run_on_the_real_excerpt_succeeds(excerpt: Path, tmp_path: P
     assert main(["run", "--dataset", f"dlr:{excerpt}", "--no-rerun", "--out", str(tmp_path / "out")]) == 0
     table = capsys.readouterr().out
     rows = [line for line in table.splitlines() if line.startswith("| ") and "| status |" not in line]
-    assert len(rows) == len(BUILTINS) and all(line.split("|")[2].strip() == "ok" for line in rows), table
+    assert len(rows) == len(defaults()) and all(line.split("|")[2].strip() == "ok" for line in rows), table

@@ -9,7 +9,7 @@ from pathlib import Path
 from plugin_support import PLUGIN_NAME, run_with_plugin
 
 from bench.cli.options import PLUGINS_WHEN
-from estimators.registry import BUILTINS
+from estimators import registry
 
 
 def test_installed_plugin_runs_through_the_command_line(plugin_site: Path, shared_data: Path, tmp_path: Path):
@@ -22,7 +22,7 @@ def test_installed_plugin_runs_through_the_command_line(plugin_site: Path, share
     default = run_with_plugin(plugin_site, "-m", "bench", "run", "--dataset", f"dlr:{excerpt}", "--out",
                               str(tmp_path / "default"), "--progress", "never", "--no-rerun")
     assert default.returncode == 0, default.stderr
-    assert list(json.loads((tmp_path / "default" / "metrics.json").read_text())) == list(BUILTINS)
+    assert list(json.loads((tmp_path / "default" / "metrics.json").read_text())) == registry.defaults()
 
     done = run_with_plugin(
         plugin_site, "-m", "bench", "run", "--dataset", f"dlr:{excerpt}",

@@ -27,7 +27,8 @@ def run(args: argparse.Namespace) -> int:
     plugins = registry.plugins()
     print("estimators:")
     for name in registry.available():
-        print(f"  {name}" + ("  (plug-in)" if name in plugins else "") + f"  keys: {_keys(name)}")
+        marks = "  (plug-in)" if name in plugins else "  (runs when named)" if name in registry.WHEN_NAMED else ""
+        print(f"  {name}{marks}  keys: {_keys(name)}")
     if plugins:
         print(f"  {PLUGINS_WHEN}")
     print("  a configuration runs one with some keys set: NAME[KEY=VALUE,...], e.g. 'isam2[relinearize_skip=1]'")

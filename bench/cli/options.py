@@ -78,13 +78,14 @@ def estimator_option(parser: argparse.ArgumentParser, default: str = "every buil
 
 
 def estimator_names(args: argparse.Namespace, default: Sequence[str] | None = None) -> list[str]:
-    """The estimators the options ask for: those named by --estimator, else `default` (every
-    built-in if None), and with --plugins every installed plug-in besides; each checked by the
+    """The estimators the options ask for: those named by --estimator, else `default` (the
+    registry's defaults() if None: every built-in but those run only when named), and with
+    --plugins every installed plug-in besides; each checked by the
     registry (a configuration, NAME[KEY=VALUE,...], against its constructor too) and named as
     it is shown and stored (`estimators.registry.configure`)."""
     plugins = registry.plugins() if args.plugins else []
     try:
-        names = list(dict.fromkeys(registry.configure(n) for n in [*(args.estimators or default or registry.BUILTINS),
+        names = list(dict.fromkeys(registry.configure(n) for n in [*(args.estimators or default or registry.defaults()),
                                                                    *plugins]))
     except registry.UnknownEstimatorError as exc:
         raise ConfigError(str(exc)) from None

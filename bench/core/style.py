@@ -35,6 +35,7 @@ _BASES: dict[str, RGB] = {
     "srckf": (77, 175, 74),
     "isam2": (255, 127, 0),
     "batch": (152, 78, 163),
+    "fixed-lag": (166, 86, 40),
 }
 WALLS: RGB = (90, 90, 90)
 LANDMARKS: RGB = (120, 120, 120)  # the true landmarks (grey: no estimator's colour)
@@ -42,8 +43,10 @@ FALLBACK: tuple[RGB, ...] = (
     (247, 129, 191), (0, 139, 139), (153, 153, 0), (102, 102, 255), (204, 0, 102), (0, 0, 128),
 )
 # The line style and marker of each base (a robust variant: dashed, its base's marker); "" no marker.
-LINE_STYLES: dict[str, str] = {"truth": "-", "ekf": "-", "ckf": "-.", "srckf": ":", "isam2": "-", "batch": "-"}
-MARKERS: dict[str, str] = {"truth": "", "ekf": "o", "ckf": "s", "srckf": "^", "isam2": "D", "batch": "v"}
+LINE_STYLES: dict[str, str] = {"truth": "-", "ekf": "-", "ckf": "-.", "srckf": ":", "isam2": "-", "batch": "-",
+                               "fixed-lag": "-"}
+MARKERS: dict[str, str] = {"truth": "", "ekf": "o", "ckf": "s", "srckf": "^", "isam2": "D", "batch": "v",
+                           "fixed-lag": "p"}
 FALLBACK_MARKERS: tuple[str, ...] = ("P", "X", "*", "h", "<", ">")
 
 
