@@ -39,18 +39,24 @@ def stream_options(parser: argparse.ArgumentParser) -> None:
                         help="drive only the first STEPS steps of the route (a quick look; default all)")
 
 
-def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str) -> None:
-    """The options table2 and sweep share: seeds (default `seeds`), estimators, output
-    directory, workers, time limit, stream cache and steps."""
-    parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
-    estimator_option(parser)
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
+def run_options(parser: argparse.ArgumentParser, what: str = "estimator") -> None:
+    """How a command's runs are made and kept: workers, time limit, --recompute (of every
+    `what`), stream cache and steps."""
     workers_option(parser, "parallel processes (default: CPU count)")
     timeout_option(parser)
     parser.add_argument("--recompute", action="store_true",
-                        help="run every estimator again instead of reading runs made earlier by the same "
+                        help=f"run every {what} again instead of reading runs made earlier by the same "
                              "code on the same stream from CACHE/runs (the new runs replace them)")
     stream_options(parser)
+
+
+def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: str) -> None:
+    """The options table2 and sweep share: seeds (default `seeds`), estimators, output
+    directory, and `run_options`."""
+    parser.add_argument("--seeds", type=positive_int, default=seeds, help=seeds_help)
+    estimator_option(parser)
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
+    run_options(parser)
 
 
 def scenario_of(args: argparse.Namespace) -> Scenario:

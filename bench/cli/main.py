@@ -46,6 +46,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
                "Park, with figures and a Rerun recording"),
     "consistency": ("bench.cli.consistency", "the NEES and NIS of every estimator on the building's stream as built "
                     "and on its observations redrawn from their stated covariances (results/consistency.md)"),
+    "factor-graphs": ("bench.cli.factor_graphs", "RMSE against seconds per run of iSAM2's relinearisation settings, "
+                      "the batch solvers and the fixed-lag smoother's lags, with the filters, on the building and "
+                      "Victoria Park, the Pareto fronts drawn (results/factor_graphs.md)"),
     "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
     "export-dlr": ("bench.cli.export",
                    "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),
