@@ -98,13 +98,14 @@ def pareto_front(points: Sequence[tuple[str, float | None, float | None]]) -> tu
 @dataclass(frozen=True)
 class Point:
     """One configuration on one data set: its row over the seeds (Table 2's summary: the RMSE's
-    mean and bootstrap interval, seconds, NEES, failures) and the RMSE of its online answers
-    (pose() as the runs went, where the runner recorded it against truth; a filter's equals its
-    RMSE)."""
+    mean and bootstrap interval, seconds, NEES, failures), the RMSE of its online answers (pose()
+    as the runs went, where the runner recorded it against truth; a filter's equals its RMSE) and
+    the smallest and largest seconds of its runs (how much the machine's load moved them)."""
 
     configuration: Configuration
     row: Row
     online_rmse: float | None
+    seconds_range: tuple[float, float] | None
 
     @property
     def name(self) -> str:
@@ -161,11 +162,18 @@ def online_rmse(name: str, benchmarks: Sequence[Benchmark]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def seconds_range(name: str, benchmarks: Sequence[Benchmark]) -> tuple[float, float] | None:
+    """The smallest and largest seconds of `name`'s successful runs (None without one)."""
+    seconds = [r.seconds for bench in benchmarks for r in bench.results if r.name == name and r.ok]
+    return (min(seconds), max(seconds)) if seconds else None
+
+
 def panel(dataset: str, title: str, seeds: Sequence[int], configs: Sequence[Configuration],
           benchmarks: Sequence[Benchmark], step_seconds: float) -> Panel:
     """The points of `configs` over `benchmarks` (one per seed) and their Pareto front."""
     pairs = list(zip(seeds, benchmarks))
-    points = tuple(Point(c, summarise(c.name, pairs), online_rmse(c.name, benchmarks)) for c in configs)
+    points = tuple(Point(c, summarise(c.name, pairs), online_rmse(c.name, benchmarks), seconds_range(c.name, benchmarks))
+                   for c in configs)
     front = pareto_front([(p.name, p.row.rmse_mean, p.row.seconds) for p in points])
     return Panel(dataset, title, benchmarks[0].reference_text, tuple(seeds), tuple(b.stream_hash for b in benchmarks),
                  step_seconds, points, front)

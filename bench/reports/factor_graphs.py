@@ -13,7 +13,6 @@ from bench.core.machine import machine_line, usable_cpus
 from bench.core.style import marker, mpl_colour
 from bench.experiments.factor_graphs import (BUILDING, DEFAULT_SEEDS, VICTORIA_STEP_SECONDS, FactorGraphsResult, Panel,
                                              Point)
-from bench.reports.figures import legend_outside
 from bench.reports.files import save_figure, write_report
 from bench.reports.table2 import runs_text
 
@@ -21,7 +20,7 @@ STEM = "factor_graphs"
 FIGURE = f"{STEM}.png"
 LINEAR_BELOW = 1e-3  # m: the figure's RMSE axis is logarithmic above, linear below (an RMSE of 0 shows)
 HEADINGS = ("configuration", "name", "on the front", "runs", "RMSE m (mean [95% CI])", "online RMSE m",
-            "landmark RMSE m", "NEES", "online NEES", "seconds", "status")
+            "landmark RMSE m", "NEES", "online NEES", "seconds (mean [runs' range])", "status")
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -43,13 +42,16 @@ def _said(point: Point) -> str:
 
 def _cells(point: Point, front: Sequence[str]) -> list[str]:
     row = point.row
-    rmse = "n/a" if row.rmse_mean is None else f"{row.rmse_mean:.4f}"
+    rmse = _f(row.rmse_mean, ".4g")
     if row.rmse_ci is not None:
-        rmse += f" [{row.rmse_ci[0]:.4f}, {row.rmse_ci[1]:.4f}]"
+        rmse += f" [{row.rmse_ci[0]:.4g}, {row.rmse_ci[1]:.4g}]"
+    seconds = _f(row.seconds, ".3g")
+    if point.seconds_range is not None and row.runs > 1:
+        seconds += f" [{point.seconds_range[0]:.3g}, {point.seconds_range[1]:.3g}]"
     status = "ok" if row.ok else "failed: " + "; ".join(row.failures)
     return [point.configuration.label, f"`{point.name}`", "yes" if point.name in front else "", str(row.runs), rmse,
-            _f(point.online_rmse, ".4f"), _f(row.landmark_rmse, ".4f"), _f(row.nees, ".2f"),
-            _f(row.online_nees, ".2f"), _f(row.seconds, ".3g"), status]
+            _f(point.online_rmse, ".4g"), _f(row.landmark_rmse, ".4g"), _f(row.nees, ".3g"),
+            _f(row.online_nees, ".3g"), seconds, status]
 
 
 def panel_md(panel: Panel) -> list[str]:
@@ -82,24 +84,59 @@ def findings(panel: Panel) -> list[str]:
     filters = _family(panel, "filter")
     lines = [f"- **{panel.title}** (RMSE against {against}). The Pareto front: "
              + ", ".join(_said(p) for p in front) + "; every other configuration is beaten in both RMSE and seconds "
-             "by one of these."]
-    lines.append(f"- iSAM2's {len(isam2)} settings: RMSE {_span(isam2, 'rmse_mean', '.4f')} m in "
+             f"by one of these. {_front_spread(front)}"]
+    lines.append(f"- iSAM2's {len(isam2)} settings: RMSE {_span(isam2, 'rmse_mean', '.4g')} m in "
                  f"{_span(isam2, 'seconds', '.3g')} s; its online answers (every 50 steps, before the settle) "
                  + (_online_span(isam2) if panel.dataset == BUILDING else "are not measured without truth") + ".")
     lines.append("- The batch solvers: " + ", ".join(_said(p) for p in batch) + ".")
     if fresh:
-        nees = (f" (NEES {_span(fresh, 'nees', '.2f')}, with the prior {_span(prior, 'nees', '.2f')})"
+        nees = (f" (NEES {_span(fresh, 'nees', '.4g')}, with the prior {_span(prior, 'nees', '.4g')})"
                 if panel.dataset == BUILDING else "")
         lines.append("- The fixed-lag smoother, a landmark seen again after it left the window starting afresh: "
                      + ", ".join(_said(p) for p in fresh) + "; with the prior instead: "
-                     + ", ".join(_said(p) for p in prior) + nees + ".")
+                     + ", ".join(_said(p) for p in prior) + nees + ". " + _best_against(fresh + prior, isam2 if panel.dataset == BUILDING else (), filters))
     lines.append("- The filters: " + ", ".join(_said(p) for p in filters) + ".")
     return lines
 
 
+def _front_spread(front: Sequence[Point]) -> str:
+    """How far apart the front's members are in RMSE and seconds (a front decided by differences
+    below the seeds' spread or the machine's noise should say so)."""
+    rmse = [p.row.rmse_mean for p in front]
+    if len(front) < 2:
+        return ""
+    low, high = min(rmse), max(rmse)
+    return (f"Its members' RMSE span {low:.4g}-{high:.4g} m ({100 * (high / low - 1):.2g} % apart)" if low > 0 else
+            f"Its members' RMSE span {low:.4g}-{high:.4g} m") + (
+        f" and their seconds {front[0].row.seconds:.3g}-{front[-1].row.seconds:.3g} s.")
+
+
+def _best(points: Sequence[Point]) -> Point | None:
+    """The point of least RMSE (None without one that ran)."""
+    ok = [p for p in points if p.row.rmse_mean is not None and p.row.seconds is not None]
+    return min(ok, key=lambda p: p.row.rmse_mean) if ok else None
+
+
+def _times(point: Point, other: Point, whose: str) -> str:
+    return (f"{point.row.rmse_mean / other.row.rmse_mean:.3g} times the RMSE of {whose} ({other.configuration.label}) "
+            f"in {point.row.seconds / other.row.seconds:.3g} times its seconds")
+
+
+def _best_against(fixed_lag: Sequence[Point], isam2: Sequence[Point], filters: Sequence[Point]) -> str:
+    """The best fixed-lag configuration against iSAM2's best (where given) and the best filter."""
+    lag, smoother, kalman = _best(fixed_lag), _best(isam2), _best(filters)
+    if lag is None or kalman is None:
+        return ""
+    against = [_times(lag, smoother, "iSAM2's best")] if smoother is not None and smoother.row.rmse_mean > 0 else []
+    return f"Its best, {lag.configuration.label}, has " + " and ".join(against + [_times(lag, kalman, "the best filter")]) + "."
+
+
 def _online_span(points: Sequence[Point]) -> str:
-    values = [p.online_rmse for p in points if p.online_rmse is not None]
-    return "have an RMSE of " + (f"{min(values):.4f}-{max(values):.4f} m" if values else "n/a")
+    known = sorted((p.online_rmse, p.configuration.label) for p in points if p.online_rmse is not None)
+    if not known:
+        return "have no RMSE"
+    (low, best), (high, worst) = known[0], known[-1]
+    return f"have an RMSE from {low:.4g} m ({best}) to {high:.4g} m ({worst})"
 
 
 HOW_TO_READ = (
@@ -198,15 +235,23 @@ def figure(result: FactorGraphsResult, path: Path) -> Path:
             ax.set_yscale("log")
         else:
             ax.set_yscale("symlog", linthresh=LINEAR_BELOW)
-        for axis, values in ((ax.xaxis, [p.row.seconds for p in drawn]), (ax.yaxis, [p.row.rmse_mean for p in drawn])):
+            ax.set_ylim(bottom=0.0)
+        ax.set_ylim(top=2.0 * max(p.row.rmse_mean for p in drawn))  # room for the labels above the top point
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                axis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
             axis.set_major_formatter(ticker.FormatStrFormatter("%g"))
-            narrow = min(values) > 0 and max(values) < 10 * min(values)  # within a decade: label the minor ticks too
-            axis.set_minor_formatter(ticker.FormatStrFormatter("%g") if narrow else ticker.NullFormatter())
+            axis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel("seconds per run" + (" (mean over the seeds)" if len(panel.seeds) > 1 else ""))
         ax.set_ylabel("RMSE m, against " + ("the truth" if panel.dataset == BUILDING else "the batch optimum"))
         ax.set_title(panel.title, fontsize=9)
         ax.grid(True, which="both", color="0.9", lw=0.5)
-        legend_outside(ax, fontsize=7)
+    handles = {}
+    for ax in axes[0]:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, handle)
+    fig.legend(handles.values(), handles.keys(), loc="upper left", bbox_to_anchor=(1.0, 0.95), fontsize=8)
+    fig.tight_layout()
     return save_figure(fig, path)
 
 
