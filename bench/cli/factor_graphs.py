@@ -17,8 +17,8 @@ from bench.reports.factor_graphs import write_factor_graphs
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=positive_int, default=DEFAULT_SEEDS,
-                        help=f"Monte Carlo seeds of the building (default {DEFAULT_SEEDS}: the whole study in about "
-                             "15 minutes on 2 cores)")
+                        help=f"Monte Carlo seeds of the building (default {DEFAULT_SEEDS}: the whole study within 15 "
+                             "minutes on 2 cores, 6-9 measured)")
     parser.add_argument("--no-victoria", action="store_true", help="skip Victoria Park (the building only)")
     parser.add_argument("--out", type=Path, default=Path("results"),
                         help="output directory: factor_graphs.md and .json, figures/factor_graphs.png (default results)")

@@ -19,6 +19,7 @@ results/factor_graphs.md and its figure (`vslam-bench factor-graphs`).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -34,7 +35,7 @@ from bench.sim.route import SPEED, STEP
 from estimators.configuration import canonical
 from estimators.robust import DEFAULT, Robust
 
-DEFAULT_SEEDS = 3  # 21 configurations x 3 seeds + Victoria Park stay within ~15 minutes on 2 cores
+DEFAULT_SEEDS = 3  # 21 configurations x 3 seeds + Victoria Park: within 15 minutes on 2 cores, shared (6-9 measured)
 FILTERS = ("ekf", "ckf")
 THRESHOLDS = (0.01, 0.05, 0.1, 0.5)  # iSAM2's relinearize_threshold
 SKIPS = (1, 10)  # iSAM2's relinearize_skip
@@ -133,14 +134,15 @@ class Panel:
 
 @dataclass(frozen=True)
 class FactorGraphsResult:
-    """The study: one panel per data set, the outlier policy, and how many runs were computed now
-    or read from the run cache."""
+    """The study: one panel per data set, the outlier policy, how many runs were computed now or
+    read from the run cache, and the wall time the whole study took here."""
 
     panels: tuple[Panel, ...]
     robust: str
     computed: int
     cached: int
     cache_notes: tuple[str, ...]
+    wall_seconds: float
 
     @property
     def failures(self) -> list[tuple[str, str]]:
@@ -188,6 +190,7 @@ def run_factor_graphs(seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = No
     configurations of each (default `configurations` at each one's step period). Victoria Park's
     runs first, in a pool of their own: its configurations differ (the fixed-lag smoother's step),
     and its runs are the long ones."""
+    started = time.perf_counter()
     scenario = scenario or Scenario()
     building = configurations(BUILDING_STEP_SECONDS) if building is None else tuple(building)
     victoria_park = configurations(VICTORIA_STEP_SECONDS) if victoria_park is None else tuple(victoria_park)
@@ -205,5 +208,6 @@ def run_factor_graphs(seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = No
     panels.insert(0, panel(BUILDING, simulated_title(scenario, seeds), seed_list, building, outcome.benchmarks,
                            BUILDING_STEP_SECONDS))
     computed, cached, notes = computed + outcome.computed, cached + outcome.cached, notes + list(outcome.cache_notes)
-    return FactorGraphsResult(tuple(panels), str(robust), computed, cached, tuple(notes))
+    return FactorGraphsResult(tuple(panels), str(robust), computed, cached, tuple(notes),
+                              time.perf_counter() - started)
 
