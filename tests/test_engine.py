@@ -156,11 +156,12 @@ def test_the_ledger_counts_idle_time_between_the_tasks_of_one_worker_only():
     from bench.core.engine import Ledger, _Done
 
     ledger = Ledger(starting=1.0, handing_over=0.5, workers=2)
-    ledger.add([_Done(None, "a", 0.0, 2.0, 0.25), _Done(None, "a", 2.5, 4.0, 0.0),  # a: idle 0.5 s between
-                _Done(None, "b", 0.1, 5.0, 0.25)])  # b: one task, no gap
-    assert ledger.tasks == 3 and ledger.idle == pytest.approx(0.5) and ledger.unpickling == pytest.approx(0.5)
-    assert ledger.working == pytest.approx(2.0 - 0.25 + 1.5 + 4.9 - 0.25)
-    assert ledger.cost == pytest.approx(1.0 + 0.5 + (0.5 + 0.5) / 2)
+    ledger.add([_Done(None, "a", 0.0, 0.0, 2.0, 0.25), _Done(None, "a", 0.0, 2.5, 4.0, 0.0),  # a: idle 0.5 s
+                _Done(None, "a", 4.75, 5.0, 6.0, 0.0),  # handed over 0.75 s after a's task ended: 0.25 s idle
+                _Done(None, "b", 0.0, 0.1, 5.0, 0.25)])  # b: one task, no gap
+    assert ledger.tasks == 4 and ledger.idle == pytest.approx(0.75) and ledger.unpickling == pytest.approx(0.5)
+    assert ledger.working == pytest.approx(2.0 - 0.25 + 1.5 + 1.0 + 4.9 - 0.25)
+    assert ledger.cost == pytest.approx(1.0 + 0.5 + (0.5 + 0.75) / 2)
 
 
 def test_a_command_writes_its_engines_ledger_where_the_variable_says(cache, tmp_path, monkeypatch):
@@ -184,3 +185,20 @@ def test_perf_engine_times_the_same_sweep_on_one_worker_and_on_two():
     assert "| 2 | 4 | 0 |" in text and "Target: scaling efficiency >= 90% at 2 workers" in text
     with pytest.raises(ValueError, match="must start with 1"):
         run_perf_engine(("ekf",), (1.0,), seeds=1, steps=STEPS, workers=(2,))
+
+
+def _held_count() -> int:
+    from bench.core import held
+
+    return len(held.HELD)
+
+
+def test_a_shared_value_reaches_a_worker_started_later_and_is_released_after():
+    with Engine(workers=1) as cluster:
+        shared = cluster.share(list(range(1000)))
+        cluster.grow(2)  # a worker joining after the value was shared
+        assert set(cluster.client.run(_held_count).values()) == {1}
+        ends = dict(cluster.run(_pid_and_id, [(i, (shared, i)) for i in range(8)]))
+        assert all(e.failure is None for e in ends.values())
+        cluster.release([shared])
+        assert set(cluster.client.run(_held_count).values()) == {0}

@@ -6,9 +6,9 @@ An `Engine` is a Dask client: on a `LocalCluster` it starts itself, one single-t
 per CPU by default (single-threaded BLAS: two processes each spinning two OpenBLAS threads on a
 2-core machine ran a seed several times slower), or on a cluster already running, named by its
 scheduler's address (`--scheduler ADDRESS`, else the DASK_SCHEDULER_ADDRESS variable, Dask's own).
-Everything a task needs travels with it (what many tasks take, e.g. a data set, pickled once
-here: `Shared`; nothing is read from a disk the workers would have to share), and everything it
-returns comes back to this process, which keeps the run cache.
+Everything a task needs travels with it (what many tasks take, e.g. a data set, is sent to
+every worker once: `Shared`, `bench.core.held`; nothing is read from a disk the workers would
+have to share), and everything it returns comes back to this process, which keeps the run cache.
 
 What Dask does not do, this module adds:
 
@@ -50,9 +50,9 @@ BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 SCHEDULER_VARIABLE = "DASK_SCHEDULER_ADDRESS"
 LEDGER_VARIABLE = "VSLAM_BENCH_ENGINE_LEDGER"  # a file an engine appends its `Ledger` to, as a JSON line, as it closes
 STARTED_TOPIC = "vslam-bench-started"  # the event a task logs as it starts (its time limit counts from there)
+HELD_PREFIX = "vslam-bench-held-"  # the worker plugins holding `Shared` values
 CONNECT_TIMEOUT = 10.0  # seconds to reach a scheduler named by its address
 RESTART_TIMEOUT = 2.0  # seconds a nanny may take to restart a worker running a task past its limit
-KEEP_SHARED = 16  # `Shared` values a worker keeps unpickled
 K = TypeVar("K")
 
 
@@ -87,31 +87,17 @@ def dask_setup(worker: Any) -> None:
     os.environ.update({k: "1" for k in BLAS_THREADS})
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True)
 class Shared:
-    """A value many tasks take, pickled once here and unpickled once per worker process (the
-    last few kept there). Not Dask's scattered data, which a worker lost with it loses for
-    good, nor a task's value, which binds the tasks taking it to the worker holding it: a
-    task taking a `Shared` can run anywhere, and Dask queues it until a worker is free."""
+    """A value many tasks take, by its token: `Engine.share` sent it to every worker once
+    (`bench.core.held`), and a task's `Shared` argument is that value on the worker."""
 
     token: str
-    data: bytes
 
     def value(self) -> Any:
-        if self.token not in _VALUES:
-            while len(_VALUES) >= KEEP_SHARED:
-                del _VALUES[next(iter(_VALUES))]
-            _VALUES[self.token] = pickle.loads(self.data)
-        return _VALUES[self.token]
+        from bench.core import held
 
-
-def share(value: Any) -> Shared:
-    """`value` as a `Shared`, to hand to many tasks."""
-    data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-    return Shared(hashlib.blake2b(data, digest_size=16).hexdigest(), data)
-
-
-_VALUES: dict[str, Any] = {}  # a worker's unpickled `Shared` values, oldest first
+        return held.value(self.token)
 
 
 @dataclass(frozen=True)
@@ -121,14 +107,15 @@ class _Done:
 
     value: Any
     worker: str
+    submitted: float
     started: float
     ended: float
     unpickling: float
 
 
-def _call(function: Callable[..., Any], *args: Any) -> _Done:
+def _call(function: Callable[..., Any], submitted: float, *args: Any) -> _Done:
     """`function(*args)` on a worker, its `Shared` arguments unpickled, having said that it
-    starts (key, worker, process)."""
+    starts (key, worker, process); `submitted`: when it was handed over (this machine's clock)."""
     from distributed import get_worker
 
     started = time.time()
@@ -138,14 +125,16 @@ def _call(function: Callable[..., Any], *args: Any) -> _Done:
     values = [a.value() if isinstance(a, Shared) else a for a in args]
     unpickled = time.time()
     value = function(*values)
-    return _Done(value, worker.address, started, time.time(), unpickled - started)
+    return _Done(value, worker.address, submitted, started, time.time(), unpickled - started)
 
 
 @dataclass
 class Ledger:
     """What the engine cost, in seconds: starting (or reaching) the cluster, pickling shared
     values and handing tasks over here, the workers' unpickling, and their idle time between
-    two tasks of one batch (a task was waiting, the worker had none); and the tasks' own time."""
+    two tasks (from the end of one, or the next's hand-over if later, to the next's start: a
+    task was waiting, the worker had none; the clocks of a cluster started here); and the
+    tasks' own time."""
 
     starting: float = 0.0
     handing_over: float = 0.0
@@ -156,7 +145,7 @@ class Ledger:
     workers: int = 0
 
     def add(self, done: Sequence[_Done]) -> None:
-        """Account for one batch of tasks (all handed over before any ended)."""
+        """Account for one batch of tasks."""
         by_worker: dict[str, list[_Done]] = {}
         for d in done:
             by_worker.setdefault(d.worker, []).append(d)
@@ -164,7 +153,7 @@ class Ledger:
             self.working += d.ended - d.started - d.unpickling
         for tasks in by_worker.values():
             tasks.sort(key=lambda d: d.started)
-            self.idle += sum(max(0.0, b.started - a.ended) for a, b in zip(tasks, tasks[1:]))
+            self.idle += sum(max(0.0, b.started - max(a.ended, b.submitted)) for a, b in zip(tasks, tasks[1:]))
         self.tasks += len(done)
 
     @property
@@ -240,6 +229,7 @@ class Engine:
         self._deaths = _Deaths()
         self._lock = threading.Lock()
         self.ledger = Ledger()
+        self._held: set[str] = set()  # the tokens of the values the workers hold
         self.in_process = True  # whether one worker's work without a time limit is done here (`inline`)
 
     # -- life --------------------------------------------------------------------------------
@@ -344,12 +334,13 @@ class Engine:
     def map(self, function: Callable[..., Any], *iterables: Iterable[Any], shared: Any = None) -> Iterator[Any]:
         """`function(*args)` for the arguments of `iterables` taken together, as `map` does,
         run by the workers; the values in order, the first exception raised here. `shared` (not
-        None): passed as the first argument of every call, sent to the cluster once. A few calls
-        per worker run ahead of the one awaited, so values not yet taken stay few."""
+        None): passed as the first argument of every call, sent to the cluster once. Some calls
+        per worker run ahead of the one awaited (the workers keep working while the values are
+        used here), and no more: values not yet taken stay few."""
         client = self.client
         first = () if shared is None else (self.share(shared),)
         calls = iter(zip(*iterables))
-        ahead = 2 * max(1, self._threads())
+        ahead = 16 * max(1, self._threads())
         futures: deque[Any] = deque()
         done: list[_Done] = []
         try:
@@ -363,17 +354,32 @@ class Engine:
         finally:
             client.cancel(list(futures), force=True)
             self.ledger.add(done)
+            self.release(first)
 
     def share(self, value: Any) -> Shared:
-        """`value` as a `Shared` (`share`), its pickling counted as the engine's."""
+        """`value` sent to every worker once (a worker joining later gets it too), as the
+        `Shared` to hand to tasks in its place; `release` frees it."""
+        from bench.core.held import Holding
+
         start = time.perf_counter()
-        shared = share(value)
+        data = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
+        token = hashlib.blake2b(data, digest_size=16).hexdigest()
+        if token not in self._held:
+            self.client.register_plugin(Holding(token, data), name=f"{HELD_PREFIX}{token}")
+            self._held.add(token)
         self.ledger.handing_over += time.perf_counter() - start
-        return shared
+        return Shared(token)
+
+    def release(self, shared: Iterable[Shared]) -> None:
+        """The workers hold these values no more."""
+        for s in shared:
+            if s.token in self._held:
+                self._held.discard(s.token)
+                self.client.unregister_worker_plugin(f"{HELD_PREFIX}{s.token}")
 
     def _submit(self, function: Callable[..., Any], args: tuple) -> Any:
         start = time.perf_counter()
-        future = self.client.submit(_call, function, *args, pure=False)
+        future = self.client.submit(_call, function, time.time(), *args, pure=False)
         self.ledger.handing_over += time.perf_counter() - start
         return future
 

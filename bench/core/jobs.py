@@ -151,8 +151,11 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
                     return shared[i]
 
                 tasks = (((i, spec), (data_of(i), spec, robust, progress)) for i, spec in missing())
-                for (i, spec), end in runner.run(_run_job, tasks, timeout):
-                    finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
+                try:
+                    for (i, spec), end in runner.run(_run_job, tasks, timeout):
+                        finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
+                finally:
+                    runner.release(shared.values())
     except Interrupted as stop:
         raise Interrupted(stop.signum, kept()) from None
     benchmarks = tuple(
