@@ -202,3 +202,12 @@ def test_a_shared_value_reaches_a_worker_started_later_and_is_released_after():
         assert all(e.failure is None for e in ends.values())
         cluster.release([shared])
         assert set(cluster.client.run(_held_count).values()) == {0}
+
+
+def test_two_commands_at_once_start_their_clusters_without_a_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # Dask warns when its port 8787 is taken by another cluster
+        with Engine(workers=1) as first, Engine(workers=1) as second:
+            assert first.client.scheduler.address != second.client.scheduler.address

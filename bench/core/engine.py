@@ -266,7 +266,10 @@ class Engine:
             with _ctrl_c_ignored_by_children(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
                 self._cluster = LocalCluster(
                     n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR, preload=[__name__],
+                    # no dashboard; the scheduler's own HTTP server (health, metrics) on a free port,
+                    # not Dask's 8787, which a second command at the same time would find taken
+                    dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                    silence_logs=logging.ERROR, preload=[__name__],
                     env={k: "1" for k in BLAS_THREADS})
             self._client = Client(self._cluster)
         self._client.subscribe_topic(STARTED_TOPIC, self._on_start)
