@@ -102,8 +102,9 @@ class Shared:
 
 @dataclass(frozen=True)
 class _Done:
-    """A task's value and its account: the worker, when it started and ended there (the
-    worker's clock) and the seconds it spent unpickling `Shared` arguments."""
+    """A task's value and its account: the worker, when it was handed over (here), started
+    and ended (there: one clock on a cluster started here) and the seconds it spent
+    unpickling `Shared` arguments."""
 
     value: Any
     worker: str
