@@ -107,9 +107,10 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
         nonlocal hits
         for i, source in enumerate(sources):
             datasets.append(data := source.dataset())
+            stream = data.stream_hash()  # once per data set: it reads every number of it
             for spec in [*specs, *([REFERENCE_ESTIMATOR] if needs_batch(data, spec_names) else [])]:
                 name = spec_name(spec)
-                key = cache.key(name, data.stream_hash(), named_spec(spec, robust)[2]) if isinstance(spec, str) else None
+                key = cache.key(name, stream, named_spec(spec, robust)[2]) if isinstance(spec, str) else None
                 hit = cache.get(key, name)
                 if hit is not None:
                     results[(i, name)] = hit
