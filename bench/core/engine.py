@@ -34,6 +34,7 @@ import json
 import logging
 import os
 import pickle
+import queue
 import re
 import signal
 import threading
@@ -393,17 +394,24 @@ class Engine:
         value on the worker), each label with how its task ended, in the order
         they end. A task running longer than `timeout` seconds (None: no limit) is cancelled
         and its worker killed."""
-        from distributed import wait
-
-        running = {self._submit(function, args): label for label, args in tasks}  # the cluster starts here
+        # Each future says it ended through a queue (waiting on every running future at each end
+        # cost this process time quadratic in their number: 5 s of a 510-run sweep)
+        ends: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        running: dict[Any, K] = {}
+        for label, args in tasks:  # the cluster starts with the first
+            future = self._submit(function, args)
+            running[future] = label
+            future.add_done_callback(ends.put)
         done: list[_Done] = []
         try:
             while running:
                 try:
-                    ended, _ = wait(list(running), timeout=self._poll(running, timeout), return_when="FIRST_COMPLETED")
-                except TimeoutError:
-                    ended = set()
+                    ended = [ends.get(timeout=self._poll(running, timeout))]
+                except queue.Empty:
+                    ended = []
                 for future in ended:
+                    if future not in running:  # cancelled here past its time limit: its row is made
+                        continue
                     end = self._ended(future)
                     if isinstance(end.value, _Done):
                         done.append(end.value)
