@@ -190,11 +190,12 @@ def test_the_stream_becomes_a_dataset_named_by_its_hash():
     poses, odo = _route()
     stream = build_stream(WORLD, poses, odo, StreamConfig(use_filter=False), cache_dir=None,
                           quiet=True)
-    data = to_dataset(stream, poses, odo, WORLD, name="corridor")
+    data = to_dataset(stream, poses, np.array([o.delta for o in odo]), odo[0].cov, WORLD, name="corridor")
     assert stream.config_hash[:16] in data.name
     assert len(data.steps) == len(poses) - 1
     assert data.initial_observations == stream.observations[0]
-    assert data.steps[0].odometry is odo[0]
+    assert [s.odometry for s in data.steps] == odo
+    assert [s.observations for s in data.steps] == list(stream.observations[1:])
     assert np.array_equal(data.truth, poses)
     assert set(data.landmark_ids()) <= set(data.landmarks_truth)
 

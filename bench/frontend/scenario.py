@@ -21,7 +21,7 @@ from bench.frontend.pipeline import StreamConfig
 from bench.frontend.stream import DEFAULT_CACHE, Stream, build_stream, to_dataset
 from bench.sim.building import CEILING, CIRCLE_RADIUS, Building, build
 from bench.sim.render import World
-from bench.sim.route import Route, noisy_odometry, plan_and_drive
+from bench.sim.route import Route, noisy_deltas, plan_and_drive
 from estimators import Odometry
 from estimators.models import between
 
@@ -107,8 +107,8 @@ class Scenario:
         """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry."""
         stream = self.stream(quiet=True) if stream is None else stream
         truth = self.route.truth
-        odometry = noisy_odometry(truth, np.random.default_rng(seed))
-        return to_dataset(stream, truth, odometry, self.world, name=DATASET_NAME)
+        deltas, cov = noisy_deltas(truth, np.random.default_rng(seed))
+        return to_dataset(stream, truth, deltas, cov, self.world, name=DATASET_NAME)
 
 
 @dataclass(frozen=True, eq=False)

@@ -57,8 +57,17 @@ def plan_and_drive(building: Building, speed: float = SPEED, step: float = STEP)
     return Route(truth=run.poses, plan=plan.points, grid=grid, expansions=plan.expansions)
 
 
-def noisy_odometry(truth: np.ndarray, rng: np.random.Generator, sigma=ODOMETRY_SIGMA) -> list[Odometry]:
-    """Each true step between consecutive poses plus a draw from its declared covariance."""
+def noisy_deltas(truth: np.ndarray, rng: np.random.Generator, sigma=ODOMETRY_SIGMA) -> tuple[np.ndarray, np.ndarray]:
+    """Each true step between consecutive poses plus a draw from its declared covariance: the
+    (T, 3) deltas and that (3, 3) covariance (numbers, not messages: a data set of the building
+    takes 0.1 s to make as 3,355 checked messages)."""
     cov = np.diag(np.square(sigma))
     noise = rng.multivariate_normal(np.zeros(3), cov, size=len(truth) - 1)
-    return [Odometry(between(a, b) + e, cov) for a, b, e in zip(truth[:-1], truth[1:], noise)]
+    deltas = np.array([between(a, b) + e for a, b, e in zip(truth[:-1], truth[1:], noise)]).reshape(-1, 3)
+    return deltas, cov
+
+
+def noisy_odometry(truth: np.ndarray, rng: np.random.Generator, sigma=ODOMETRY_SIGMA) -> list[Odometry]:
+    """`noisy_deltas` as odometry messages."""
+    deltas, cov = noisy_deltas(truth, rng, sigma)
+    return [Odometry(d, cov) for d in deltas]
