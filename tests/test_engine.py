@@ -178,13 +178,20 @@ def test_perf_engine_times_the_same_sweep_on_one_worker_and_on_two():
     from bench.experiments.perf_engine import run_perf_engine
     from bench.reports.perf_engine import markdown
 
-    result = run_perf_engine(("ekf",), (1.0,), seeds=2, steps=STEPS)
-    assert [(t.workers, t.runs, t.failed) for t in result.timings] == [(1, 4, 0), (2, 4, 0)]
+    result = run_perf_engine(("ekf",), (1.0,), seeds=2, steps=STEPS, repeats=2)
+    assert [(t.repeat, t.workers, t.runs, t.failed) for t in result.timings] == [
+        (0, 1, 4, 0), (0, 2, 4, 0), (1, 1, 4, 0), (1, 2, 4, 0)]  # the worker counts take turns
     assert all(t.ledger.tasks == 4 and t.ledger.workers == t.workers for t in result.timings)  # on the cluster
+    rates = sorted(t.per_minute for t in result.of(2))
+    assert result.rate(2) == pytest.approx(sum(rates) / 2)  # the median of two
+    assert result.efficiency(2) == pytest.approx(result.rate(2) / (2 * result.rate(1)))
     text = markdown(result, "vslam-bench perf-engine")
-    assert "| 2 | 4 | 0 |" in text and "Target: scaling efficiency >= 90% at 2 workers" in text
+    assert "| 2 | 4 | 2 |" in text and "| 4 | 2 | 4 | 0 |" in text  # the summary row, the fourth sweep's
+    assert "Target: scaling efficiency >= 90% at 2 workers" in text
     with pytest.raises(ValueError, match="must start with 1"):
         run_perf_engine(("ekf",), (1.0,), seeds=1, steps=STEPS, workers=(2,))
+    with pytest.raises(ValueError, match="repeats must be >= 1"):
+        run_perf_engine(("ekf",), (1.0,), seeds=1, steps=STEPS, repeats=0)
 
 
 def _held_count() -> int:

@@ -7,7 +7,9 @@ The sweep is `bench.experiments.sweep.run_sweep` itself, on the first `steps` st
 simulated building: every light of `lights` with the light filter on and off, `seeds` Monte
 Carlo seeds and the estimators of `estimators`, every run made again (no run cache). The
 observation streams are built first, apart from the timing. Even one worker's runs go to the
-cluster (`engine.session(in_process=False)`), so both rates are the cluster's.
+cluster (`engine.session(in_process=False)`), so both rates are the cluster's. The sweeps are
+repeated, the worker counts taking turns, and the efficiency is that of the median rates: on a
+shared machine two pairs of sweeps in a row gave 106 % and 100 %.
 
 `run_perf_engine` returns a `PerfEngineResult`; `bench.reports.perf_engine` writes it to
 results/engine.md (`vslam-bench perf-engine`).
@@ -15,6 +17,8 @@ results/engine.md (`vslam-bench perf-engine`).
 
 from __future__ import annotations
 
+import itertools
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -32,12 +36,15 @@ LIGHTS = (0.0, 1.0, 2.0)
 SEEDS = 17  # 3 lights x 2 filter settings x 17 seeds x 5 estimators = 510 runs
 STEPS = 200
 WORKERS = (1, 2)
+REPEATS = 3
 
 
 @dataclass(frozen=True)
 class SweepTiming:
-    """One timed sweep: its workers, runs, failed runs, wall seconds and the engine's ledger."""
+    """One timed sweep: its repeat (0-based), workers, runs, failed runs, wall seconds and the
+    engine's ledger."""
 
+    repeat: int
     workers: int
     runs: int
     failed: int
@@ -55,27 +62,40 @@ class PerfEngineResult:
     lights: tuple[float, ...]
     seeds: int
     steps: int
-    timings: tuple[SweepTiming, ...]
+    timings: tuple[SweepTiming, ...]  # every repeat's, in the order they ran
+
+    @property
+    def workers(self) -> tuple[int, ...]:
+        return tuple(dict.fromkeys(t.workers for t in self.timings))
+
+    def of(self, workers: int) -> list[SweepTiming]:
+        return [t for t in self.timings if t.workers == workers]
+
+    def rate(self, workers: int) -> float:
+        """The median runs per minute with `workers` workers."""
+        return statistics.median(t.per_minute for t in self.of(workers))
 
     def efficiency(self, workers: int) -> float:
-        """The rate with `workers` workers over `workers` times the rate with one."""
-        rate = {t.workers: t.per_minute for t in self.timings}
-        return rate[workers] / (workers * rate[1])
+        """The median rate with `workers` workers over `workers` times the median rate with one."""
+        return self.rate(workers) / (workers * self.rate(1))
 
 
 def run_perf_engine(estimators: Sequence[str] = ESTIMATORS, lights: Sequence[float] = LIGHTS, seeds: int = SEEDS,
-                    steps: int = STEPS, workers: Sequence[int] = WORKERS,
+                    steps: int = STEPS, workers: Sequence[int] = WORKERS, repeats: int = REPEATS,
                     on_timing: Callable[[SweepTiming], None] | None = None) -> PerfEngineResult:
-    """The sweep once per worker count of `workers` (the first must be 1), timed."""
+    """The sweep once per worker count of `workers` (the first must be 1), `repeats` times over,
+    timed."""
     if not workers or workers[0] != 1:
         raise ValueError(f"the worker counts must start with 1 (the rate efficiency is measured against), got {workers}")
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
     timings = []
     with tempfile.TemporaryDirectory() as tmp:
         base = Scenario(cache_dir=Path(tmp) / "streams", max_steps=steps)
         for light in lights:  # the streams first, apart from the timing
             for use_filter in (True, False):
                 replace(base, light=light, use_filter=use_filter).stream(quiet=True)
-        for n in workers:
+        for repeat, n in itertools.product(range(repeats), workers):
             with engine.session(in_process=False) as cluster:
                 cluster.grow(n)
                 cluster.client  # started before the clock: its start-up is in the ledger, not the rate
@@ -84,7 +104,7 @@ def run_perf_engine(estimators: Sequence[str] = ESTIMATORS, lights: Sequence[flo
                 seconds = time.perf_counter() - start
                 ledger = replace(cluster.ledger)
             records = sweep.records
-            timing = SweepTiming(n, len(records), sum(1 for r in records if not r.ok), seconds, ledger)
+            timing = SweepTiming(repeat, n, len(records), sum(1 for r in records if not r.ok), seconds, ledger)
             timings.append(timing)
             if on_timing is not None:
                 on_timing(timing)
