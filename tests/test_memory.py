@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.core.dataset import Dataset, RaggedRows, StepArrays, StepsBuilder
+from bench.core.dataset import Dataset, RaggedRows, StepArrays, StepsBuilder, checked_observations
 from bench.core.runner import run_one
 from bench.data.dlr import read_dlr, write_dlr
 from bench.experiments.perf_memory import FLOOR_STEPS, MemoryRun, PerfMemoryResult, long_run
@@ -69,6 +69,23 @@ def test_step_arrays_refuse_what_a_message_would_refuse():
                              ("deltas", np.zeros((1, 2)), "shape")):
         with pytest.raises(ValueError, match=words):
             StepArrays(**{**fields, name: bad})
+
+
+def test_checked_observations_equal_the_constructors_and_refuse_what_it_refuses():
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 2, 2))
+    covs = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(2)
+    made = [Observation(i, p, c) for i, p, c in zip(range(6), rng.normal(size=(6, 2)), covs)]
+    columns = (np.array([o.landmark for o in made]), np.array([o.xy for o in made]), np.array([o.cov for o in made]))
+    fast = checked_observations(*columns, "stream")
+    assert fast == made and all(o.xy.tobytes() == m.xy.tobytes() for o, m in zip(fast, made))
+    assert not fast[0].xy.flags.writeable and not fast[0].cov.flags.writeable
+    for k, bad, words in ((2, -np.eye(2)[None].repeat(6, 0), "not positive definite"),
+                          (2, np.array([[[1.0, 0.5], [0.0, 1.0]]]).repeat(6, 0), "not symmetric"),
+                          (1, np.full((6, 2), np.nan), "non-finite"),
+                          (0, np.arange(5), "shape")):
+        with pytest.raises(ValueError, match=f"stream: .*{words}"):
+            checked_observations(*columns[:k], bad, *columns[k + 1:], "stream")
 
 
 class Still:

@@ -55,6 +55,20 @@ def _check_covariances(name: str, covs: np.ndarray) -> None:
         raise ValueError(f"{name}: not positive definite") from None
 
 
+def checked_observations(landmarks: np.ndarray, xy: np.ndarray, covs: np.ndarray, what: str) -> list[Observation]:
+    """The observations of these columns ((N,) ids, (N, 2), (N, 2, 2)), checked a column at once
+    by the rules of `Observation`'s constructor (covariances exactly symmetric, as it stores them):
+    equal, to the bit, to what it would make of them, at a tenth of its cost (ValueError, naming
+    `what`, if a rule fails)."""
+    n = len(landmarks)
+    landmarks = _read_only(landmarks, np.int64, (n,), f"{what}: landmarks")
+    xy, covs = _read_only(xy, float, (n, 2), f"{what}: xy"), _read_only(covs, float, (n, 2, 2), f"{what}: covs")
+    if not np.all(np.isfinite(xy)):
+        raise ValueError(f"{what}: an xy contains a non-finite number")
+    _check_covariances(f"{what}: covs", covs)
+    return [_checked(Observation, landmark=int(i), xy=p, cov=c) for i, p, c in zip(landmarks, xy, covs)]
+
+
 Item = TypeVar("Item")
 
 

@@ -4,7 +4,8 @@ An entry describes itself (its key, the configuration hash, the front-end's code
 checksum of its arrays) and is written and verified by the run cache's machinery
 (`bench.core.run_cache.write_entry` / `read_entry`): written atomically through a temporary file
 of its own, and on read checked against what was asked for, its observations rebuilt through
-`Observation`'s own validation (the checks a fresh stream's pass). A damaged or wrong entry is
+the rules of `Observation`'s validation (the checks a fresh stream's pass; a column at once,
+`bench.core.dataset.checked_observations`). A damaged or wrong entry is
 reported, removed and rebuilt by the caller, never an error.
 """
 
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.core.dataset import checked_observations
 from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
 from estimators import Observation
 
@@ -57,8 +59,10 @@ def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str
     if n and not (0 <= step.min() and step.max() < n_poses):
         raise ValueError(f"an observation's pose index lies outside 0..{n_poses - 1}")
     per_step: list[list[Observation]] = [[] for _ in range(n_poses)]
-    for t, lid, p, c in zip(step, shaped(z, "landmark", (n,)), shaped(z, "xy", (n, 2)), shaped(z, "cov", (n, 2, 2))):
-        per_step[int(t)].append(Observation(int(lid), p, c))
+    made = checked_observations(shaped(z, "landmark", (n,)), shaped(z, "xy", (n, 2)), shaped(z, "cov", (n, 2, 2)),
+                                "the stream's observations")
+    for t, observation in zip(step.tolist(), made):
+        per_step[t].append(observation)
     if [len(o) for o in per_step] != counts[:, 1].tolist():
         raise ValueError("the observations per pose differ from the matched counts")
     return tuple(tuple(o) for o in per_step), counts
