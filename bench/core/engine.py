@@ -115,15 +115,18 @@ class _Done:
     unpickling: float
 
 
-def _call(function: Callable[..., Any], submitted: float, *args: Any) -> _Done:
+def _call(function: Callable[..., Any], submitted: float, timed: bool, *args: Any) -> _Done:
     """`function(*args)` on a worker, its `Shared` arguments unpickled, having said that it
-    starts (key, worker, process); `submitted`: when it was handed over (this machine's clock)."""
+    starts (key, worker, process) if it is `timed` (its time limit counts from there; each such
+    event costs the scheduler and this process a message); `submitted`: when it was handed over
+    (this machine's clock)."""
     from distributed import get_worker
 
     started = time.time()
     worker = get_worker()
-    worker.log_event(STARTED_TOPIC, {"key": worker.get_current_task(), "worker": worker.address,
-                                     "pid": os.getpid()})
+    if timed:
+        worker.log_event(STARTED_TOPIC, {"key": worker.get_current_task(), "worker": worker.address,
+                                         "pid": os.getpid()})
     values = [a.value() if isinstance(a, Shared) else a for a in args]
     unpickled = time.time()
     value = function(*values)
@@ -382,9 +385,9 @@ class Engine:
                 self._held.discard(s.token)
                 self.client.unregister_worker_plugin(f"{HELD_PREFIX}{s.token}")
 
-    def _submit(self, function: Callable[..., Any], args: tuple) -> Any:
+    def _submit(self, function: Callable[..., Any], args: tuple, timed: bool = False) -> Any:
         start = time.perf_counter()
-        future = self.client.submit(_call, function, time.time(), *args, pure=False)
+        future = self.client.submit(_call, function, time.time(), timed, *args, pure=False)
         self.ledger.handing_over += time.perf_counter() - start
         return future
 
@@ -399,7 +402,7 @@ class Engine:
         ends: queue.SimpleQueue[Any] = queue.SimpleQueue()
         running: dict[Any, K] = {}
         for label, args in tasks:  # the cluster starts with the first
-            future = self._submit(function, args)
+            future = self._submit(function, args, timed=timeout is not None)
             running[future] = label
             future.add_done_callback(ends.put)
         done: list[_Done] = []
