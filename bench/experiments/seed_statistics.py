@@ -9,6 +9,7 @@ bootstrap draws with numpy's default_rng(BOOTSTRAP_SEED).
 
 from __future__ import annotations
 
+import gc
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -71,5 +72,9 @@ def holm(tests: Sequence[Paired]) -> tuple[Paired, ...]:
         return ()
     from statsmodels.stats.multitest import multipletests  # pandas comes with it: only when needed
 
-    adjusted = multipletests([t.p_value for t in tests], method="holm")[1]
+    gc.freeze()  # its Holm calls gc.collect(): 0.15 s a family over a sweep's heap, now over nothing
+    try:
+        adjusted = multipletests([t.p_value for t in tests], method="holm")[1]
+    finally:
+        gc.unfreeze()
     return tuple(replace(t, p_holm=float(p)) for t, p in zip(tests, adjusted))
