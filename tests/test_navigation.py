@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -23,7 +24,7 @@ from bench.experiments.navigation import (
     navigate_all,
     plan_tour,
 )
-from bench.recordings.navigation import DriveRecorder
+from bench.recordings.navigation import drive_recording
 from bench.frontend.scenario import Scenario
 from estimators.robust import DEFAULT
 from planners import OccupancyGrid, PlanningError
@@ -238,10 +239,12 @@ def test_a_recorded_drive_is_the_same_drive_and_its_recording_reads_back(scenari
 
     tour, (plain, _) = drive
     _, (recorded, failed) = navigate_all(["ekf", ("failing", FailingEKF)], scenario, SHORT_TOUR, seed=3,
-                                         on_drive=DriveRecorder(tmp_path))
+                                         on_drive=drive_recording)
     np.testing.assert_array_equal(recorded.true_path, plain.true_path)  # keeping frames changes nothing
     np.testing.assert_array_equal(recorded.estimated_path, plain.estimated_path)
-    assert recorded.frames == () and len(recorded.plans) >= 1  # frames dropped once written
+    assert recorded.frames == () and len(recorded.plans) >= 1  # frames dropped once recorded
+    for result in (recorded, failed):
+        (tmp_path / f"navigate-{result.name}.rrd").write_bytes(result.recorded)
     for name in ("ekf", "failing"):
         rrd = tmp_path / f"navigate-{name}.rrd"
         paths = {p.lstrip("/") for p in rc.RrdReader(rrd).store().schema().entity_paths()}
@@ -259,3 +262,17 @@ def test_drives_in_parallel_processes_are_the_same_drives(scenario, drive):
         np.testing.assert_array_equal(a.true_path, b.true_path)
         np.testing.assert_array_equal(a.estimated_path, b.estimated_path)
         assert a.error == b.error and a.reached == b.reached
+
+
+def test_the_recordings_of_drives_on_a_cluster_elsewhere_are_written_where_the_command_runs(tmp_path, monkeypatch):
+    from distributed import Client, LocalCluster
+
+    here, elsewhere = tmp_path / "here", tmp_path / "elsewhere"
+    here.mkdir(), elsewhere.mkdir()
+    monkeypatch.chdir(here)
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster, Client(cluster) as client:
+        client.run(os.chdir, str(elsewhere))  # the workers' disk is not the command's
+        argv = ["navigate", "--estimator", "ekf", "--goals", "33,1.6", "--out", "out", "--scheduler",
+                cluster.scheduler_address]
+        assert cli.main(argv) == 0
+    assert (here / "out" / "navigate-ekf.rrd").stat().st_size > 0 and not list(elsewhere.rglob("*.rrd"))

@@ -13,7 +13,7 @@ from bench.cli.options import estimator_names, estimator_option, out_of, positiv
 from bench.core.errors import ConfigError
 from bench.experiments.navigation import EXCLUDED_BY_DEFAULT, navigate_all
 from bench.frontend.scenario import Scenario
-from bench.recordings.navigation import DriveRecorder, drive_path
+from bench.recordings.navigation import drive_path, drive_recording
 from bench.reports.navigation import markdown, write_navigation
 
 
@@ -52,12 +52,15 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("no estimator to navigate with ('batch' runs only when asked for)")
     out = out_of(args)
     scenario = Scenario(light=args.light, use_filter=not args.no_filter, cache_dir=None)
-    recorder = None if args.no_rerun else DriveRecorder(out)
     tour, results = navigate_all(names, scenario, args.goals, args.seed, args.max_steps, quiet=False,
-                                 on_drive=recorder, workers=workers_of(args), robust=args.robust)
+                                 on_drive=None if args.no_rerun else drive_recording, workers=workers_of(args),
+                                 robust=args.robust)
     written = write_navigation(results, tour, scenario, out, args.command, args.seed)
-    if recorder is not None:
-        written += [drive_path(out, r.name) for r in results]
+    for r in results:
+        if r.recorded is not None:
+            path = drive_path(out, r.name)
+            path.write_bytes(r.recorded)
+            written.append(path)
     print(markdown(results, tour, scenario, args.command, args.seed), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     return failures((r.name, r.error) for r in results if not r.ok)

@@ -113,7 +113,10 @@ class NavigationResult:
     collisions: steps with the true centre in a wall, in `collision_episodes` runs; driven and
     optimal lengths (m); seconds: the whole loop, estimator_seconds: inside the estimator;
     error None or 'step k: reason'; true_path and estimated_path (steps + 1, 3); plans: every
-    A* plan it made (K, 2), in order; frames: the camera frames kept for a recording."""
+    A* plan it made (K, 2), in order; frames: the camera frames kept for a recording;
+    recorded: what the `on_drive` of `navigate_all` made of the drive where it was driven (a
+    recording's bytes), brought back to this process: a worker of a cluster elsewhere shares no
+    disk with it."""
 
     name: str
     goals: int
@@ -132,6 +135,7 @@ class NavigationResult:
     plans: tuple[np.ndarray, ...] = ()
     frames: tuple[CameraFrame, ...] = ()
     robust: str = "as built"  # the outlier policy it drove under (`bench.core.runner.policy_of`)
+    recorded: object = None
 
     @property
     def ok(self) -> bool:
@@ -288,20 +292,20 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
     )
 
 
-OnDrive = Callable[[NavigationResult, Scenario, Tour], object]  # called in the process that drove
+OnDrive = Callable[[NavigationResult, Scenario, Tour], object]  # called where it was driven; kept as `recorded`
 
 
 def _drive(spec: str | tuple[str, Factory], scenario: Scenario, goals, seed: int, max_steps: int | None,
            tour: Tour, on_drive: OnDrive | None, robust: Robust) -> NavigationResult:
     """One estimator's drive (a registry name's under the outlier policy `robust`; in a worker,
-    or here), handed to `on_drive` with its camera frames and then returned without them."""
+    or here), handed to `on_drive` with its camera frames and then returned without them, with
+    what `on_drive` returned."""
     name, factory, policy = named_spec(spec, robust)
     result = navigate(name, scenario, goals, seed, max_steps, factory, tour,
                       frame_every=None if on_drive is None else RECORDED_FRAME_EVERY)
     result = replace(result, robust=policy)
-    if on_drive is not None:
-        on_drive(result, scenario, tour)
-    return replace(result, frames=())
+    recorded = None if on_drive is None else on_drive(result, scenario, tour)
+    return replace(result, frames=(), recorded=recorded)
 
 
 def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario, goals=None,
@@ -310,9 +314,10 @@ def navigate_all(specs: Iterable[str | tuple[str, Factory]], scenario: Scenario,
                  ) -> tuple[Tour, tuple[NavigationResult, ...]]:
     """`navigate` for each estimator (registry names and/or (name, factory) pairs) on one tour,
     `workers` drives at a time in parallel processes. With `on_drive` (a picklable callable,
-    e.g. a recording writer), each drive keeps every RECORDED_FRAME_EVERY-th camera frame and
+    e.g. a recording maker), each drive keeps every RECORDED_FRAME_EVERY-th camera frame and
     is handed to it as soon as it ends, in the process that drove it; the frames are dropped
-    after, so a process holds one drive's frames at a time."""
+    after, so a process holds one drive's frames at a time, and what it returned comes back as
+    the result's `recorded`."""
     tour = plan_tour(scenario.building, goals)
     specs = list(specs)
     jobs = [(spec, scenario, goals, seed, max_steps, tour, on_drive, robust) for spec in specs]

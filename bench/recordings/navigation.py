@@ -3,7 +3,7 @@ paths, the A* plans it made (joined, on the inflated grid) and the camera frames
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -35,12 +35,9 @@ def record_drive(result: NavigationResult, scenario: Scenario, tour: Tour, path:
     )
 
 
-@dataclass(frozen=True)
-class DriveRecorder:
-    """Writes each drive to DIRECTORY/navigate-<estimator>.rrd as it ends (picklable, so that
-    a worker process that drove it writes it: `navigate_all(on_drive=...)`)."""
-
-    directory: Path
-
-    def __call__(self, result: NavigationResult, scenario: Scenario, tour: Tour) -> Path:
-        return record_drive(result, scenario, tour, drive_path(self.directory, result.name))
+def drive_recording(result: NavigationResult, scenario: Scenario, tour: Tour) -> bytes:
+    """One drive's Rerun recording, as the bytes of its .rrd (made where the drive was driven,
+    `navigate_all(on_drive=drive_recording)`, and written by the command, which keeps the
+    outputs: a worker elsewhere shares no disk with it)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return record_drive(result, scenario, tour, Path(tmp) / "drive.rrd").read_bytes()
