@@ -212,10 +212,21 @@ class _Deaths(logging.Handler):
         return self.ends.get(pid)
 
 
+class _SaidInTheRow(logging.Filter):
+    """Drops the scheduler's error for a task whose every worker died: its failure row says so."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "workers died while trying to run it" not in record.getMessage()
+
+
+_SAID_IN_THE_ROW = _SaidInTheRow()
+
+
 def _quiet() -> None:
     """Dask's logging in this process: errors only (its warnings of cancelled tasks and
     restarted workers are this module's doing, and what went wrong is in the failure rows)."""
     logging.getLogger("distributed").setLevel(logging.ERROR)
+    logging.getLogger("distributed.scheduler").addFilter(_SAID_IN_THE_ROW)  # once: a filter is a set member
 
 
 class Engine:
