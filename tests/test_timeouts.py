@@ -96,12 +96,13 @@ def test_a_run_past_its_limit_is_killed_and_the_next_runs_go_on():
     assert {p.pid for p in worker_processes(os.getpid())} <= before  # the killed worker and its successor are gone
 
 
-def test_a_worker_that_dies_fails_its_own_run_only(capfd):
+def test_a_worker_that_dies_fails_its_own_run_only(capfd, caplog):
     outcome = run_all([Built(simulated(n_steps=20))], [("dies", DiesAtStep3), ("dr", DeadReckoning)], workers=2)
     dies, dr = outcome.benchmarks[0].results
     assert dies.error == "its worker process exited with code 5 (each of the 4 times it ran: a crash, or the process killed from outside)"
     assert dr.ok
-    assert "workers died" not in capfd.readouterr().err  # the row says it; not Dask's scheduler too
+    logged = capfd.readouterr().err + "".join(r.getMessage() for r in caplog.records)  # as a command, or as here
+    assert "workers died" not in logged  # the row says it; not Dask's scheduler too
 
 
 def test_the_run_command_kills_a_hung_plugin_and_writes_the_others(plugged, tmp_path, capsys):
