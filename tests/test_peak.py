@@ -22,3 +22,11 @@ def test_a_command_past_its_limit_is_killed_and_its_peak_so_far_kept():
 def test_standard_error_is_returned_for_the_message_of_a_failure():
     *_, code, err = measured([sys.executable, "-c", "raise SystemExit('no such file: x.txt')"])
     assert code == 1 and "no such file: x.txt" in err
+
+
+def test_the_command_gets_the_variables_given_and_this_process_keeps_its_own():
+    import os
+
+    said = "import os, sys; sys.exit(0 if os.environ.get('PEAK_PROBE') == 'yes' and 'PATH' in os.environ else 4)"
+    *_, code, _ = measured([sys.executable, "-c", said], env={"PEAK_PROBE": "yes"})
+    assert code == 0 and "PEAK_PROBE" not in os.environ

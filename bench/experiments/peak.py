@@ -6,9 +6,11 @@ that report peaks (perf-table2, perf-memory).
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
+from collections.abc import Mapping
 
 # argv[1]: seconds before the command is killed ("inf": never); argv[2:]: the command. Prints the
 # peak RSS (KiB) and the command's exit code, or "killed".
@@ -26,13 +28,15 @@ PEAK_WITHIN = "\n".join([
 ])
 
 
-def measured(argv: list[str], limit: float = float("inf")) -> tuple[float, float, int | None, str]:
+def measured(argv: list[str], limit: float = float("inf"), env: Mapping[str, str] | None = None
+             ) -> tuple[float, float, int | None, str]:
     """Wall seconds, peak RSS in MiB, exit code (None: killed past `limit` seconds, its peak then
-    a lower bound) and standard error of `argv` run in a fresh process. A command that fails is a
-    result too; one whose measuring process was itself ended (by a signal from elsewhere) has no
-    peak (NaN) and that process's exit code."""
+    a lower bound) and standard error of `argv` run in a fresh process, with `env` added to this
+    process's environment. A command that fails is a result too; one whose measuring process was
+    itself ended (by a signal from elsewhere) has no peak (NaN) and that process's exit code."""
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", PEAK_WITHIN, str(limit), *argv], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", PEAK_WITHIN, str(limit), *argv], capture_output=True, text=True,
+                          env=None if env is None else {**os.environ, **env})
     seconds, said = time.perf_counter() - start, done.stdout.split()
     if len(said) < 2:
         return seconds, float("nan"), done.returncode, done.stderr

@@ -11,7 +11,6 @@ results/perf_table2.md (`vslam-bench perf-table2`), against the targets.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -29,11 +28,7 @@ def timed(argv: list[str], ledger: Path) -> tuple[float, float, int, float]:
     engine's cost in seconds (0 if it ran nothing) of one run of `argv`; any other exit is the
     benchmark's failure."""
     ledger.unlink(missing_ok=True)
-    os.environ[LEDGER_VARIABLE] = str(ledger)
-    try:
-        seconds, peak, code, err = measured(argv)
-    finally:
-        del os.environ[LEDGER_VARIABLE]
+    seconds, peak, code, err = measured(argv, env={LEDGER_VARIABLE: str(ledger)})
     if code not in (0, 1):
         raise RuntimeError(f"{' '.join(argv)} exited {code}:\n{err[-2000:]}")
     lines = ledger.read_text().splitlines() if ledger.exists() else []
