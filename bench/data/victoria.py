@@ -12,75 +12,56 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from bench.core.dataset import Dataset, Step
+from bench.core.dataset import Dataset
 from bench.core.errors import DataError
-from bench.data.parsing import LANDMARK_ID, POSE_ID, Record, read_lines, record, unknown_tag
+from bench.data.chain import Chain
+from bench.data.parsing import LANDMARK_ID, POSE_ID, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
 
 ODOMETRY_FIELDS = ("from", "to", "dx", "dy", "dtheta", "c_xx", "c_xy", "c_xt", "c_yy", "c_yt", "c_tt")
 LANDMARK_FIELDS = ("pose", "landmark", "x", "y", "c_xx", "c_xy", "c_yy")
 
 
-def victoria_park_path() -> Path:
-    """Where the installed gtsam keeps victoria_park.txt."""
+def gtsam_data(filename: str) -> Path:
+    """Where the installed gtsam keeps `filename` of its Data/ folder."""
     try:
         import gtsam
     except ImportError as exc:  # pragma: no cover - gtsam is a dependency
-        raise DataError(f"victoria-park needs gtsam installed ({exc})") from None
-    path = Path(gtsam.__file__).parent / "Data" / "victoria_park.txt"
+        raise DataError(f"{filename} needs gtsam installed ({exc})") from None
+    path = Path(gtsam.__file__).parent / "Data" / filename
     if not path.is_file():
-        raise DataError("the installed gtsam has no Data/victoria_park.txt", path=str(path))
+        raise DataError(f"the installed gtsam has no Data/{filename}", path=str(path))
     return path
+
+
+def victoria_park_path() -> Path:
+    """Where the installed gtsam keeps victoria_park.txt."""
+    return gtsam_data("victoria_park.txt")
 
 
 def read_g2d(path: str | Path, name: str | None = None) -> Dataset:
     """A file of gtsam's ODOMETRY / LANDMARK lines as a Dataset (named `name`, else after the
-    file). The ODOMETRY lines must chain: each starts where the last ended and reaches a pose
-    not yet on the path."""
+    file). The ODOMETRY lines must chain into one path (`bench.data.chain`)."""
     path = str(path)
-    steps_odometry: list[Odometry] = []
-    pose_index: dict[int, int] = {}  # file pose id -> index along the path
-    by_pose: dict[int, list[Observation]] = {}
-    pending: list[tuple[Record, int, Observation]] = []  # (its line, pose id, observation)
+    chain = Chain()
     for lineno, tokens in read_lines(path):
         tag = tokens[0]
         if tag == "ODOMETRY":
             r = record(tokens, ODOMETRY_FIELDS, path=path, line=lineno)
             a, b = r.identifier("from", POSE_ID), r.identifier("to", POSE_ID)
             v = r.numbers(ODOMETRY_FIELDS[2:])
-            if not pose_index:
-                pose_index[a] = 0
-            last = next(reversed(pose_index))
-            if a != last:
-                raise r.error(f"pose {a} does not continue the path (expected the last pose, {last})")
-            if b in pose_index:
-                raise r.error(f"pose {b} is already on the path (at index {pose_index[b]}); a path reaches a new pose")
             cov = [[v["c_xx"], v["c_xy"], v["c_xt"]], [v["c_xy"], v["c_yy"], v["c_yt"]],
                    [v["c_xt"], v["c_yt"], v["c_tt"]]]
-            steps_odometry.append(r.build(lambda: Odometry([v["dx"], v["dy"], v["dtheta"]], cov)))
-            pose_index[b] = len(steps_odometry)
+            chain.extend(r, a, b, r.build(lambda: Odometry([v["dx"], v["dy"], v["dtheta"]], cov)))
         elif tag == "LANDMARK":
             r = record(tokens, LANDMARK_FIELDS, path=path, line=lineno)
             pose_id, lid = r.identifier("pose", POSE_ID), r.identifier("landmark", LANDMARK_ID)
             v = r.numbers(LANDMARK_FIELDS[2:])
             cov = [[v["c_xx"], v["c_xy"]], [v["c_xy"], v["c_yy"]]]
-            pending.append((r, pose_id, r.build(lambda: Observation(lid, [v["x"], v["y"]], cov))))
+            chain.observe(r, pose_id, r.build(lambda: Observation(lid, [v["x"], v["y"]], cov)))
         else:
             raise unknown_tag(tag, ("ODOMETRY", "LANDMARK"), path=path, line=lineno)
-    if not steps_odometry:
-        raise DataError("no ODOMETRY line", path=path)
-    for r, pose_id, obs in pending:
-        if pose_id not in pose_index:
-            raise r.error(f"pose {pose_id} is not on the path")
-        by_pose.setdefault(pose_index[pose_id], []).append(obs)
-    steps = tuple(
-        Step(odo, tuple(by_pose.get(k + 1, ()))) for k, odo in enumerate(steps_odometry)
-    )
-    return Dataset(
-        name=Path(path).stem if name is None else name,
-        steps=steps,
-        initial_observations=tuple(by_pose.get(0, ())),
-    )
+    return chain.dataset(path, name, "ODOMETRY")
 
 
 def load_victoria_park() -> Dataset:
