@@ -172,3 +172,15 @@ def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tm
     np.testing.assert_allclose(back.truth, original.truth, atol=1e-12)
     assert set(back.landmarks_truth) == set(original.landmarks_truth)
     assert f"dlr:{out}" in capsys.readouterr().out
+
+
+def test_the_simulated_run_exports_to_g2o_and_reads_back(scenario, tmp_path: Path, capsys):
+    from bench.data import load
+    from test_g2o import assert_same_stream
+
+    out = tmp_path / "sim.g2o"
+    code = main(["export-g2o", "--steps", str(STEPS), "--seed", "3", "--out", str(out),
+                 "--cache", str(scenario.cache_dir)])
+    assert code == 0
+    assert_same_stream(load(f"g2o:{out}"), scenario.dataset(3))
+    assert f"g2o:{out}" in capsys.readouterr().out

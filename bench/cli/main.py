@@ -53,6 +53,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
     "export-dlr": ("bench.cli.export",
                    "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),
+    "export-g2o": ("bench.cli.export_g2o", "write any data set (a loader spec, or the simulated building's run) as "
+                   "a g2o file of 2-D poses and landmarks, for other tools to optimise the same problem"),
     "navigate": ("bench.cli.navigate", "closed-loop navigation: A* plans between goals driven on each estimator's "
                  "pose, camera and front-end in the loop; goal-reach error, collisions, driven against optimal "
                  "length"),

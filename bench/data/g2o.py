@@ -169,8 +169,8 @@ def write_g2o(dataset: Dataset, path: str | Path) -> None:
     for k, observations in sightings:
         for obs in observations:
             first_seen.setdefault(obs.landmark, inverse_observe(poses[k], obs.xy))
-    lines = [f"# {dataset.name}: written by vslam-bench (g2o, 2-D poses and landmarks; poses from id {base})"]
-    lines += [f"VERTEX_SE2 {base + k} {_text(pose)}" for k, pose in enumerate(poses)]
+    # no comment line: GTSAM's readG2o (4.3) reads no edge after one
+    lines = [f"VERTEX_SE2 {base + k} {_text(pose)}" for k, pose in enumerate(poses)]
     lines += [f"VERTEX_XY {lid} {_text(xy)}" for lid, xy in first_seen.items()]
     lines += _sighting_lines(base, dataset.initial_observations)
     for k, step in enumerate(dataset.steps):
