@@ -33,7 +33,7 @@ def test_the_corpus_is_what_its_script_writes() -> None:
     on_disk = {p.name for p in CORPUS.iterdir() if p.is_file()} - {"MANIFEST.csv", "make_corpus.py"}
     assert on_disk == set(written)
     assert sum(1 for c in corpus.CASES if c.files) >= 60
-    assert {c.format for c in corpus.CASES} == {"dlr", "g2d", "tum"}
+    assert {c.format for c in corpus.CASES} == {"dlr", "g2d", "g2o", "tum"}
 
 
 def test_the_judges_promise_is_the_command_lines() -> None:

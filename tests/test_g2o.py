@@ -11,7 +11,6 @@ import pytest
 from gtsam.symbol_shorthand import L
 
 from bench.core.dataset import Dataset, Step
-from bench.core.errors import DataError
 from bench.data import GTSAM_GRAPHS, load
 from bench.data.g2o import read_g2o, write_g2o
 from bench.data.victoria import gtsam_data
@@ -163,22 +162,6 @@ def write(tmp_path: Path, *lines: str) -> Path:
 
 
 EDGE = "EDGE_SE2 0 1 1 0 0 100 0 0 100 0 400"
-
-
-@pytest.mark.parametrize("lines, message", [
-    (["VERTEX_SE2 5 0 0 0", "VERTEX_XY 5 1 1", EDGE],
-     r"bad\.g2o:2: VERTEX_XY: id 5 is declared again \(first by VERTEX_SE2 at line 1\)"),
-    (["VERTEX_XY 1 2 2", EDGE], r"bad\.g2o:2: EDGE_SE2: pose 1 is declared by VERTEX_XY at line 1"),
-    (["VERTEX_SE2 7 0 0 0", EDGE, "EDGE_SE2_XY 1 7 1 1 10 0 10"],
-     r"bad\.g2o:3: EDGE_SE2_XY: landmark 7 is declared by VERTEX_SE2 at line 1"),
-    ([EDGE, "EDGE_SE2 1 2 1 0 0 100 0 0 100 0 400", "EDGE_SE2 2 0 1 0 0 100 0 0 100 0 400"],
-     r"bad\.g2o:3: EDGE_SE2: pose 0 is already on the path \(at index 0\): a loop closure between poses 2 and 0"),
-    ([EDGE, "LANDMARK2 1 3 1 1 10 20 10"], r"bad\.g2o:2: LANDMARK2: information \(I11 I12 I22\) is not symmetric "
-                                           r"positive definite"),
-])
-def test_bad_graphs_are_named_at_their_line(tmp_path: Path, lines: list[str], message: str) -> None:
-    with pytest.raises(DataError, match=message):
-        read_g2o(write(tmp_path, *lines))
 
 
 def test_the_first_vertex_is_the_prior_pose(tmp_path: Path) -> None:

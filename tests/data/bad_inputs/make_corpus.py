@@ -6,7 +6,8 @@ through the command line and builds the large cases (a 1 MB line) at run time wi
 
 MANIFEST.csv, one row per case:
 - case: the file given to the loader (beside this script), or `generated:NAME` for a large case;
-- format: dlr (`run --dataset dlr:PATH`), g2d (`run --dataset g2d:PATH`) or tum
+- format: dlr (`run --dataset dlr:PATH`), g2d (`run --dataset g2d:PATH`), g2o (`run --dataset
+  g2o:PATH`) or tum
   (`bench.data.tum.read_tum`: no command reads a TUM file);
 - names: the file the error must name when it is not the case's own (a companion `.truth`);
 - line: the line the error must name, empty for an error about the whole file;
@@ -32,6 +33,8 @@ STEP = "STEP img.0000.pgm 0.001 -0.15 0.01 1.6e-05 -2e-09 1.4e-05 2.1e-05 -4e-08
 LANDMARK = "LANDMARK_C -0.25 -3.1 0.93 0.0017 0.00016 0.0037 4"
 ODOMETRY = "ODOMETRY 0 1 0.1 0 0 0.01 0 0 0.01 0 0.01"
 G2D_LANDMARK = "LANDMARK 1 7 1 2 0.4 0 0.4"
+EDGE = "EDGE_SE2 0 1 0.1 0 0 100 0 0 100 0 100"
+SIGHTING = "EDGE_SE2_XY 1 7 1 2 2.5 0 2.5"
 TUM = "0 0 0 0 0 0 0 1"
 TUM_NEXT = "1 0.5 0.1 0 0 0 0.1 0.995"
 
@@ -261,6 +264,42 @@ case("g2d_empty.txt", "g2d", b"", None, "the file is empty", "an empty file")
 case("g2d_only_landmarks.txt", "g2d", [G2D_LANDMARK], None, "no ODOMETRY line", "landmarks without odometry")
 case("g2d_bad_byte.txt", "g2d", text("a 0xfe byte", ODOMETRY) + b"LANDMARK 1 7 1 2 0.4 0 0.4 \xfe\n", 3,
      "not UTF-8 text (byte 0xfe at column 28)", "a 0xfe byte at the end of a line")
+
+# --- g2o (2-D poses and landmarks) -------------------------------------------------------------------
+case("g2o_truncated_edge.txt", "g2o", [EDGE.rsplit(" ", 1)[0]], 2,
+     "EDGE_SE2: truncated line, 10 of 11 fields (missing: I33)", "an EDGE_SE2 line a field short")
+case("g2o_truncated_landmark2.txt", "g2o", [EDGE, "LANDMARK2 1 7 1 2"], 3,
+     "LANDMARK2: truncated line, 4 of 7 fields (missing: I11, I12, I22)", "a LANDMARK2 line without information")
+case("g2o_extra_field_vertex.txt", "g2o", ["VERTEX_SE2 0 0 0 0 1", EDGE], 2,
+     "VERTEX_SE2: 1 field(s) too many after theta: '1'", "a VERTEX_SE2 line with a field too many")
+case("g2o_nan.txt", "g2o", [field_set(EDGE, 5, "nan")], 2, "EDGE_SE2: field dtheta is not finite: 'nan'", "a NaN")
+case("g2o_landmark_id_2pow56.txt", "g2o", [EDGE, field_set(SIGHTING, 2, str(2**56))], 3,
+     f"EDGE_SE2_XY: field landmark is '{2**56}', outside 0..2**56 - 1", "a landmark id of 2**56")
+case("g2o_information_not_pd.txt", "g2o", [field_set(EDGE, 6, "-100")], 2,
+     "EDGE_SE2: information (I11 I12 I13 I22 I23 I33) is not symmetric positive definite",
+     "a negative information on dx")
+case("g2o_sighting_information_not_pd.txt", "g2o", [EDGE, field_set(SIGHTING, 6, "5")], 3,
+     "EDGE_SE2_XY: information (I11 I12 I22) is not symmetric positive definite",
+     "a sighting's information with a correlation above 1")
+case("g2o_loop_closure.txt", "g2o", [EDGE, field_set(field_set(EDGE, 1, "1"), 2, "2"),
+                                     field_set(field_set(EDGE, 1, "2"), 2, "0")], 4,
+     "EDGE_SE2: pose 0 is already on the path (at index 0): a loop closure between poses 2 and 0",
+     "a loop closure back to the first pose")
+case("g2o_broken_chain.txt", "g2o", [EDGE, field_set(field_set(EDGE, 1, "5"), 2, "6")], 3,
+     "EDGE_SE2: pose 5 does not continue the path (expected the last pose, 1)", "a gap in the pose chain")
+case("g2o_id_declared_twice.txt", "g2o", ["VERTEX_SE2 7 0 0 0", "VERTEX_XY 7 1 2", EDGE], 3,
+     "VERTEX_XY: id 7 is declared again (first by VERTEX_SE2 at line 2)", "one id declared a pose and a landmark")
+case("g2o_landmark_is_a_pose.txt", "g2o", ["VERTEX_SE2 7 0 0 0", EDGE, SIGHTING], 4,
+     "EDGE_SE2_XY: landmark 7 is declared by VERTEX_SE2 at line 2", "a sighting of a declared pose")
+case("g2o_pose_is_a_landmark.txt", "g2o", ["VERTEX_XY 1 2 2", EDGE], 3,
+     "EDGE_SE2: pose 1 is declared by VERTEX_XY at line 2", "an edge to a declared landmark")
+case("g2o_landmark_off_path.txt", "g2o", [EDGE, field_set(SIGHTING, 1, "9")], 3,
+     "EDGE_SE2_XY: pose 9 is not on the path", "a landmark seen from a pose the path never reaches")
+case("g2o_3d_vertex.txt", "g2o", ["VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1", EDGE], 2,
+     "unknown tag 'VERTEX_SE3:QUAT' (expected one of VERTEX_SE2, VERTEX_XY, EDGE_SE2, EDGE_SE2_XY, LANDMARK2)",
+     "a 3-D vertex")
+case("g2o_only_vertices.txt", "g2o", ["VERTEX_SE2 0 0 0 0"], None, "no EDGE_SE2 line", "a vertex without edges")
+case("g2o_empty.txt", "g2o", b"", None, "the file is empty", "an empty file")
 
 # --- TUM trajectories ---------------------------------------------------------------------------
 case("tum_truncated.txt", "tum", [TUM, TUM_NEXT.rsplit(" ", 1)[0]], 3,
