@@ -73,7 +73,8 @@ def test_run_with_a_working_reference_exits_0(no_truth, tmp_path, capsys):
 
 
 def test_table2_says_the_reference_failed_and_exits_1(failing_reference, no_truth, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(bench.experiments.table2, "VICTORIA", f"dlr:{no_truth}")  # a small data set without truth
+    spec = f"dlr:{no_truth}"  # a small data set without truth, as the only real one
+    monkeypatch.setattr(bench.experiments.table2, "REAL", {spec: "a small file without truth"})
     cache = tmp_path / "cache"
     Scenario(max_steps=STEPS, cache_dir=cache / "streams").stream(quiet=True)
     code, table, err = run(["table2", "--steps", str(STEPS), "--seeds", "1", "--estimator", "ekf", "--no-rerun",
@@ -82,7 +83,7 @@ def test_table2_says_the_reference_failed_and_exits_1(failing_reference, no_trut
     assert f"Reference: FAILED: {CONVERGENCE}" in table
     assert f"vslam-bench: the reference of sim failed: {CONVERGENCE}" in err
     sections = json.loads((tmp_path / "out" / "table2.json").read_text())
-    (ekf,) = sections["victoria_park"]["rows"]
+    (ekf,) = sections["real"][spec]["rows"]
     assert ekf["rmse_mean"] is None and ekf["failures"][0].startswith(f"seed 0: no metrics, {CONVERGENCE}")
     (ekf,) = sections["simulated"]["rows"]  # against ground truth: untouched
     assert ekf["rmse_mean"] > 0

@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import bench.experiments.table2
 from bench.cli.main import main
+from bench.data import load
 from bench.core.runner import run_estimators
 from bench.frontend.scenario import Scenario
-from bench.experiments.table2 import run_table2
+from bench.experiments.table2 import REAL, run_table2
 from estimators.models import compose
 from estimators.robust import DEFAULT
 
@@ -87,9 +89,9 @@ def test_every_estimator_sees_the_same_stream(scenario):
 
 
 def test_table2_rows_over_seeds_with_a_failed_estimator(scenario):
-    result = run_table2(["ekf", ("broken", Broken)], seeds=2, scenario=scenario, victoria=False, workers=1)
+    result = run_table2(["ekf", ("broken", Broken)], seeds=2, scenario=scenario, real=False, workers=1)
     table = result.table
-    assert result.victoria_park is None and [seed for seed, _ in result.seeds] == [0, 1]
+    assert result.real == {} and table.real == {} and [seed for seed, _ in result.seeds] == [0, 1]
     assert result.failures == [("broken", "; ".join(table.simulated.rows[1].failures))]
     assert len(set(table.simulated.stream_hashes)) == 2
     rows = {r.name: r for r in table.simulated.rows}
@@ -128,6 +130,30 @@ def test_table2_command_writes_the_table_figures_and_recording(scenario, tmp_pat
         assert any(p == entity or p.startswith(entity + "/") for p in paths), entity
 
 
+def test_every_estimator_runs_on_each_real_data_set_against_its_batch_optimum(scenario, tmp_path: Path,
+                                                                            monkeypatch, capsys):
+    """GTSAM's two g2o graphs as table2 runs them (Victoria Park, 6968 steps, is left to the
+    main job): a section each, every built-in estimator's row, in the md, json and csv."""
+    graphs = {spec: REAL[spec] for spec in ("city-trees-1k", "victoria-park-1k")}
+    monkeypatch.setattr(bench.experiments.table2, "REAL", graphs)
+    out = tmp_path / "results"
+    code = main(["table2", "--steps", str(STEPS), "--seeds", "1", "--no-rerun", "--workers", "1", "--out", str(out),
+                 "--cache", str(scenario.cache_dir)])
+    assert code == 0
+    data = json.loads((out / "table2.json").read_text())
+    built_in = [r["name"] for r in data["simulated"]["rows"]]
+    assert len(built_in) >= 6 and list(data["real"]) == list(graphs)
+    markdown, table = (out / "table2.md").read_text(), (out / "table2.csv").read_text()
+    for spec, section in data["real"].items():
+        assert section["title"] == graphs[spec] and section["reference"] == "batch optimum"
+        assert section["stream_hashes"] == [load(spec).stream_hash()]
+        rows = {r["name"]: r for r in section["rows"]}
+        assert list(rows) == built_in and all(not r["failures"] for r in rows.values()), rows
+        assert rows["batch"]["rmse_mean"] == 0.0 and rows["ekf"]["rmse_mean"] > 0.1  # the filters miss the optimum
+        assert f"### {graphs[spec]}" in markdown
+        assert sum(line.startswith(f"{spec},") for line in table.splitlines()) == len(built_in)
+
+
 def test_sweep_measures_every_light_level_with_and_without_the_filter(scenario, tmp_path: Path, capsys):
     out = tmp_path / "sweep"
     code = main(["sweep", "--lights", "0", "2", "--seeds", "1", "--steps", "20", "--estimator", "ekf",
@@ -160,8 +186,6 @@ def test_sweep_cells_carry_intervals_and_tests_against_the_papers_ekf(scenario, 
 
 
 def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tmp_path: Path, capsys):
-    from bench.data import load
-
     out = tmp_path / "sim.txt"
     code = main(["export-dlr", "--steps", str(STEPS), "--seed", "3", "--out", str(out),
                  "--cache", str(scenario.cache_dir)])
@@ -175,7 +199,6 @@ def test_the_simulated_run_exports_to_the_dlr_format_and_reads_back(scenario, tm
 
 
 def test_the_simulated_run_exports_to_g2o_and_reads_back(scenario, tmp_path: Path, capsys):
-    from bench.data import load
     from test_g2o import assert_same_stream
 
     out = tmp_path / "sim.g2o"

@@ -43,8 +43,8 @@ DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static en
 COMMANDS: dict[str, tuple[str, str]] = {
     "list": ("bench.cli.listing", "list estimators (plug-ins included) and data sets"),
     "run": ("bench.cli.run", "run estimators on one data set and write trajectories, metrics and a table"),
-    "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and Victoria "
-               "Park, with figures and a Rerun recording"),
+    "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and the real "
+               "data sets (Victoria Park, GTSAM's two g2o graphs), with figures and a Rerun recording"),
     "consistency": ("bench.cli.consistency", "the NEES and NIS of every estimator on the building's stream as built "
                     "and on its observations redrawn from their stated covariances (results/consistency.md)"),
     "factor-graphs": ("bench.cli.factor_graphs", "RMSE against seconds per run of iSAM2's relinearisation settings, "

@@ -17,14 +17,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     simulation_options(parser, DEFAULT_SEEDS, f"Monte Carlo seeds (default {DEFAULT_SEEDS})")
     light_options(parser)
     robust_option(parser)
-    parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
+    parser.add_argument("--no-real", "--no-victoria", dest="no_real", action="store_true",
+                        help="skip the real data sets' sections (Victoria Park, city-trees-1k, victoria-park-1k; "
+                             "--no-victoria is its older name)")
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
 
 
 def run(args: argparse.Namespace) -> int:
     names = estimator_names(args)
     out = out_of(args)
-    result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
+    result = run_table2(names, args.seeds, scenario_of(args), real=not args.no_real,
                         workers=args.workers, cache=run_cache_of(args), timeout=args.timeout, robust=args.robust)
     damaged(result.table.cache_notes)
     written = write_table2(result, out, args.command)
@@ -32,6 +34,6 @@ def run(args: argparse.Namespace) -> int:
         written.append(record_table2(result, out / "table2.rrd", workers=workers_of(args)))
     print(markdown(result.table, args.command), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)
-    benchmarks = [b for _, b in result.seeds] + ([result.victoria_park] if result.victoria_park else [])
+    benchmarks = [b for _, b in result.seeds] + list(result.real.values())
     code = failures([*result.failures, *filter(None, (b.reference_failure for b in benchmarks))])
     return code if result.seeds else FAILED

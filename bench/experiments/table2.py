@@ -1,6 +1,7 @@
 """The paper's Table 2 under identical conditions: every estimator on ONE observation stream of
-the simulated building, over Monte Carlo seeds (run in parallel processes), then on Victoria
-Park against the batch optimum, with the paper's own numbers beside ours.
+the simulated building, over Monte Carlo seeds (run in parallel processes), then on each real
+data set (Victoria Park, GTSAM's two g2o graphs) against its batch optimum, with the paper's own
+numbers beside ours.
 
 `run_table2` returns a `Table2Result`: the table (`Table2`, `Section`, `Row`) and the benchmarks
 behind it; `bench.reports.table2` turns it into files, `bench.recordings.table2` into a recording.
@@ -31,7 +32,13 @@ PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
 COMPARED = ("ekf", "ekf-fej", "ckf", "srckf")
 PAPER_ESTIMATOR = "ekf"  # every row is also tested against it, seed by seed
 DEFAULT_SEEDS = 5
-VICTORIA = "victoria-park"
+# The real data sets, each a section measured against its batch optimum (none has ground truth):
+# loader spec -> the section's title.
+REAL = {
+    "victoria-park": "Victoria Park (gtsam's Data/victoria_park.txt)",
+    "city-trees-1k": "City Trees, 1k steps (gtsam's Data/cityTrees_reduced_1k.g2o)",
+    "victoria-park-1k": "Victoria Park, 1k steps (gtsam's Data/victoriaPark_reduced_1k.g2o)",
+}
 
 
 @dataclass(frozen=True)
@@ -106,7 +113,7 @@ def against(reference: str, rows: Sequence[Row]) -> tuple[Paired, ...]:
 @dataclass(frozen=True)
 class Table2:
     simulated: Section
-    victoria_park: Section | None
+    real: dict[str, Section]  # loader spec -> its section, in the order of REAL ({} when skipped)
     observation_stream: str
     stream_totals: dict
     light: float
@@ -262,13 +269,13 @@ def simulated_title(scenario: Scenario, seeds: int) -> str:
 @dataclass(frozen=True, eq=False)
 class Table2Result:
     """Table 2 and what it was computed from: the scenario, each seed's benchmark on the
-    building (in seed order; seed 0's feeds the figures and the recording) and Victoria Park's
-    (None when skipped)."""
+    building (in seed order; seed 0's feeds the figures and the recording) and each real data
+    set's (by loader spec; {} when skipped)."""
 
     table: Table2
     scenario: Scenario
     seeds: tuple[tuple[int, Benchmark], ...]
-    victoria_park: Benchmark | None
+    real: dict[str, Benchmark]
 
     def nees_curves(self) -> tuple[NeesCurve, ...]:
         """The building's NEES over time of every row that has one (the figure's lines)."""
@@ -276,31 +283,31 @@ class Table2Result:
 
     @property
     def failures(self) -> list[tuple[str, str]]:
-        """(estimator, reasons) of every row that failed, both sections."""
-        sections = [self.table.simulated] + ([self.table.victoria_park] if self.table.victoria_park else [])
+        """(estimator, reasons) of every row that failed, every section."""
+        sections = [self.table.simulated, *self.table.real.values()]
         return [(r.name, "; ".join(r.failures)) for sec in sections for r in sec.rows if not r.ok]
 
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
-               victoria: bool = True, workers: int | None = None, cache: RunCache | None = None,
+               real: bool = True, workers: int | None = None, cache: RunCache | None = None,
                timeout: float | None = None, robust: Robust = DEFAULT) -> Table2Result:
     """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
-    `robust`. Every run of both sections is one job of one pool (Victoria Park's first: its
-    iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
+    `robust`; the real data sets (REAL) unless `real` is False. Every run of every section is one
+    job of one pool (the real data sets' first: Victoria Park's iSAM2 runs are long), each limited
+    to `timeout` seconds (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))
-    sources = ([SpecSource(VICTORIA)] if victoria else []) + scenario.sources(stream, seed_list)
-    labels = (["victoria-park"] if victoria else []) + [f"seed {s}" for s in seed_list]
+    specs = list(REAL) if real else []
+    sources = [SpecSource(spec) for spec in specs] + scenario.sources(stream, seed_list)
+    labels = specs + [f"seed {s}" for s in seed_list]
     outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="table2", names=labels,
                       robust=robust)
-    vp_bench = outcome.benchmarks[0] if victoria else None
-    sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
+    real_benches = dict(zip(specs, outcome.benchmarks))
+    sim_benches = outcome.benchmarks[len(specs):]
     sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
-    vp = None
-    if vp_bench is not None:
-        vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", vp_bench.reference_text, [0], names,
-                     [vp_bench])
-    table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
+    sections = {spec: section(REAL[spec], bench.reference_text, [0], names, [bench])
+                for spec, bench in real_benches.items()}
+    table = Table2(sim, sections, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
                    str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows))
-    return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)
+    return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), real_benches)

@@ -102,8 +102,8 @@ def markdown(table: Table2, command: str) -> str:
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
     lines += section_md(table.simulated)
-    if table.victoria_park is not None:
-        lines += section_md(table.victoria_park)
+    for real in table.real.values():
+        lines += section_md(real)
     lines += _comparisons_md(table.comparisons)
     lines += [footnote(f"figures/{NEES_FIGURE}"), ""]
     return "\n".join(lines)
@@ -148,9 +148,7 @@ def csv_text(table: Table2) -> str:
                 "paper_rmse", "max_error_x",
                 "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "nees_steps_inside", "online_nees",
                 "online_every", "nis", "nis_low", "nis_high", "seconds", "failures"])
-    for key, section in (("simulated", table.simulated), ("victoria_park", table.victoria_park)):
-        if section is None:
-            continue
+    for key, section in (("simulated", table.simulated), *table.real.items()):
         for r in section.rows:
             low, high = r.nees_bounds or (None, None)
             nis_low, nis_high = r.nis_bounds or (None, None)
