@@ -32,10 +32,11 @@ PAPER_RMSE = {"ekf": 0.13, "ckf": 0.19, "srckf": 0.15}
 COMPARED = ("ekf", "ekf-fej", "ckf", "srckf")
 PAPER_ESTIMATOR = "ekf"  # every row is also tested against it, seed by seed
 DEFAULT_SEEDS = 5
+VICTORIA = "victoria-park"
 # The real data sets, each a section measured against its batch optimum (none has ground truth):
 # loader spec -> the section's title.
 REAL = {
-    "victoria-park": "Victoria Park (gtsam's Data/victoria_park.txt)",
+    VICTORIA: "Victoria Park (gtsam's Data/victoria_park.txt)",
     "city-trees-1k": "City Trees, 1k steps (gtsam's Data/cityTrees_reduced_1k.g2o)",
     "victoria-park-1k": "Victoria Park, 1k steps (gtsam's Data/victoriaPark_reduced_1k.g2o)",
 }
