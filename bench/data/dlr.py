@@ -52,7 +52,7 @@ import numpy as np
 
 from bench.core.dataset import Dataset, RaggedRows, StepsBuilder
 from bench.core.errors import DataError
-from bench.data.parsing import LANDMARK_ID, read_lines, record, unknown_tag
+from bench.data.parsing import LANDMARK_ID, decimals, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
 
 J = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -92,10 +92,6 @@ def _matrix(values: dict[str, float], layout, size: int) -> np.ndarray:
 def _entries(cov: np.ndarray, layout) -> list[float]:
     return [cov[i, j] for _, i, j in layout]
 
-
-def _text(values) -> str:
-    """Shortest round-trip decimal of each number."""
-    return " ".join(repr(float(v)) for v in values)
 
 
 def truth_path(path: str | Path) -> Path:
@@ -218,7 +214,7 @@ def write_dlr(dataset: Dataset, path: str | Path) -> None:
     lines += _landmark_lines(dataset.initial_observations, initial_quality, "initial observations")
     for k, (step, image, q) in enumerate(zip(dataset.steps, images, quality), start=1):
         delta, cov = mirror(step.odometry.delta, step.odometry.cov)
-        lines.append(f"STEP {image} {_text([*delta, *_entries(cov, STEP_COV)])}")
+        lines.append(f"STEP {image} {decimals([*delta, *_entries(cov, STEP_COV)])}")
         lines += _landmark_lines(step.observations, q, f"step {k}")
     Path(path).write_text("\n".join(lines) + "\n")
     _write_truth(dataset, truth_path(path))
@@ -233,7 +229,7 @@ def _landmark_lines(observations, quality, where: str) -> list[str]:
             raise ValueError(f"{where}: landmark {obs.landmark}: quality {q} outside 0..1")
         _check_id(obs.landmark, where)
         xy, cov = mirror(obs.xy, obs.cov)
-        lines.append(f"{WRITTEN_LANDMARK_TAG} {_text([*xy, q, *_entries(cov, LANDMARK_COV)])} {obs.landmark}")
+        lines.append(f"{WRITTEN_LANDMARK_TAG} {decimals([*xy, q, *_entries(cov, LANDMARK_COV)])} {obs.landmark}")
     return lines
 
 
@@ -250,12 +246,12 @@ def _write_truth(dataset: Dataset, path: Path) -> None:
     )
     if not default:
         cov = np.asarray(dataset.prior_cov, float)
-        lines.append(f"PRIOR {_text([*dataset.prior_pose, *_entries(cov, PRIOR_COV)])}")
+        lines.append(f"PRIOR {decimals([*dataset.prior_pose, *_entries(cov, PRIOR_COV)])}")
     if dataset.truth is not None:
-        lines += [f"TRUTH {_text(pose)}" for pose in np.asarray(dataset.truth, float)]
+        lines += [f"TRUTH {decimals(pose)}" for pose in np.asarray(dataset.truth, float)]
     for lid, xy in sorted((dataset.landmarks_truth or {}).items()):
         _check_id(int(lid), "landmark truth")
-        lines.append(f"LANDMARK_TRUTH {int(lid)} {_text(xy)}")
+        lines.append(f"LANDMARK_TRUTH {int(lid)} {decimals(xy)}")
     if lines:
         header = f"# {dataset.name}: ground truth in vslam-bench's frame (x forward, y left, yaw CCW)"
         path.write_text("\n".join([header, *lines]) + "\n")

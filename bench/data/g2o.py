@@ -42,7 +42,7 @@ import numpy as np
 
 from bench.core.dataset import Dataset
 from bench.data.chain import Chain
-from bench.data.parsing import LANDMARK_ID, POSE_ID, Record, read_lines, record, unknown_tag
+from bench.data.parsing import LANDMARK_ID, POSE_ID, Record, decimals, read_lines, record, unknown_tag
 from estimators import Observation, Odometry
 from estimators.factors import pose_cov_from_gtsam, pose_cov_to_gtsam
 from estimators.models import compose, inverse_observe
@@ -146,11 +146,6 @@ def read_g2o(path: str | Path, name: str | None = None) -> Dataset:
     return chain.dataset(path, name, "EDGE_SE2", meta=meta, **({} if first is None else {"prior_pose": first}))
 
 
-def _text(values) -> str:
-    """Shortest round-trip decimal of each number."""
-    return " ".join(repr(float(v)) for v in values)
-
-
 def write_g2o(dataset: Dataset, path: str | Path) -> None:
     """`dataset` as a g2o file at `path`: VERTEX_SE2 of every pose dead-reckoned from the prior,
     VERTEX_XY of every landmark where its first sighting puts it, EDGE_SE2 of each step and
@@ -170,17 +165,17 @@ def write_g2o(dataset: Dataset, path: str | Path) -> None:
         for obs in observations:
             first_seen.setdefault(obs.landmark, inverse_observe(poses[k], obs.xy))
     # no comment line: GTSAM's readG2o (4.3) reads no edge after one
-    lines = [f"VERTEX_SE2 {base + k} {_text(pose)}" for k, pose in enumerate(poses)]
-    lines += [f"VERTEX_XY {lid} {_text(xy)}" for lid, xy in first_seen.items()]
+    lines = [f"VERTEX_SE2 {base + k} {decimals(pose)}" for k, pose in enumerate(poses)]
+    lines += [f"VERTEX_XY {lid} {decimals(xy)}" for lid, xy in first_seen.items()]
     lines += _sighting_lines(base, dataset.initial_observations)
     for k, step in enumerate(dataset.steps):
         delta = step.odometry.delta
         information = information_entries(pose_cov_to_gtsam(delta, step.odometry.cov), POSE_INFORMATION)
-        lines.append(f"EDGE_SE2 {base + k} {base + k + 1} {_text([*delta, *information])}")
+        lines.append(f"EDGE_SE2 {base + k} {base + k + 1} {decimals([*delta, *information])}")
         lines += _sighting_lines(base + k + 1, step.observations)
     Path(path).write_text("\n".join(lines) + "\n")
 
 
 def _sighting_lines(pose: int, observations) -> list[str]:
-    return [f"EDGE_SE2_XY {pose} {obs.landmark} {_text([*obs.xy, *information_entries(obs.cov, POINT_INFORMATION)])}"
+    return [f"EDGE_SE2_XY {pose} {obs.landmark} {decimals([*obs.xy, *information_entries(obs.cov, POINT_INFORMATION)])}"
             for obs in observations]

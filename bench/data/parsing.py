@@ -164,6 +164,12 @@ def record(tokens: Sequence[str], names: Sequence[str], *, path: str, line: int,
     return Record(path, line, where.tag, dict(zip(names, values)))
 
 
+def decimals(values) -> str:
+    """Each number as its shortest round-trip decimal (Python's repr), space-separated: what a
+    writer writes so that this grammar reads the very same doubles back."""
+    return " ".join(repr(float(v)) for v in values)
+
+
 def unknown_tag(tag: str, known: Sequence[str], *, path: str, line: int) -> DataError:
     """The DataError of a line whose tag is none of `known`."""
     return DataError(f"unknown tag {quote(tag)} (expected one of {', '.join(known)})", path=path, line=line)
