@@ -21,8 +21,10 @@ from bench.core.errors import ConfigError
 
 DATASETS = {
     "victoria-park": "gtsam's Data/victoria_park.txt (6968 steps, 151 landmarks, no ground truth)",
-    "city-trees-1k": "gtsam's Data/cityTrees_reduced_1k.g2o (999 steps, 406 sightings, no ground truth)",
-    "victoria-park-1k": "gtsam's Data/victoriaPark_reduced_1k.g2o (999 steps, 606 sightings, no ground truth)",
+    "city-trees-1k": "gtsam's Data/cityTrees_reduced_1k.g2o (999 steps, 406 sightings of 66 landmarks, "
+    "no ground truth)",
+    "victoria-park-1k": "gtsam's Data/victoriaPark_reduced_1k.g2o (999 steps, 606 sightings of 48 landmarks, "
+    "no ground truth)",
     "dlr:PATH": "a DLR Spatial Cognition data set file (STEP / LANDMARK / LANDMARK_C lines; "
     "ground truth from PATH.truth if present)",
     "g2d:PATH": "a file of gtsam's ODOMETRY / LANDMARK lines, the format of victoria_park.txt (no ground truth)",
