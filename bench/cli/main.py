@@ -43,8 +43,8 @@ DESCRIPTION = ("the claims of \"Vision based SLAM in a light intensity static en
 COMMANDS: dict[str, tuple[str, str]] = {
     "list": ("bench.cli.listing", "list estimators (plug-ins included) and data sets"),
     "run": ("bench.cli.run", "run estimators on one data set and write trajectories, metrics and a table"),
-    "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and Victoria "
-               "Park, with figures and a Rerun recording"),
+    "table2": ("bench.cli.table2", "the paper's Table 2 on the simulated building (Monte Carlo) and the real "
+               "data sets (Victoria Park, GTSAM's two g2o graphs), with figures and a Rerun recording"),
     "consistency": ("bench.cli.consistency", "the NEES and NIS of every estimator on the building's stream as built "
                     "and on its observations redrawn from their stated covariances (results/consistency.md)"),
     "factor-graphs": ("bench.cli.factor_graphs", "RMSE against seconds per run of iSAM2's relinearisation settings, "
@@ -53,6 +53,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
     "export-dlr": ("bench.cli.export",
                    "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),
+    "export-g2o": ("bench.cli.export_g2o", "write any data set (a loader spec, or the simulated building's run) as "
+                   "a g2o file of 2-D poses and landmarks, for other tools to optimise the same problem"),
     "navigate": ("bench.cli.navigate", "closed-loop navigation: A* plans between goals driven on each estimator's "
                  "pose, camera and front-end in the loop; goal-reach error, collisions, driven against optimal "
                  "length"),
