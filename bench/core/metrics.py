@@ -2,7 +2,10 @@
 
 - `position_rmse`: the paper's eq. 9, sqrt(1/N sum_t (x_t - x^_t)^2 + (y_t - y^_t)^2), taken
   over all N = T + 1 poses (the start included), which is exactly evo's APE (translation part,
-  no alignment) on the same two TUM files.
+  no alignment) on the same two TUM files. `compute_metrics` takes it, the maxima below and the
+  landmark RMSE after the `Evaluation`'s alignment (`bench.core.alignment`; default none), and
+  the relative pose error over its distances (`bench.core.relative_error`, which no alignment
+  changes).
 - `squared_errors`: eq. 10/11, the squared error per axis over the poses; the paper's maxima
   (0.168 m in X, 0.494 m in Y) are read as the largest *absolute* error in metres,
   `max |x_t - x^_t|` and `max |y_t - y^_t|` (the square root of the largest squared error).
@@ -24,6 +27,8 @@ from statistics import NormalDist
 
 import numpy as np
 
+from bench.core.alignment import DEFAULT_ALIGNMENT, align, move_points
+from bench.core.relative_error import RelativeError, relative_pose_error
 from estimators.models import wrap_angle
 
 
@@ -112,6 +117,16 @@ def nis_per_dof(nis: np.ndarray) -> tuple[float, int] | None:
 
 
 @dataclass(frozen=True)
+class Evaluation:
+    """How estimates are measured, chosen on the command line and applied to runs already made
+    (never part of a run's cache key): `alignment` (one of `bench.core.alignment.ALIGNMENTS`)
+    before the absolute errors, and the distances (m) of the relative pose error (none: no RPE)."""
+
+    alignment: str = DEFAULT_ALIGNMENT
+    rpe_distances: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
 class Metrics:
     """Everything measured for one estimator on one run; None where it does not apply
     (no reference, no common landmark, no covariance or no truth for NEES).
@@ -119,7 +134,10 @@ class Metrics:
     nees: the average pose NEES of the estimate the row reports (the trajectory: a smoother's
     final marginals where it gives them, else the pose() recorded online, which is a filter's
     trajectory); online_nees: that of the pose() recorded online (a filter's equals nees;
-    iSAM2's is every k steps); nis: the NIS per degree of freedom (the filters)."""
+    iSAM2's is every k steps); nis: the NIS per degree of freedom (the filters). rmse, the maxima
+    and landmark_rmse are of the estimate (its map moved with it) after `alignment`; the NEES are
+    of the estimate as made, in the frame its covariances live in; rpe: one `RelativeError` per
+    distance asked for (translation and rotation None without a trajectory or a pair)."""
 
     rmse: float | None
     max_error_x: float | None
@@ -133,6 +151,8 @@ class Metrics:
     online_nees_bounds: tuple[float, float] | None = None
     nis: float | None = None
     nis_bounds: tuple[float, float] | None = None
+    alignment: str = DEFAULT_ALIGNMENT
+    rpe: tuple[RelativeError, ...] = ()
 
 
 def recorded_nees(pose_means: np.ndarray | None, pose_covariances: np.ndarray | None, pose_steps: np.ndarray | None,
@@ -175,19 +195,24 @@ def compute_metrics(
     truth: np.ndarray | None = None,
     seconds: float | None = None,
     n_steps: int = 0,
+    evaluation: Evaluation = Evaluation(),
 ) -> Metrics:
-    """The `Metrics` of one estimate; NEES uses the recorded (pose_means, pose_covariances) at
-    `pose_steps` (every step if None) and the trajectory's `final_covariances` against `truth`
-    (never against a reference that is itself an estimate)."""
+    """The `Metrics` of one estimate under `evaluation`; NEES uses the recorded (pose_means,
+    pose_covariances) at `pose_steps` (every step if None) and the trajectory's
+    `final_covariances` against `truth` (never against a reference that is itself an estimate)."""
     on_path = trajectory is not None and reference is not None
-    max_x, max_y = max_abs_errors(trajectory, reference) if on_path else (None, None)
+    aligned = align(trajectory, reference, evaluation.alignment) if on_path else None
+    moved = None if aligned is None else aligned.poses
+    if aligned is not None and landmarks is not None and evaluation.alignment != DEFAULT_ALIGNMENT:
+        landmarks = moved_landmarks(landmarks, aligned.rotation, aligned.translation)
+    max_x, max_y = max_abs_errors(moved, reference) if on_path else (None, None)
     shown = online = (None, None)
     if truth is not None:
         shown = _average(reported_nees(trajectory, final_covariances, pose_means, pose_covariances, pose_steps, truth))
         online = _average(recorded_nees(pose_means, pose_covariances, pose_steps, truth))
     innovations = None if nis is None else nis_per_dof(nis)
     return Metrics(
-        rmse=position_rmse(trajectory, reference) if on_path else None,
+        rmse=position_rmse(moved, reference) if on_path else None,
         max_error_x=max_x,
         max_error_y=max_y,
         landmark_rmse=(
@@ -203,4 +228,16 @@ def compute_metrics(
         online_nees_bounds=online[1],
         nis=None if innovations is None else innovations[0],
         nis_bounds=None if innovations is None else nis_bounds(innovations[1]),
+        alignment=evaluation.alignment,
+        rpe=tuple(relative_pose_error(trajectory, reference, d) if on_path else RelativeError(d, None, None, 0)
+                  for d in evaluation.rpe_distances),
     )
+
+
+def moved_landmarks(landmarks: Mapping[int, np.ndarray], rotation: float, translation: tuple[float, float]
+                    ) -> dict[int, np.ndarray]:
+    """Each landmark position moved by the rigid transform an alignment chose."""
+    ids = list(landmarks)
+    points = move_points(np.array([np.asarray(landmarks[i], float)[:2] for i in ids]).reshape(-1, 2), rotation,
+                         translation)
+    return dict(zip(ids, points))

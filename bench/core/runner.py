@@ -46,7 +46,7 @@ import numpy as np
 import estimators
 from bench.core.dataset import Dataset
 from bench.core.errors import Interrupted
-from bench.core.metrics import Metrics, compute_metrics
+from bench.core.metrics import Evaluation, Metrics, compute_metrics
 from bench.core.progress import Progress
 from estimators.protocol import Estimator
 from estimators.robust import DEFAULT, Robust
@@ -362,8 +362,9 @@ def benchmark_of(dataset: Dataset, results: tuple[RunResult, ...], robust: Robus
     return Benchmark(dataset.name, dataset.stream_hash(), len(dataset.steps), results, reference, error, robust)
 
 
-def evaluate(result: RunResult, reference: Reference | None) -> Metrics:
-    """The metrics of one result against the reference (NEES only against ground truth)."""
+def evaluate(result: RunResult, reference: Reference | None, evaluation: Evaluation = Evaluation()) -> Metrics:
+    """The metrics of one result against the reference (NEES only against ground truth), under
+    `evaluation` (the alignment and RPE distances; applied here, to a run fresh or cached)."""
     on_truth = reference is not None and reference.is_truth
     return compute_metrics(
         result.trajectory,
@@ -378,4 +379,5 @@ def evaluate(result: RunResult, reference: Reference | None) -> Metrics:
         truth=reference.trajectory if on_truth else None,
         seconds=result.seconds if result.ok else None,
         n_steps=result.n_steps,
+        evaluation=evaluation,
     )
