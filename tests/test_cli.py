@@ -19,6 +19,7 @@ import estimators.registry
 from bench.cli.main import main
 from bench.data import DATASETS
 from bench.data.dlr import read_dlr
+from bench.core.alignment import align
 from bench.core.metrics import position_rmse
 from bench.reports.run import JSON_FIELDS
 from bench.data.tum import read_tum
@@ -57,7 +58,8 @@ def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys
     dataset = read_dlr(sim_file)
     metrics = json.loads((out_dir / "metrics.json").read_text())
     assert list(metrics) == ["dead-reckoning"]
-    assert tuple(metrics["dead-reckoning"]) == (*JSON_FIELDS, "robust")
+    assert tuple(metrics["dead-reckoning"]) == (*JSON_FIELDS, "robust", "alignment", "rpe")
+    assert metrics["dead-reckoning"]["alignment"] == "none" and metrics["dead-reckoning"]["rpe"] == []
     assert metrics["dead-reckoning"]["robust"] == "ignored"  # it declares it has no use for a policy
     _, reference = read_tum(out_dir / "reference.tum")
     np.testing.assert_allclose(reference[:, :2], dataset.truth[:, :2], rtol=0, atol=0)
@@ -82,6 +84,46 @@ def test_run_writes_every_output(plugins, sim_file: Path, tmp_path: Path, capsys
         assert any(p == entity or p.startswith(entity + "/") for p in paths), entity
 
 
+def test_run_measures_the_rpe_and_the_alignment_asked_for(plugins, sim_file: Path, tmp_path: Path, capsys) -> None:
+    out_dir = tmp_path / "out"
+    argv = ["run", "--dataset", f"dlr:{sim_file}", "--estimator", "dead-reckoning", "--estimator", "fails-at-3",
+            "--out", str(out_dir), "--no-rerun", "--align", "se2", "--rpe", "1,2.5,1000"]
+    code, out, err = run(argv, capsys)
+    assert code == 1, err  # fails-at-3
+    _, reference = read_tum(out_dir / "reference.tum")
+    _, estimate = read_tum(out_dir / "dead-reckoning.tum")
+    metrics = json.loads((out_dir / "metrics.json").read_text())
+    row = metrics["dead-reckoning"]
+    assert row["alignment"] == "se2"
+    assert row["rmse"] == pytest.approx(position_rmse(align(estimate, reference, "se2").poses, reference), rel=1e-9)
+    assert row["rmse"] < position_rmse(estimate, reference)
+    assert [e["distance"] for e in row["rpe"]] == [1.0, 2.5, 1000.0]
+    for e in row["rpe"][:2]:  # ... and evo_rpe's on the files written
+        assert e["pairs"] > 0
+        for relation, key in ((evo_metrics.PoseRelation.translation_part, "translation"),
+                              (evo_metrics.PoseRelation.rotation_angle_deg, "rotation")):
+            rpe = evo_metrics.RPE(relation, delta=e["distance"], delta_unit=evo_metrics.Unit.meters,
+                                  pairs_from_reference=True)
+            rpe.process_data(tuple(file_interface.read_tum_trajectory_file(str(out_dir / f)) for f in
+                                   ("reference.tum", "dead-reckoning.tum")))
+            assert e[key] == pytest.approx(rpe.get_statistic(evo_metrics.StatisticsType.rmse), rel=1e-6)
+    assert row["rpe"][2] == {"distance": 1000.0, "translation": None, "rotation": None, "pairs": 0}
+    assert [e["translation"] for e in metrics["fails-at-3"]["rpe"]] == [None, None, None]
+    table = (out_dir / "table.md").read_text()
+    assert "alignment of the absolute errors (RMSE, max |e_x|, |e_y|, landmark RMSE): se2" in table
+    assert "| RPE 1 m: trans. m | RPE 1 m: rot. deg | RPE 2.5 m: trans. m |" in table
+    header = (out_dir / "table.csv").read_text().splitlines()[0].split(",")
+    assert "rpe_2.5m_rotation_deg" in header and header[-1] == "alignment"
+
+
+@pytest.mark.parametrize("value", ["1,-5", "0", "x", "1,,2", "nan", "inf"])
+def test_a_bad_rpe_distance_is_one_line_and_exit_2(value: str, capsys) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["run", "--rpe", value])
+    err = capsys.readouterr().err
+    assert exited.value.code == 2 and "argument --rpe:" in err and "Traceback" not in err
+
+
 def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_path: Path, capsys) -> None:
     argv = ["run", "--dataset", f"dlr:{sim_file}", "--estimator", "fails-at-3", "--estimator", "dead-reckoning",
             "--out", str(tmp_path / "o")]
@@ -90,7 +132,7 @@ def test_a_failing_estimator_gets_a_row_and_exit_1(plugins, sim_file: Path, tmp_
     assert "| fails-at-3 | failed: step 3: RuntimeError: boom | ignored |" in out
     assert "fails-at-3 failed: step 3" in err
     metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
-    assert metrics["fails-at-3"] == {**dict.fromkeys(JSON_FIELDS), "robust": "ignored"}
+    assert metrics["fails-at-3"] == {**dict.fromkeys(JSON_FIELDS), "robust": "ignored", "alignment": "none", "rpe": []}
     assert metrics["dead-reckoning"]["rmse"] > 0
     assert not (tmp_path / "o" / "fails-at-3.tum").exists()
 

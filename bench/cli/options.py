@@ -1,5 +1,5 @@
 """The options several commands share, and what they describe (estimators, the simulated
-scenario, the run cache, the output), the places a command writes checked writable before it
+scenario, the run cache, the output, how the estimates are measured), the places a command writes checked writable before it
 computes anything (`writable`); and the command's own --version."""
 
 from __future__ import annotations
@@ -11,8 +11,10 @@ from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 
+from bench.core.alignment import ALIGNMENTS, DEFAULT_ALIGNMENT
 from bench.core.engine import SCHEDULER_VARIABLE
 from bench.core.errors import ConfigError
+from bench.core.metrics import Evaluation
 from estimators import registry
 from estimators.robust import DEFAULT, DEFAULT_THRESHOLDS, Robust
 
@@ -56,6 +58,41 @@ def seconds(text: str) -> float:
     if not 0 < value < float("inf"):
         raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text}")
     return value
+
+
+def distances(text: str) -> tuple[float, ...]:
+    """D1,D2,...: distances in metres, each a finite number > 0, in the order given, repeats dropped."""
+    values = []
+    for part in text.split(","):
+        try:
+            value = float(part)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be distances in metres > 0 such as 1,5,10, got {text!r}") from None
+        if not 0 < value < float("inf"):
+            raise argparse.ArgumentTypeError(f"every distance must be a number of metres > 0, got {part.strip()!r} "
+                                             f"in {text!r}")
+        values.append(value)
+    return tuple(dict.fromkeys(values))
+
+
+def evaluation_options(parser: argparse.ArgumentParser) -> None:
+    """--align and --rpe: how the estimates are measured (`evaluation_of`); they apply to runs
+    already made, so changing them re-runs nothing."""
+    parser.add_argument(
+        "--align", choices=ALIGNMENTS, default=DEFAULT_ALIGNMENT,
+        help="alignment of each estimate to the reference before its absolute errors (RMSE, max |e_x|, |e_y|, "
+             "landmark RMSE): none (default: the estimate as made), first (its first pose put on the reference's) "
+             "or se2 (the least-squares rigid fit of the plane, 2-D Umeyama without scale)")
+    parser.add_argument(
+        "--rpe", type=distances, metavar="D1,D2,...", default=(),
+        help="also the relative pose error over these distances in metres along the reference, e.g. 1,5,10: "
+             "the RMS translation (m) and rotation (deg) error of the motion between poses that far apart "
+             "(evo_rpe --delta D --delta_unit m --pairs_from_reference; no alignment changes it; default: none)")
+
+
+def evaluation_of(args: argparse.Namespace) -> Evaluation:
+    """The `Evaluation` --align and --rpe ask for."""
+    return Evaluation(args.align, args.rpe)
 
 
 PLUGINS_WHEN = "plug-ins run only when asked for: --estimator NAME runs one, --plugins adds them all"

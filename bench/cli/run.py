@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from bench.cli.exits import failures
-from bench.cli.options import estimator_names, estimator_option, out_of, robust_option, timeout_option
+from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
+                               robust_option, timeout_option)
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
@@ -20,6 +21,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
     estimator_option(parser)
     robust_option(parser)
+    evaluation_options(parser)
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
@@ -35,11 +37,12 @@ def run(args: argparse.Namespace) -> int:
     else:  # one run at a time, each in a worker process that can be killed
         (benchmark,) = run_all([Built(dataset)], names, workers=1, timeout=args.timeout, label="run",
                                names=[dataset.name], progress=args.progress, robust=args.robust).benchmarks
-    written = write_outputs(benchmark, out, args.command)
+    evaluation = evaluation_of(args)
+    written = write_outputs(benchmark, out, args.command, evaluation)
     if not args.no_rerun:
         from bench.recordings.run import record_run  # Rerun loaded only for a recording (its imports weigh 90 MB)
 
         written.append(record_run(benchmark, dataset, out / "run.rrd"))
-    print(markdown(benchmark, args.command), end="")
+    print(markdown(benchmark, args.command, evaluation), end="")
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)
     return failures(benchmark.failures)

@@ -2,10 +2,14 @@
 trajectories. Presentation only: the numbers come from `bench.core.runner.evaluate`.
 
 metrics.json is `{name: {"rmse", "max_error_x", "max_error_y", "landmark_rmse", "nees",
-"online_nees", "nis", "seconds", "robust"}}` in metres and seconds, null where a number does not
-exist (a failed run, no reference, no common landmark, no covariance, no truth), "robust" the
-outlier policy the row ran under (`bench.core.metrics.Metrics` says what each NEES is). The markdown table is headed by the data set, the stream hash, the reference,
-the machine and the exact command, since rows are comparable only on the same stream.
+"online_nees", "nis", "seconds", "robust", "alignment", "rpe"}}` in metres and seconds, null where
+a number does not exist (a failed run, no reference, no common landmark, no covariance, no truth),
+"robust" the outlier policy the row ran under (`bench.core.metrics.Metrics` says what each NEES
+is), "alignment" the one the absolute errors were taken after, "rpe" a list of `{"distance",
+"translation", "rotation", "pairs"}` (m, m, deg; one per --rpe distance, empty without). The
+markdown table is headed by the data set, the stream hash, the reference, the alignment, the
+machine and the exact command, since rows are comparable only on the same stream; with --rpe it
+has a translation and a rotation column per distance.
 """
 
 from __future__ import annotations
@@ -13,13 +17,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from bench.core.errors import ConfigError
 from bench.core.machine import machine_line
-from bench.core.metrics import Metrics
+from bench.core.metrics import Evaluation, Metrics
 from bench.core.runner import Benchmark, RunResult, evaluate
 from bench.data.tum import write_tum
 
@@ -61,17 +65,52 @@ COLUMNS = (
 )
 
 
-def evaluated(benchmark: Benchmark) -> list[tuple[RunResult, Metrics]]:
-    return [(r, evaluate(r, benchmark.reference)) for r in benchmark.results]
+ALIGNMENT_TEXT = {
+    "none": "none (each estimate as made)",
+    "first": "first (each estimate moved rigidly so that its first pose is the reference's)",
+    "se2": "se2 (each estimate moved by its least-squares rigid fit to the reference in the plane, 2-D Umeyama "
+           "without scale)",
+}
 
 
-def metrics_json(benchmark: Benchmark) -> dict[str, dict[str, float | str | None]]:
-    return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": r.robust} for r, m in evaluated(benchmark)}
+def alignment_line(how: str) -> str:
+    """What a table's absolute errors were taken after (`bench.core.alignment`)."""
+    return (f"alignment of the absolute errors (RMSE, max |e_x|, |e_y|, landmark RMSE): {ALIGNMENT_TEXT[how]}; "
+            "the NEES is of the estimate as made")
 
 
-def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics) -> list:
-    """One row's cells, in the order of COLUMNS."""
-    return [status(result, benchmark) if c.csv_name == "status" else c.value(result, metrics) for c in COLUMNS]
+def rpe_line(distances: Sequence[float]) -> str:
+    """What a table's RPE columns mean."""
+    return (f"RPE over {', '.join(f'{d:g}' for d in distances)} m: the RMS translation (m) and rotation (deg) error "
+            "of the motion between poses that far apart along the reference, consecutive pairs "
+            "(`bench.core.relative_error`, evo_rpe's with --pairs_from_reference); no alignment changes it")
+
+
+def rpe_columns(distances: Sequence[float]) -> tuple[Column, ...]:
+    """Per RPE distance, its translation and rotation columns (the k-th of Metrics.rpe)."""
+    return tuple(column for k, d in enumerate(distances) for column in (
+        Column(f"RPE {d:g} m: trans. m", f"rpe_{d:g}m_translation", lambda r, m, k=k: m.rpe[k].translation),
+        Column(f"RPE {d:g} m: rot. deg", f"rpe_{d:g}m_rotation_deg", lambda r, m, k=k: m.rpe[k].rotation, ".2f")))
+
+
+def columns(evaluation: Evaluation) -> tuple[Column, ...]:
+    """COLUMNS, with the RPE columns after the landmark RMSE when `evaluation` asks for any."""
+    at = next(k for k, c in enumerate(COLUMNS) if c.csv_name == "landmark_rmse") + 1
+    return (*COLUMNS[:at], *rpe_columns(evaluation.rpe_distances), *COLUMNS[at:])
+
+
+def evaluated(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> list[tuple[RunResult, Metrics]]:
+    return [(r, evaluate(r, benchmark.reference, evaluation)) for r in benchmark.results]
+
+
+def metrics_json(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> dict[str, dict]:
+    return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": r.robust, "alignment": m.alignment,
+                     "rpe": [asdict(e) for e in m.rpe]} for r, m in evaluated(benchmark, evaluation)}
+
+
+def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics, shown: Sequence[Column]) -> list:
+    """One row's cells, in the order of `shown`."""
+    return [status(result, benchmark) if c.csv_name == "status" else c.value(result, metrics) for c in shown]
 
 
 def _cell(value, fmt: str) -> str:
@@ -82,13 +121,21 @@ def _cell(value, fmt: str) -> str:
     return format(value, fmt)
 
 
-def markdown(benchmark: Benchmark, command: str) -> str:
-    rows = evaluated(benchmark)
+def markdown(benchmark: Benchmark, command: str, evaluation: Evaluation = Evaluation()) -> str:
+    rows = evaluated(benchmark, evaluation)
+    shown = columns(evaluation)
     lines = [
         f"# {benchmark.dataset}",
         "",
         f"- stream hash: `{benchmark.stream_hash}` ({benchmark.n_steps} steps)",
         f"- reference: {benchmark.reference_text}",
+        f"- {alignment_line(evaluation.alignment)}",
+    ]
+    if evaluation.rpe_distances:
+        pairs = next((m.rpe for _, m in rows if any(e.pairs for e in m.rpe)), ())
+        counts = f" ({', '.join(f'{e.pairs} pairs over {e.distance:g} m' for e in pairs)})" if pairs else ""
+        lines.append(f"- {rpe_line(evaluation.rpe_distances)}{counts}")
+    lines += [
         f"- machine: {machine_line()}",
         f"- command: `{command}`",
     ]
@@ -105,27 +152,30 @@ def markdown(benchmark: Benchmark, command: str) -> str:
                      "degrees of freedom (1 for a consistent filter; `bench.core.metrics.nis_bounds`)")
     lines += [
         "",
-        "| " + " | ".join(c.heading for c in COLUMNS) + " |",
-        "|" + "|".join("---" for _ in COLUMNS) + "|",
+        "| " + " | ".join(c.heading for c in shown) + " |",
+        "|" + "|".join("---" for _ in shown) + "|",
     ]
-    lines += ["| " + " | ".join(_cell(v, c.fmt) for c, v in zip(COLUMNS, _values(benchmark, r, m))) + " |"
+    lines += ["| " + " | ".join(_cell(v, c.fmt) for c, v in zip(shown, _values(benchmark, r, m, shown))) + " |"
               for r, m in rows]
     return "\n".join(lines) + "\n"
 
 
-def csv_text(benchmark: Benchmark) -> str:
+def csv_text(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> str:
+    shown = columns(evaluation)
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow([c.csv_name for c in COLUMNS] + ["stream_hash", "reference"])
-    for r, m in evaluated(benchmark):
-        values = _values(benchmark, r, m)
-        writer.writerow(["" if v is None else v for v in values] + [benchmark.stream_hash, benchmark.reference_text])
+    writer.writerow([c.csv_name for c in shown] + ["stream_hash", "reference", "alignment"])
+    for r, m in evaluated(benchmark, evaluation):
+        values = _values(benchmark, r, m, shown)
+        writer.writerow(["" if v is None else v for v in values]
+                        + [benchmark.stream_hash, benchmark.reference_text, evaluation.alignment])
     return out.getvalue()
 
 
-def write_outputs(benchmark: Benchmark, out_dir: str | Path, command: str) -> list[Path]:
+def write_outputs(benchmark: Benchmark, out_dir: str | Path, command: str,
+                  evaluation: Evaluation = Evaluation()) -> list[Path]:
     """DIR/<name>.tum for each successful run, DIR/reference.tum, DIR/metrics.json,
-    DIR/table.md and DIR/table.csv; returns the paths written."""
+    DIR/table.md and DIR/table.csv, measured under `evaluation`; returns the paths written."""
     clash = [r.name for r in benchmark.results if r.name == Path(REFERENCE_FILE).stem or Path(r.name).name != r.name]
     if clash:
         raise ConfigError(f"estimator name {clash[0]!r} cannot name a file in {out_dir}; give the plug-in another name")
@@ -140,9 +190,9 @@ def write_outputs(benchmark: Benchmark, out_dir: str | Path, command: str) -> li
         written.append(out / REFERENCE_FILE)
         write_tum(written[-1], benchmark.reference.trajectory)
     texts = {
-        "metrics.json": json.dumps(metrics_json(benchmark), indent=2) + "\n",
-        "table.md": markdown(benchmark, command),
-        "table.csv": csv_text(benchmark),
+        "metrics.json": json.dumps(metrics_json(benchmark, evaluation), indent=2) + "\n",
+        "table.md": markdown(benchmark, command, evaluation),
+        "table.csv": csv_text(benchmark, evaluation),
     }
     for name, text in texts.items():
         written.append(out / name)
