@@ -10,7 +10,7 @@ from pathlib import Path
 
 from bench.cli.building import light_options, run_cache_of, run_options, scenario_of
 from bench.cli.exits import damaged, failures
-from bench.cli.options import out_of, positive_int, robust_option
+from bench.cli.options import evaluation_of, evaluation_options, out_of, positive_int, robust_option
 from bench.experiments.factor_graphs import DEFAULT_SEEDS, run_factor_graphs
 from bench.reports.factor_graphs import write_factor_graphs
 
@@ -25,12 +25,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     run_options(parser, "configuration")
     light_options(parser)
     robust_option(parser)
+    evaluation_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     out = out_of(args)
     result = run_factor_graphs(args.seeds, scenario_of(args), victoria=not args.no_victoria, workers=args.workers,
-                               cache=run_cache_of(args), timeout=args.timeout, robust=args.robust)
+                               cache=run_cache_of(args), timeout=args.timeout, robust=args.robust,
+                               evaluation=evaluation_of(args))
     damaged(result.cache_notes)
     written = write_factor_graphs(result, out, args.command)
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from bench.cli.building import light, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import damaged, failures
-from bench.cli.options import estimator_names, out_of, robust_option
+from bench.cli.options import estimator_names, evaluation_of, evaluation_options, out_of, robust_option
 from bench.core.errors import ConfigError
 from bench.experiments.grid import read_grid
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
@@ -25,6 +25,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help=f"light intensities (default {' '.join(f'{v:g}' for v in DEFAULT_LIGHTS)})")
     simulation_options(parser, None, f"Monte Carlo seeds per cell (default {DEFAULT_SEEDS})")
     robust_option(parser, several=True)
+    evaluation_options(parser)
     parser.add_argument("--grid", type=Path, metavar="GRID.toml",
                         help="run every combination of the axes this TOML file names (datasets, estimators and "
                              "their configurations, seeds, lights, filter, robust; README) instead of the axis "
@@ -43,13 +44,14 @@ def run(args: argparse.Namespace) -> int:
         grid = read_grid(args.grid)
         names = list(grid.estimators)
         sweep = run_sweep(names, grid.building_lights, grid.seeds, scenario_of(args), args.workers, run_cache_of(args),
-                          timeout=args.timeout, policies=grid.policies, filters=grid.filters, datasets=grid.files)
+                          timeout=args.timeout, policies=grid.policies, filters=grid.filters, datasets=grid.files,
+                          evaluation=evaluation_of(args))
         stem, title = args.grid.stem, f"Grid {args.grid.name}"
     else:
         names = estimator_names(args)
         sweep = run_sweep(names, args.lights or DEFAULT_LIGHTS, args.seeds or DEFAULT_SEEDS, scenario_of(args),
                           args.workers, run_cache_of(args), timeout=args.timeout,
-                          policies=list(dict.fromkeys(args.robust)))
+                          policies=list(dict.fromkeys(args.robust)), evaluation=evaluation_of(args))
         stem, title = STEM, TITLE
     damaged(sweep.cache_notes)
     written = write_sweep(sweep, names, out, args.command, stem, title)

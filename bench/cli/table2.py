@@ -7,7 +7,7 @@ import sys
 
 from bench.cli.building import light_options, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import FAILED, damaged, failures
-from bench.cli.options import estimator_names, out_of, robust_option, workers_of
+from bench.cli.options import estimator_names, evaluation_of, evaluation_options, out_of, robust_option, workers_of
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
 from bench.recordings.table2 import record_table2
 from bench.reports.table2 import markdown, write_table2
@@ -17,6 +17,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     simulation_options(parser, DEFAULT_SEEDS, f"Monte Carlo seeds (default {DEFAULT_SEEDS})")
     light_options(parser)
     robust_option(parser)
+    evaluation_options(parser)
     parser.add_argument("--no-victoria", action="store_true", help="skip the Victoria Park section")
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
 
@@ -25,7 +26,8 @@ def run(args: argparse.Namespace) -> int:
     names = estimator_names(args)
     out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), victoria=not args.no_victoria,
-                        workers=args.workers, cache=run_cache_of(args), timeout=args.timeout, robust=args.robust)
+                        workers=args.workers, cache=run_cache_of(args), timeout=args.timeout, robust=args.robust,
+                        evaluation=evaluation_of(args))
     damaged(result.table.cache_notes)
     written = write_table2(result, out, args.command)
     if result.seeds and not args.no_rerun:

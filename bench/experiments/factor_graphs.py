@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.core.jobs import run_all
+from bench.core.metrics import Evaluation
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark
 from bench.data import SpecSource
@@ -143,6 +144,7 @@ class FactorGraphsResult:
     cached: int
     cache_notes: tuple[str, ...]
     wall_seconds: float
+    evaluation: Evaluation = Evaluation()  # the alignment and RPE distances every row is measured under
 
     @property
     def failures(self) -> list[tuple[str, str]]:
@@ -153,7 +155,8 @@ class FactorGraphsResult:
 
 def online_rmse(name: str, benchmarks: Sequence[Benchmark]) -> float | None:
     """The mean over the benchmarks of `name`'s RMSE of the pose() recorded online (at the steps
-    the runner asked it) against ground truth; None where nothing was recorded against truth."""
+    the runner asked it) against ground truth, as made (never aligned); None where nothing was
+    recorded against truth."""
     values = []
     for bench in benchmarks:
         result = next((r for r in bench.results if r.name == name and r.ok), None)
@@ -171,10 +174,11 @@ def seconds_range(name: str, benchmarks: Sequence[Benchmark]) -> tuple[float, fl
 
 
 def panel(dataset: str, title: str, seeds: Sequence[int], configs: Sequence[Configuration],
-          benchmarks: Sequence[Benchmark], step_seconds: float) -> Panel:
-    """The points of `configs` over `benchmarks` (one per seed) and their Pareto front."""
+          benchmarks: Sequence[Benchmark], step_seconds: float, evaluation: Evaluation = Evaluation()) -> Panel:
+    """The points of `configs` over `benchmarks` (one per seed), measured under `evaluation`, and
+    their Pareto front."""
     pairs = list(zip(seeds, benchmarks))
-    points = tuple(Point(c, summarise(c.name, pairs), online_rmse(c.name, benchmarks), seconds_range(c.name, benchmarks))
+    points = tuple(Point(c, summarise(c.name, pairs, evaluation), online_rmse(c.name, benchmarks), seconds_range(c.name, benchmarks))
                    for c in configs)
     front = pareto_front([(p.name, p.row.rmse_mean, p.row.seconds) for p in points])
     return Panel(dataset, title, benchmarks[0].reference_text, tuple(seeds), tuple(b.stream_hash for b in benchmarks),
@@ -184,9 +188,10 @@ def panel(dataset: str, title: str, seeds: Sequence[int], configs: Sequence[Conf
 def run_factor_graphs(seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None, victoria: bool = True,
                       workers: int | None = None, cache: RunCache | None = None, timeout: float | None = None,
                       robust: Robust = DEFAULT, building: Sequence[Configuration] | None = None,
-                      victoria_park: Sequence[Configuration] | None = None) -> FactorGraphsResult:
+                      victoria_park: Sequence[Configuration] | None = None,
+                      evaluation: Evaluation = Evaluation()) -> FactorGraphsResult:
     """Every configuration on `seeds` seeds of the building and (unless `victoria` is False) on
-    Victoria Park, under the outlier policy `robust`; `building` and `victoria_park`: the
+    Victoria Park, under the outlier policy `robust`, measured under `evaluation`; `building` and `victoria_park`: the
     configurations of each (default `configurations` at each one's step period). Victoria Park's
     runs first, in a pool of their own: its configurations differ (the fixed-lag smoother's step),
     and its runs are the long ones."""
@@ -199,15 +204,15 @@ def run_factor_graphs(seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = No
         outcome = run_all([SpecSource(VICTORIA)], [c.name for c in victoria_park], cache=cache, workers=workers,
                           timeout=timeout, label="factor-graphs", names=[VICTORIA], robust=robust)
         panels.append(panel(VICTORIA, "Victoria Park (gtsam's Data/victoria_park.txt)", [0], victoria_park,
-                            outcome.benchmarks, VICTORIA_STEP_SECONDS))
+                            outcome.benchmarks, VICTORIA_STEP_SECONDS, evaluation))
         computed, cached, notes = computed + outcome.computed, cached + outcome.cached, notes + list(outcome.cache_notes)
     stream = scenario.stream()
     seed_list = list(range(seeds))
     outcome = run_all(scenario.sources(stream, seed_list), [c.name for c in building], cache=cache, workers=workers,
                       timeout=timeout, label="factor-graphs", names=[f"seed {s}" for s in seed_list], robust=robust)
     panels.insert(0, panel(BUILDING, simulated_title(scenario, seeds), seed_list, building, outcome.benchmarks,
-                           BUILDING_STEP_SECONDS))
+                           BUILDING_STEP_SECONDS, evaluation))
     computed, cached, notes = computed + outcome.computed, cached + outcome.cached, notes + list(outcome.cache_notes)
     return FactorGraphsResult(tuple(panels), str(robust), computed, cached, tuple(notes),
-                              time.perf_counter() - started)
+                              time.perf_counter() - started, evaluation)
 

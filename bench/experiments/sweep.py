@@ -10,9 +10,11 @@ writes it.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 from bench.core.jobs import EstimatorSpec, run_all
+from bench.core.metrics import Evaluation
+from bench.core.relative_error import RelativeError
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, evaluate
 from bench.data import SpecSource
@@ -44,7 +46,8 @@ class RunRecord:
     the data set ("building" for the simulated one), its light, filter and seed (None for a data
     set read from a file), the estimator, the outlier policy of the run (`robust`: what the row
     ran under, e.g. "ignored") and of its cell (`policy`), and what `bench.core.runner.evaluate`
-    measured (None where it does not apply, every metric None after a failure)."""
+    measured (None where it does not apply, every metric None after a failure) after `alignment`,
+    with one `RelativeError` per RPE distance asked for (`flat` spreads them into columns)."""
 
     dataset: str
     light: float | None
@@ -65,17 +68,28 @@ class RunRecord:
     online_nees: float | None
     nis: float | None
     seconds: float | None
+    alignment: str = "none"
+    rpe: tuple[RelativeError, ...] = ()
+
+    def flat(self) -> dict:
+        """The record as one flat row of the tidy table: each RPE distance d its columns
+        rpe_<d>m_translation, rpe_<d>m_rotation_deg and rpe_<d>m_pairs in place of `rpe`."""
+        row = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "rpe"}
+        for e in self.rpe:
+            row |= {f"rpe_{e.distance:g}m_translation": e.translation, f"rpe_{e.distance:g}m_rotation_deg": e.rotation,
+                    f"rpe_{e.distance:g}m_pairs": e.pairs}
+        return row
 
 
 def records_of(bench: Benchmark, dataset: str, policy: str, light: float | None = None, use_filter: bool | None = None,
-               seed: int | None = None) -> list[RunRecord]:
-    """Every run of one benchmark as `RunRecord`s."""
+               seed: int | None = None, evaluation: Evaluation = Evaluation()) -> list[RunRecord]:
+    """Every run of one benchmark as `RunRecord`s, measured under `evaluation`."""
     out = []
     for r in bench.results:
-        m = evaluate(r, bench.reference)
+        m = evaluate(r, bench.reference, evaluation)
         out.append(RunRecord(dataset, light, use_filter, seed, r.name, policy, r.robust, r.ok, r.error or "",
                              bench.stream_hash, bench.reference_text, m.rmse, m.max_error_x, m.max_error_y,
-                             m.landmark_rmse, m.nees, m.online_nees, m.nis, m.seconds))
+                             m.landmark_rmse, m.nees, m.online_nees, m.nis, m.seconds, m.alignment, m.rpe))
     return out
 
 
@@ -92,14 +106,15 @@ class Sweep:
     cache_notes: tuple[str, ...]
     records: tuple[RunRecord, ...] = ()
     datasets: tuple[tuple[str, str, Section], ...] = ()
+    evaluation: Evaluation = Evaluation()  # the alignment and RPE distances every row is measured under
 
 
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
               workers: int | None = None, cache: RunCache | None = None, timeout: float | None = None,
               policies: Sequence[Robust] = (DEFAULT,), filters: Sequence[bool] = (True, False),
-              datasets: Sequence[str] = ()) -> Sweep:
+              datasets: Sequence[str] = (), evaluation: Evaluation = Evaluation()) -> Sweep:
     """Every (light, filter, policy) cell's rows, and each data set of `datasets` (loader specs,
-    `bench.data.load`) under each policy; each policy's runs share one pool (and all the run
+    `bench.data.load`) under each policy, measured under `evaluation`; each policy's runs share one pool (and all the run
     cache), each run limited to `timeout` seconds (None: no limit). With no light, only the
     data sets run."""
     base = base or Scenario()
@@ -118,12 +133,12 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
         notes = list(outcome.cache_notes)  # the cache's list, over every policy so far
         for k, (sc, stream) in enumerate(zip(scenarios, streams)):
             benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]
-            sec = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks)
+            sec = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks, evaluation)
             cells.append(Cell(sc.light, sc.use_filter, str(robust), stream.config_hash[:16], stream.totals(), sec.rows,
                               sec.against_paper))
             for seed, bench in zip(seed_list, benchmarks):
-                records += records_of(bench, BUILDING, str(robust), sc.light, sc.use_filter, seed)
+                records += records_of(bench, BUILDING, str(robust), sc.light, sc.use_filter, seed, evaluation)
         for d, bench in zip(datasets, outcome.benchmarks[len(scenarios) * seeds:]):
-            files.append((d, str(robust), section(d, bench.reference_text, [0], names, [bench])))
-            records += records_of(bench, d, str(robust))
-    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files))
+            files.append((d, str(robust), section(d, bench.reference_text, [0], names, [bench], evaluation)))
+            records += records_of(bench, d, str(robust), evaluation=evaluation)
+    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files), evaluation)

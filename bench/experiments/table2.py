@@ -16,7 +16,7 @@ from scipy import stats
 
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
-from bench.core.metrics import nees_bounds, nis_bounds, nis_per_dof, reported_nees
+from bench.core.metrics import Evaluation, Metrics, nees_bounds, nis_bounds, nis_per_dof, reported_nees
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, RunResult, evaluate
 from bench.experiments.seed_statistics import Paired, holm, mean_interval, paired
@@ -32,6 +32,33 @@ COMPARED = ("ekf", "ekf-fej", "ckf", "srckf")
 PAPER_ESTIMATOR = "ekf"  # every row is also tested against it, seed by seed
 DEFAULT_SEEDS = 5
 VICTORIA = "victoria-park"
+
+
+@dataclass(frozen=True)
+class RpeSummary:
+    """One row's relative pose error over `distance` m across its seeds: each seed's RMS
+    translation (m) and rotation (deg) error (the seeds with a pair that far apart), their mean
+    and standard deviation (None without such a seed), and the pairs of all of them."""
+
+    distance: float
+    translation_per_seed: tuple[float, ...]
+    rotation_per_seed: tuple[float, ...]
+    translation_mean: float | None
+    translation_std: float | None
+    rotation_mean: float | None
+    rotation_std: float | None
+    pairs: int
+
+
+def rpe_summaries(metrics: Sequence[Metrics], distances: Sequence[float]) -> tuple[RpeSummary, ...]:
+    """Per distance, the `RpeSummary` of the k-th `RelativeError` of every run's metrics."""
+    out = []
+    for k, d in enumerate(distances):
+        found = [m.rpe[k] for m in metrics if m.rpe[k].translation is not None]
+        translation, rotation = [e.translation for e in found], [e.rotation for e in found]
+        out.append(RpeSummary(d, tuple(translation), tuple(rotation), _mean(translation), _std(translation),
+                              _mean(rotation), _std(rotation), sum(e.pairs for e in found)))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -63,6 +90,7 @@ class Row:
     nis: float | None = None  # NIS per degree of freedom over every seed's updates
     nis_bounds: tuple[float, float] | None = None
     rmse_ci: tuple[float, float] | None = None  # the mean's bootstrap 95 % interval (`seed_statistics`)
+    rpe: tuple[RpeSummary, ...] = ()  # one per RPE distance asked for (`bench.core.metrics.Evaluation`)
 
     @property
     def ok(self) -> bool:
@@ -116,10 +144,15 @@ class Table2:
     cached_runs: int = 0  # read from the run cache: made earlier by the same code on the same stream
     cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
     comparisons: tuple[Paired, ...] = ()  # the simulated section's filters, paired by seed
+    evaluation: Evaluation = Evaluation()  # the alignment and RPE distances every row is measured under
 
 
 def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
+
+
+def _std(values: list[float]) -> float | None:
+    return float(np.std(values)) if values else None
 
 
 def monte_carlo_nees(per_seed: Sequence[np.ndarray], confidence: float = 0.95
@@ -192,8 +225,9 @@ def nees_curves(rows: Sequence[Row], benchmarks: Sequence[tuple[int, Benchmark]]
     return tuple(c for c in curves if c is not None)
 
 
-def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
-    """Aggregate one estimator's results over seeds (of one outlier policy)."""
+def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]], evaluation: Evaluation = Evaluation()) -> Row:
+    """Aggregate one estimator's results over seeds (of one outlier policy), measured under
+    `evaluation`."""
     failures, metrics, n_poses, step_nees, online_poses, results = [], [], 0, [], 0, []
     for seed, bench in benchmarks:
         result = next((r for r in bench.results if r.name == name), None)
@@ -206,7 +240,7 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         if bench.reference is None:
             failures.append(f"seed {seed}: no metrics, {bench.reference_error}")
             continue
-        metrics.append(evaluate(result, bench.reference))
+        metrics.append(evaluate(result, bench.reference, evaluation))
         if metrics[-1].nees is not None:
             step_nees.append(estimate_nees(result, bench.reference.trajectory)[1])
             n_poses += len(step_nees[-1])
@@ -225,7 +259,7 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         failures=tuple(failures),
         rmse_per_seed=tuple(rmse),
         rmse_mean=_mean(rmse),
-        rmse_std=float(np.std(rmse)) if rmse else None,
+        rmse_std=_std(rmse),
         rmse_ci=mean_interval(rmse),
         max_error_x=max((m.max_error_x for m in metrics if m.max_error_x is not None), default=None),
         max_error_y=max((m.max_error_y for m in metrics if m.max_error_y is not None), default=None),
@@ -242,14 +276,15 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]]) -> Row:
         online_every=None if steps is None or len(steps) < 2 else int(steps[1] - steps[0]),
         nis=None if nis is None else nis[0],
         nis_bounds=None if nis is None else nis_bounds(nis[1]),
+        rpe=rpe_summaries(metrics, evaluation.rpe_distances),
     )
 
 
 def section(title: str, reference: str, seeds: Sequence[int], specs: Sequence[EstimatorSpec],
-            benchmarks: Sequence[Benchmark]) -> Section:
-    """The rows of `specs` over `benchmarks` (one per seed)."""
+            benchmarks: Sequence[Benchmark], evaluation: Evaluation = Evaluation()) -> Section:
+    """The rows of `specs` over `benchmarks` (one per seed), measured under `evaluation`."""
     pairs = list(zip(seeds, benchmarks))
-    rows = tuple(summarise(spec_name(n), pairs) for n in specs)
+    rows = tuple(summarise(spec_name(n), pairs, evaluation) for n in specs)
     return Section(title, tuple(b.stream_hash for b in benchmarks), reference, tuple(seeds), rows,
                    against_paper=against(PAPER_ESTIMATOR, rows))
 
@@ -283,9 +318,10 @@ class Table2Result:
 
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
                victoria: bool = True, workers: int | None = None, cache: RunCache | None = None,
-               timeout: float | None = None, robust: Robust = DEFAULT) -> Table2Result:
+               timeout: float | None = None, robust: Robust = DEFAULT,
+               evaluation: Evaluation = Evaluation()) -> Table2Result:
     """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
-    `robust`. Every run of both sections is one job of one pool (Victoria Park's first: its
+    `robust`, every row measured under `evaluation`. Every run of both sections is one job of one pool (Victoria Park's first: its
     iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
@@ -296,11 +332,11 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
                       robust=robust)
     vp_bench = outcome.benchmarks[0] if victoria else None
     sim_benches = outcome.benchmarks[1:] if victoria else outcome.benchmarks
-    sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches)
+    sim = section(simulated_title(scenario, seeds), "ground truth", seed_list, names, sim_benches, evaluation)
     vp = None
     if vp_bench is not None:
         vp = section("Victoria Park (gtsam's Data/victoria_park.txt)", vp_bench.reference_text, [0], names,
-                     [vp_bench])
+                     [vp_bench], evaluation)
     table = Table2(sim, vp, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
-                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows))
+                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows), evaluation)
     return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), vp_bench)

@@ -14,13 +14,14 @@ from bench.core.style import marker, mpl_colour
 from bench.experiments.factor_graphs import (BUILDING, DEFAULT_SEEDS, VICTORIA_STEP_SECONDS, FactorGraphsResult, Panel,
                                              Point)
 from bench.reports.files import save_figure, write_report
-from bench.reports.table2 import runs_text
+from bench.reports.table2 import evaluation_lines, rpe_cells, rpe_headings, runs_text
 
 STEM = "factor_graphs"
 FIGURE = f"{STEM}.png"
 LINEAR_BELOW = 1e-3  # m: the figure's RMSE axis is logarithmic above, linear below (an RMSE of 0 shows)
 HEADINGS = ("configuration", "name", "on the front", "runs", "RMSE m (mean [95% CI])", "online RMSE m",
             "landmark RMSE m", "NEES", "online NEES", "seconds (mean [runs' range])", "status")
+RPE_AT = HEADINGS.index("landmark RMSE m") + 1  # the RPE columns, when asked for, come after it
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -49,18 +50,20 @@ def _cells(point: Point, front: Sequence[str]) -> list[str]:
     if point.seconds_range is not None and row.runs > 1:
         seconds += f" [{point.seconds_range[0]:.3g}, {point.seconds_range[1]:.3g}]"
     status = "ok" if row.ok else "failed: " + "; ".join(row.failures)
-    return [point.configuration.label, f"`{point.name}`", "yes" if point.name in front else "", str(row.runs), rmse,
-            _f(point.online_rmse, ".4g"), _f(row.landmark_rmse, ".4g"), _f(row.nees, ".3g"),
-            _f(row.online_nees, ".3g"), seconds, status]
+    cells = [point.configuration.label, f"`{point.name}`", "yes" if point.name in front else "", str(row.runs), rmse,
+             _f(point.online_rmse, ".4g"), _f(row.landmark_rmse, ".4g"), _f(row.nees, ".3g"),
+             _f(row.online_nees, ".3g"), seconds, status]
+    return cells[:RPE_AT] + rpe_cells(row.rpe) + cells[RPE_AT:]
 
 
 def panel_md(panel: Panel) -> list[str]:
     """One data set's table."""
+    headings = [*HEADINGS[:RPE_AT], *rpe_headings([p.row for p in panel.points]), *HEADINGS[RPE_AT:]]
     lines = [f"## {panel.title}", "",
              f"Reference: {panel.reference}. One step is {panel.step_seconds:.4g} s, so a lag of 1 s is "
              f"{1 / panel.step_seconds:.1f} steps. Stream hashes (one per seed): "
              + ", ".join(f"`{h}`" for h in panel.stream_hashes), "",
-             "| " + " | ".join(HEADINGS) + " |", "|" + "---|" * len(HEADINGS)]
+             "| " + " | ".join(headings) + " |", "|" + "---|" * len(headings)]
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in _cells(p, panel.front)) + " |" for p in panel.points]
     return lines + [""]
 
@@ -177,6 +180,7 @@ def markdown(result: FactorGraphsResult, command: str) -> str:
              f"{VICTORIA_STEP_SECONDS:g} s (an assumption; its 6968 steps are then 23 minutes for 4.0 km), which is "
              "what the lags mean there.", "",
              f"Outlier policy: `{result.robust}`. " + runs_text(result.computed, result.cached, result.cache_notes), "",
+             *evaluation_lines(result.evaluation),
              f"![RMSE against seconds per run, the Pareto front drawn](figures/{FIGURE})", "",
              "## What the numbers show", ""]
     for panel in result.panels:
@@ -185,7 +189,8 @@ def markdown(result: FactorGraphsResult, command: str) -> str:
     for panel in result.panels:
         lines += panel_md(panel)
     lines += ["Columns: RMSE over all poses with the bootstrap 95 % interval of its mean over the seeds; online RMSE "
-              "that of pose() as the run went, where the runner recorded it against truth (every step for a filter, "
+              "that of pose() as the run went, as made whatever the alignment, where the runner recorded it against "
+              "truth (every step for a filter, "
               "where it equals the RMSE; every 50 steps for iSAM2 and the fixed-lag smoother); NEES that of the "
               "estimate the row reports (a filter's poses as it went, a smoother's final marginals, the fixed-lag "
               "smoother's marginals as each pose left the window; 3 for a consistent estimator); seconds the mean "

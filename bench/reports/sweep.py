@@ -7,16 +7,16 @@ from __future__ import annotations
 import csv
 import json
 from collections.abc import Sequence
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from pathlib import Path
 
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
-from bench.experiments.sweep import Cell, RunRecord, Sweep
+from bench.experiments.sweep import Cell, Sweep
 from bench.experiments.table2 import PAPER_ESTIMATOR
 from bench.reports.figures import legend_outside, plot_estimators
 from bench.reports.files import save_figure
-from bench.reports.table2 import runs_text, section_md
+from bench.reports.table2 import evaluation_lines, rpe_cells, runs_text, section_md
 
 TITLE = "Light ablation: RMSE against light intensity, filter on and off"
 STEM = "light_ablation"
@@ -27,6 +27,7 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str, title: str 
     names = [spec_name(s) for s in specs]
     lines = [f"# {title}", "", f"Command: `{command}`  ", f"Machine: {machine_line()}", "",
              runs_text(sweep.computed_runs, sweep.cached_runs, sweep.cache_notes), "",
+             *evaluation_lines(sweep.evaluation),
              f"Every run is a row of `{stem}_runs.csv` and `{stem}_runs.jsonl` beside this file (a column per "
              "axis, then its metrics: ready for pandas).", ""]
     if sweep.cells:
@@ -58,6 +59,7 @@ def _cells_md(sweep: Sweep, names: list[str]) -> list[str]:
         lines.append(f"| {c.robust} | {c.light:g} | {'on' if c.use_filter else 'off'} | `{c.stream}` | "
                      f"{c.totals.get('matched', 0)} | {c.totals.get('clutter', 0)} | " + " | ".join(vals) + " |")
     lines.append("")
+    lines += _rpe_md(sweep, names)
     lines += _against_paper(cells, names)
     lines.append("Effect of the filter (RMSE off minus on, m; positive means the filter helped):")
     lines.append("")
@@ -74,6 +76,21 @@ def _cells_md(sweep: Sweep, names: list[str]) -> list[str]:
                 diffs.append(f"{b.rmse_mean - a.rmse_mean:+.3f}" if ok else "n/a")
             lines.append(f"| {policy} | {light:g} | " + " | ".join(diffs) + " |")
     return lines + [""]
+
+
+def _rpe_md(sweep: Sweep, names: Sequence[str]) -> list[str]:
+    """Per RPE distance, each cell's translation (m) and rotation (deg) RPE of every estimator,
+    mean ± std over the seeds."""
+    lines = []
+    for k, d in enumerate(sweep.evaluation.rpe_distances):
+        lines += [f"RPE over {d:g} m, translation m; rotation deg (mean ± std over the seeds):", "",
+                  "| policy | light | filter | " + " | ".join(names) + " |", "|" + "---|" * (3 + len(names))]
+        for c in sweep.cells:
+            by = {r.name: r for r in c.rows}
+            vals = ["; ".join(rpe_cells(by[n].rpe[k:k + 1])) if n in by else "n/a" for n in names]
+            lines.append(f"| {c.robust} | {c.light:g} | {'on' if c.use_filter else 'off'} | " + " | ".join(vals) + " |")
+        lines.append("")
+    return lines
 
 
 def _against_paper(cells: Sequence[Cell], names: Sequence[str]) -> list[str]:
@@ -133,10 +150,10 @@ def write_sweep(sweep: Sweep, names: list[str], out: Path, command: str, stem: s
     js = out / f"{stem}.json"
     js.write_text(json.dumps({"command": command, "machine": machine_line(), **asdict(sweep)},
                              indent=2, default=float) + "\n")
-    rows = [asdict(r) for r in sweep.records]
+    rows = [r.flat() for r in sweep.records]
     table = out / f"{runs}.csv"
     with table.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=[field.name for field in fields(RunRecord)], lineterminator="\n")
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else [], lineterminator="\n")
         writer.writeheader()
         writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
     lines = out / f"{runs}.jsonl"

@@ -14,17 +14,34 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.machine import machine_line
+from bench.core.metrics import Evaluation
 from bench.core.style import mpl_colour
 from bench.reports.figures import figures, legend_outside
 from bench.reports.files import save_figure
-from bench.reports.run import write_outputs
+from bench.reports.run import alignment_line, rpe_line, write_outputs
 from bench.experiments.seed_statistics import Paired
-from bench.experiments.table2 import NeesCurve, Row, Section, Table2, Table2Result
+from bench.experiments.table2 import NeesCurve, Row, RpeSummary, Section, Table2, Table2Result
 
 HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "RMSE 95% CI (bootstrap)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
             "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "online NEES (95% bounds)",
             "NIS per dof (95% bounds)", "seconds", "status")
 NEES_FIGURE = "table2_nees.png"
+RPE_AT = HEADINGS.index("landmark RMSE m") + 1  # the RPE columns, when asked for, come after it
+
+
+def _spread(mean: float | None, std: float | None, fmt: str) -> str:
+    return "n/a" if mean is None else f"{mean:{fmt}} ± {std:{fmt}}"
+
+
+def rpe_headings(rows: Sequence[Row]) -> list[str]:
+    """The RPE columns' headings of a section's rows (none without RPE distances)."""
+    distances = [e.distance for e in rows[0].rpe] if rows else []
+    return [h for d in distances for h in (f"RPE {d:g} m: trans. m (mean ± std)", f"RPE {d:g} m: rot. deg (mean ± std)")]
+
+
+def rpe_cells(rpe: Sequence[RpeSummary]) -> list[str]:
+    return [c for e in rpe for c in (_spread(e.translation_mean, e.translation_std, ".3f"),
+                                     _spread(e.rotation_mean, e.rotation_std, ".2f"))]
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -45,9 +62,10 @@ def _cells(row: Row) -> list[str]:
     if row.online_nees is not None and row.online_every not in (None, 1):
         online += f", every {row.online_every} steps"
     ci = "n/a" if row.rmse_ci is None else f"[{row.rmse_ci[0]:.3f}, {row.rmse_ci[1]:.3f}]"
-    return [row.name, row.robust, str(row.runs), rmse, ci, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
-            _f(row.max_error_y), _f(row.landmark_rmse), _bounded(row.nees, row.nees_bounds), inside, online,
-            _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
+    cells = [row.name, row.robust, str(row.runs), rmse, ci, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
+             _f(row.max_error_y), _f(row.landmark_rmse), _bounded(row.nees, row.nees_bounds), inside, online,
+             _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
+    return cells[:RPE_AT] + rpe_cells(row.rpe) + cells[RPE_AT:]
 
 
 def section_md(section: Section) -> list[str]:
@@ -56,8 +74,9 @@ def section_md(section: Section) -> list[str]:
              + ", ".join(f"`{h}`" for h in section.stream_hashes), ""]
     if section.note:
         lines += [section.note, ""]
-    lines.append("| " + " | ".join(HEADINGS) + " |")
-    lines.append("|" + "---|" * len(HEADINGS))
+    headings = [*HEADINGS[:RPE_AT], *rpe_headings(section.rows), *HEADINGS[RPE_AT:]]
+    lines.append("| " + " | ".join(headings) + " |")
+    lines.append("|" + "---|" * len(headings))
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in _cells(r)) + " |" for r in section.rows]
     lines.append("")
     if section.against_paper:
@@ -99,6 +118,7 @@ def markdown(table: Table2, command: str) -> str:
         "one condition. Ours are.", "",
         f"Outlier policy: `{table.robust}` (`estimators.robust`), the same weight on each observation's "
         "whitened residual for every estimator that takes a policy; each row says what it ran under.", "",
+        *evaluation_lines(table.evaluation),
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
     lines += section_md(table.simulated)
@@ -107,6 +127,16 @@ def markdown(table: Table2, command: str) -> str:
     lines += _comparisons_md(table.comparisons)
     lines += [footnote(f"figures/{NEES_FIGURE}"), ""]
     return "\n".join(lines)
+
+
+def evaluation_lines(evaluation: Evaluation) -> list[str]:
+    """What a table's numbers were measured under: its alignment and, if any, its RPE distances
+    (each a paragraph)."""
+    line = alignment_line(evaluation.alignment)
+    lines = [line[0].upper() + line[1:] + ".", ""]
+    if evaluation.rpe_distances:
+        lines += [rpe_line(evaluation.rpe_distances) + "; each seed's, then their mean ± std over the seeds.", ""]
+    return lines
 
 
 def footnote(figure: str) -> str:
@@ -141,13 +171,19 @@ def _comparisons_md(comparisons: Sequence[Paired]) -> list[str]:
     return lines + _paired_md(comparisons)
 
 
+def rpe_csv(rpe: Sequence[RpeSummary]) -> list:
+    return [v for e in rpe for v in (e.translation_mean, e.translation_std, e.rotation_mean, e.rotation_std, e.pairs)]
+
+
 def csv_text(table: Table2) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
+    rpe = [f"rpe_{d:g}m_{v}" for d in table.evaluation.rpe_distances
+           for v in ("translation_mean", "translation_std", "rotation_deg_mean", "rotation_deg_std", "pairs")]
     w.writerow(["section", "estimator", "robust", "runs", "rmse_mean", "rmse_std", "rmse_ci_low", "rmse_ci_high",
                 "paper_rmse", "max_error_x",
                 "max_error_y", "landmark_rmse", "nees", "nees_low", "nees_high", "nees_steps_inside", "online_nees",
-                "online_every", "nis", "nis_low", "nis_high", "seconds", "failures"])
+                "online_every", "nis", "nis_low", "nis_high", "seconds", "failures", "alignment", *rpe])
     for key, section in (("simulated", table.simulated), ("victoria_park", table.victoria_park)):
         if section is None:
             continue
@@ -158,7 +194,8 @@ def csv_text(table: Table2) -> str:
             w.writerow([key, r.name, r.robust, r.runs, r.rmse_mean, r.rmse_std, ci_low, ci_high, r.paper_rmse,
                         r.max_error_x,
                         r.max_error_y, r.landmark_rmse, r.nees, low, high, r.nees_steps_inside, r.online_nees,
-                        r.online_every, r.nis, nis_low, nis_high, r.seconds, "; ".join(r.failures)])
+                        r.online_every, r.nis, nis_low, nis_high, r.seconds, "; ".join(r.failures),
+                        table.evaluation.alignment, *rpe_csv(r.rpe)])
     return buf.getvalue()
 
 
@@ -225,5 +262,5 @@ def write_table2(result: Table2Result, out: Path, command: str) -> list[Path]:
         seed0 = result.seeds[0][1]
         b = result.scenario.building
         written += figures(seed0, result.scenario.route.truth, b.landmarks, b.walls, out / "figures")
-        written += write_outputs(seed0, out / "runs" / "table2-seed0", command)
+        written += write_outputs(seed0, out / "runs" / "table2-seed0", command, result.table.evaluation)
     return written
