@@ -1,6 +1,7 @@
 """The options several commands share, and what they describe (estimators, the simulated
-scenario, the run cache, the output, how the estimates are measured), the places a command writes checked writable before it
-computes anything (`writable`); and the command's own --version."""
+scenario, the run cache, the output, how the estimates are measured), the places a command
+writes checked writable before it computes anything (`writable`); and the command's own
+--version."""
 
 from __future__ import annotations
 

@@ -178,8 +178,8 @@ def panel(dataset: str, title: str, seeds: Sequence[int], configs: Sequence[Conf
     """The points of `configs` over `benchmarks` (one per seed), measured under `evaluation`, and
     their Pareto front."""
     pairs = list(zip(seeds, benchmarks))
-    points = tuple(Point(c, summarise(c.name, pairs, evaluation), online_rmse(c.name, benchmarks), seconds_range(c.name, benchmarks))
-                   for c in configs)
+    points = tuple(Point(c, summarise(c.name, pairs, evaluation), online_rmse(c.name, benchmarks),
+                         seconds_range(c.name, benchmarks)) for c in configs)
     front = pareto_front([(p.name, p.row.rmse_mean, p.row.seconds) for p in points])
     return Panel(dataset, title, benchmarks[0].reference_text, tuple(seeds), tuple(b.stream_hash for b in benchmarks),
                  step_seconds, points, front)

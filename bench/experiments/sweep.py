@@ -114,9 +114,9 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
               policies: Sequence[Robust] = (DEFAULT,), filters: Sequence[bool] = (True, False),
               datasets: Sequence[str] = (), evaluation: Evaluation = Evaluation()) -> Sweep:
     """Every (light, filter, policy) cell's rows, and each data set of `datasets` (loader specs,
-    `bench.data.load`) under each policy, measured under `evaluation`; each policy's runs share one pool (and all the run
-    cache), each run limited to `timeout` seconds (None: no limit). With no light, only the
-    data sets run."""
+    `bench.data.load`) under each policy, measured under `evaluation`; each policy's runs share
+    one pool (and all the run cache), each run limited to `timeout` seconds (None: no limit).
+    With no light, only the data sets run."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in filters]
     streams = [sc.stream() for sc in scenarios]

@@ -321,8 +321,9 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
                timeout: float | None = None, robust: Robust = DEFAULT,
                evaluation: Evaluation = Evaluation()) -> Table2Result:
     """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
-    `robust`, every row measured under `evaluation`. Every run of both sections is one job of one pool (Victoria Park's first: its
-    iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
+    `robust`, every row measured under `evaluation`. Every run of both sections is one job of
+    one pool (Victoria Park's first: its iSAM2 runs are long), each limited to `timeout` seconds
+    (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))

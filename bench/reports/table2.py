@@ -36,7 +36,8 @@ def _spread(mean: float | None, std: float | None, fmt: str) -> str:
 def rpe_headings(rows: Sequence[Row]) -> list[str]:
     """The RPE columns' headings of a section's rows (none without RPE distances)."""
     distances = [e.distance for e in rows[0].rpe] if rows else []
-    return [h for d in distances for h in (f"RPE {d:g} m: trans. m (mean ± std)", f"RPE {d:g} m: rot. deg (mean ± std)")]
+    return [h for d in distances
+            for h in (f"RPE {d:g} m: trans. m (mean ± std)", f"RPE {d:g} m: rot. deg (mean ± std)")]
 
 
 def rpe_cells(rpe: Sequence[RpeSummary]) -> list[str]:
