@@ -90,7 +90,7 @@ def rpe_columns(distances: Sequence[float]) -> tuple[Column, ...]:
     """Per RPE distance, its translation and rotation columns (the k-th of Metrics.rpe)."""
     return tuple(column for k, d in enumerate(distances) for column in (
         Column(f"RPE {d:g} m: trans. m", f"rpe_{d:g}m_translation", lambda r, m, k=k: m.rpe[k].translation),
-        Column(f"RPE {d:g} m: rot. deg", f"rpe_{d:g}m_rotation_deg", lambda r, m, k=k: m.rpe[k].rotation, ".2f")))
+        Column(f"RPE {d:g} m: rot. deg", f"rpe_{d:g}m_rotation_deg", lambda r, m, k=k: m.rpe[k].rotation, ".3f")))
 
 
 def columns(evaluation: Evaluation) -> tuple[Column, ...]:

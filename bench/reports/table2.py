@@ -42,7 +42,7 @@ def rpe_headings(rows: Sequence[Row]) -> list[str]:
 
 def rpe_cells(rpe: Sequence[RpeSummary]) -> list[str]:
     return [c for e in rpe for c in (_spread(e.translation_mean, e.translation_std, ".3f"),
-                                     _spread(e.rotation_mean, e.rotation_std, ".2f"))]
+                                     _spread(e.rotation_mean, e.rotation_std, ".3f"))]
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
