@@ -168,7 +168,9 @@ def test_the_figures_and_the_recording_show_seed_0_as_the_readme_says(monkeypatc
                             grid=SimpleNamespace(occupied=None, resolution=1.0, origin=(0.0, 0.0)))
     building = SimpleNamespace(landmarks=None, walls=None, landmark_map={})
     seeds = tuple((seed, SimpleNamespace(stream_hash=f"seed {seed}")) for seed in (0, 1, 2))
-    result = SimpleNamespace(table=None, scenario=SimpleNamespace(route=route, building=building), seeds=seeds,
+    from bench.core.metrics import Evaluation
+
+    result = SimpleNamespace(table=SimpleNamespace(evaluation=Evaluation()), scenario=SimpleNamespace(route=route, building=building), seeds=seeds,
                              nees_curves=lambda: ())  # the NEES figure averages every seed
     shown: list[tuple[str, str]] = []
 
