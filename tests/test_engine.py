@@ -20,7 +20,7 @@ from plugin_support import install_misbehaving, worker_processes
 
 from bench.cli.main import main
 from bench.core import engine
-from bench.core.engine import Engine, SCHEDULER_VARIABLE
+from bench.core.engine import Engine, SCHEDULER_VARIABLE, Shared
 
 STEPS = 30
 WAIT = 60.0
@@ -218,3 +218,17 @@ def test_two_commands_at_once_start_their_clusters_without_a_warning():
         warnings.simplefilter("error")  # Dask warns when its port 8787 is taken by another cluster
         with Engine(workers=1) as first, Engine(workers=1) as second:
             assert first.client.scheduler.address != second.client.scheduler.address
+
+
+def test_a_value_whose_release_the_scheduler_cannot_confirm_is_let_go_and_the_command_goes_on():
+    from distributed.comm.core import CommClosedError
+
+    class Closed:
+        def unregister_worker_plugin(self, name: str) -> None:
+            raise CommClosedError("in <TCP (closed) ConnectionPool.unregister_worker_plugin>: Stream is closed")
+
+    engine = Engine()
+    engine._client, engine._held = Closed(), {"abc"}
+    engine.release([Shared("abc")])
+    assert engine._held == set()
+    engine._client = None  # nothing to close

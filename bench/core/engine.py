@@ -394,7 +394,10 @@ class Engine:
         for s in shared:
             if s.token in self._held:
                 self._held.discard(s.token)
-                self.client.unregister_worker_plugin(f"{HELD_PREFIX}{s.token}")
+                try:
+                    self.client.unregister_worker_plugin(f"{HELD_PREFIX}{s.token}")
+                except OSError:  # Dask's CommClosedError: seen under load just after workers were killed past
+                    pass  # their time limit; the work is done, and the value goes with the cluster
 
     def _submit(self, function: Callable[..., Any], args: tuple, timed: bool = False) -> Any:
         start = time.perf_counter()
