@@ -22,7 +22,7 @@ from bench.reports.run import alignment_line, rpe_line, write_outputs
 from bench.experiments.seed_statistics import Paired
 from bench.experiments.table2 import NeesCurve, Row, RpeSummary, Section, Table2, Table2Result
 
-HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "RMSE 95% CI (bootstrap)", "paper RMSE m", "max |e_x| m", "max |e_y| m",
+HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "RMSE 95% CI (bootstrap)", "paper RMSE m", "max \\|e_x\\| m", "max \\|e_y\\| m",
             "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "online NEES (95% bounds)",
             "NIS per dof (95% bounds)", "seconds", "status")
 NEES_FIGURE = "table2_nees.png"
