@@ -188,6 +188,9 @@ def test_perf_engine_times_the_same_sweep_on_one_worker_and_on_two():
     text = markdown(result, "vslam-bench perf-engine")
     assert "| 2 | 4 | 2 |" in text and "| 4 | 2 | 4 | 0 |" in text  # the summary row, the fourth sweep's
     assert "Target: scaling efficiency >= 90% at 2 workers" in text
+    assert [(p.repeat, p.workers, p.runs) for p in result.plain] == [(0, 1, 4), (0, 2, 4), (1, 1, 4), (1, 2, 4)]
+    assert result.plain_efficiency(2) == pytest.approx(result.plain_rate(2) / (2 * result.plain_rate(1)))
+    assert "what this machine itself allows two processes at once" in text and "| 2 | 2 | 4 |" in text
     with pytest.raises(ValueError, match="must start with 1"):
         run_perf_engine(("ekf",), (1.0,), seeds=1, steps=STEPS, workers=(2,))
     with pytest.raises(ValueError, match="repeats must be >= 1"):

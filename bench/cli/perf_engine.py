@@ -8,7 +8,7 @@ import sys
 
 from bench.cli.exits import OK
 from bench.cli.options import out_of, positive_int, report_option
-from bench.experiments.perf_engine import REPEATS, SEEDS, STEPS, SweepTiming, run_perf_engine
+from bench.experiments.perf_engine import REPEATS, SEEDS, STEPS, Plain, SweepTiming, run_perf_engine
 from bench.reports.files import write_report
 from bench.reports.perf_engine import markdown
 
@@ -29,8 +29,14 @@ def _said(timing: SweepTiming) -> None:
           f"{timing.per_minute:.0f} per minute", file=sys.stderr, flush=True)
 
 
+def _said_plain(plain: Plain) -> None:
+    print(f"perf-engine: repeat {plain.repeat + 1}, {plain.workers} plain process(es) without the engine: "
+          f"{plain.runs} runs in {plain.seconds:.1f} s, {plain.per_minute:.0f} per minute", file=sys.stderr, flush=True)
+
+
 def run(args: argparse.Namespace) -> int:
     out = out_of(args)
-    result = run_perf_engine(seeds=args.seeds, steps=args.steps, repeats=args.repeats, on_timing=_said)
+    result = run_perf_engine(seeds=args.seeds, steps=args.steps, repeats=args.repeats, on_timing=_said,
+                             on_plain=_said_plain)
     write_report(out, markdown(result, args.command))
     return OK

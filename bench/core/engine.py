@@ -85,6 +85,11 @@ def dask_setup(worker: Any) -> None:
     ignored (a worker restarted by its nanny did not inherit that), BLAS single-threaded."""
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_threaded()
+
+
+def single_threaded() -> None:
+    """BLAS single-threaded in this process (before numpy loads: this module does not load it)."""
     os.environ.update({k: "1" for k in BLAS_THREADS})
 
 

@@ -9,7 +9,10 @@ Carlo seeds and the estimators of `estimators`, every run made again (no run cac
 observation streams are built first, apart from the timing. Even one worker's runs go to the
 cluster (`engine.session(in_process=False)`), so both rates are the cluster's. The sweeps are
 repeated, the worker counts taking turns, and the efficiency is that of the median rates: on a
-shared machine two pairs of sweeps in a row gave 106 % and 100 %.
+shared machine two pairs of sweeps in a row gave 106 % and 100 %. Each repeat also runs the same
+runs without the engine (`Plain`): each of n plain processes, started and warmed before the
+clock, runs its share of the data sets in one go, so its efficiency is what the machine itself
+allows n processes at once, the ceiling of the engine's.
 
 `run_perf_engine` returns a `PerfEngineResult`; `bench.reports.perf_engine` writes it to
 results/engine.md (`vslam-bench perf-engine`).
@@ -17,7 +20,9 @@ results/engine.md (`vslam-bench perf-engine`).
 
 from __future__ import annotations
 
+import concurrent.futures
 import itertools
+import multiprocessing
 import statistics
 import tempfile
 import time
@@ -28,8 +33,10 @@ from pathlib import Path
 from bench.core import engine
 from bench.core.engine import Ledger
 from bench.core.run_cache import RunCache
+from bench.core.runner import named_spec, run_one
 from bench.experiments.sweep import run_sweep
-from bench.frontend.scenario import Scenario
+from bench.frontend.scenario import Scenario, SeedSource
+from estimators.robust import DEFAULT
 
 ESTIMATORS = ("ekf", "ckf", "ekf-fej", "srckf", "isam2")
 LIGHTS = (0.0, 1.0, 2.0)
@@ -57,12 +64,64 @@ class SweepTiming:
 
 
 @dataclass(frozen=True)
+class Plain:
+    """The same runs in `workers` plain processes, no engine: the repeat, the wall seconds."""
+
+    repeat: int
+    workers: int
+    runs: int
+    seconds: float
+
+    @property
+    def per_minute(self) -> float:
+        return 60.0 * self.runs / self.seconds
+
+
+def _warm() -> None:
+    """Loads what a run needs (a plain process's imports are outside its timing)."""
+    import estimators.registry  # noqa: F401
+    import gtsam  # noqa: F401
+
+
+def _run_share(sources: Sequence[SeedSource], estimators: Sequence[str]) -> int:
+    """Every estimator on each data set of `sources`, one after the other, in this process."""
+    for source in sources:
+        data = source.dataset()
+        for spec in estimators:
+            name, factory, policy = named_spec(spec, DEFAULT)
+            run_one(name, factory, data, progress="never", robust=policy)
+    return len(sources) * len(estimators)
+
+
+def run_plain(sources: Sequence[SeedSource], estimators: Sequence[str], workers: int, repeat: int = 0) -> Plain:
+    """The runs of every estimator on every source in `workers` plain processes (spawned and
+    warmed first), each taking every workers-th data set, timed from the hand-over to the last end."""
+    with concurrent.futures.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                                initializer=engine.single_threaded) as pool:
+        for done in [pool.submit(_warm) for _ in range(workers)]:
+            done.result()
+        start = time.perf_counter()
+        runs = sum(f.result() for f in [pool.submit(_run_share, sources[k::workers], estimators)
+                                        for k in range(workers)])
+        return Plain(repeat, workers, runs, time.perf_counter() - start)
+
+
+@dataclass(frozen=True)
 class PerfEngineResult:
     estimators: tuple[str, ...]
     lights: tuple[float, ...]
     seeds: int
     steps: int
     timings: tuple[SweepTiming, ...]  # every repeat's, in the order they ran
+    plain: tuple[Plain, ...] = ()  # the same runs without the engine, every repeat's
+
+    def plain_rate(self, workers: int) -> float:
+        """The median runs per minute of `workers` plain processes."""
+        return statistics.median(p.per_minute for p in self.plain if p.workers == workers)
+
+    def plain_efficiency(self, workers: int) -> float:
+        """What the machine allows: `plain_rate(workers)` over `workers` times `plain_rate(1)`."""
+        return self.plain_rate(workers) / (workers * self.plain_rate(1))
 
     @property
     def workers(self) -> tuple[int, ...]:
@@ -82,19 +141,22 @@ class PerfEngineResult:
 
 def run_perf_engine(estimators: Sequence[str] = ESTIMATORS, lights: Sequence[float] = LIGHTS, seeds: int = SEEDS,
                     steps: int = STEPS, workers: Sequence[int] = WORKERS, repeats: int = REPEATS,
-                    on_timing: Callable[[SweepTiming], None] | None = None) -> PerfEngineResult:
+                    on_timing: Callable[[SweepTiming], None] | None = None,
+                    on_plain: Callable[[Plain], None] | None = None) -> PerfEngineResult:
     """The sweep once per worker count of `workers` (the first must be 1), `repeats` times over,
     timed."""
     if not workers or workers[0] != 1:
         raise ValueError(f"the worker counts must start with 1 (the rate efficiency is measured against), got {workers}")
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
-    timings = []
+    timings, plain = [], []
     with tempfile.TemporaryDirectory() as tmp:
         base = Scenario(cache_dir=Path(tmp) / "streams", max_steps=steps)
+        sources = []
         for light in lights:  # the streams first, apart from the timing
             for use_filter in (True, False):
-                replace(base, light=light, use_filter=use_filter).stream(quiet=True)
+                scenario = replace(base, light=light, use_filter=use_filter)
+                sources += scenario.sources(scenario.stream(quiet=True), range(seeds))
         for repeat, n in itertools.product(range(repeats), workers):
             with engine.session(in_process=False) as cluster:
                 cluster.grow(n)
@@ -108,4 +170,9 @@ def run_perf_engine(estimators: Sequence[str] = ESTIMATORS, lights: Sequence[flo
             timings.append(timing)
             if on_timing is not None:
                 on_timing(timing)
-    return PerfEngineResult(tuple(estimators), tuple(lights), seeds, steps, tuple(timings))
+            if n == workers[-1]:  # the repeat's sweeps done: the same runs without the engine
+                for m in workers:
+                    plain.append(run_plain(sources, estimators, m, repeat))
+                    if on_plain is not None:
+                        on_plain(plain[-1])
+    return PerfEngineResult(tuple(estimators), tuple(lights), seeds, steps, tuple(timings), tuple(plain))

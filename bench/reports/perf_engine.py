@@ -45,6 +45,16 @@ def markdown(result: PerfEngineResult, command: str) -> str:
         e = result.efficiency(2)
         verdict = "met" if e >= EFFICIENCY_TARGET else f"missed by {EFFICIENCY_TARGET - e:.0%}"
         lines += ["", f"Target: scaling efficiency >= {EFFICIENCY_TARGET:.0%} at 2 workers: **{verdict}** ({e:.1%})."]
+    if result.plain and 2 in result.workers:
+        ceiling = result.plain_efficiency(2)
+        lines += ["", "The same runs without the engine (`run_plain`: each of n plain processes, started before the clock, "
+                  "runs its share of the data sets in one go), medians: "
+                  + ", ".join(f"{n} process{'es' if n > 1 else ''} {result.plain_rate(n):.0f} runs per minute"
+                              for n in result.workers)
+                  + f"; what this machine itself allows two processes at once is **{ceiling:.1%}**, and the engine's "
+                  f"efficiency is {result.efficiency(2) / ceiling:.1%} of that.", "",
+                  "| repeat | processes | runs | wall s | runs per minute |", "|---|---|---|---|---|"]
+        lines += [f"| {p.repeat + 1} | {p.workers} | {p.runs} | {p.seconds:.1f} | {p.per_minute:.0f} |" for p in result.plain]
     lines += ["", "Every sweep, in the order they ran, with the engine's cost (`bench.core.engine.Ledger`) in "
               "seconds:", "",
               "| sweep | workers | runs | failed | wall s | runs per minute | starting the cluster | "
