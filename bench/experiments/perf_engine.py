@@ -47,7 +47,16 @@ REPEATS = 3
 
 
 @dataclass(frozen=True)
-class SweepTiming:
+class _Rate:
+    """The runs per minute of a timing with `runs` runs in `seconds` (its own fields)."""
+
+    @property
+    def per_minute(self) -> float:
+        return 60.0 * self.runs / self.seconds
+
+
+@dataclass(frozen=True)
+class SweepTiming(_Rate):
     """One timed sweep: its repeat (0-based), workers, runs, failed runs, wall seconds and the
     engine's ledger."""
 
@@ -58,23 +67,15 @@ class SweepTiming:
     seconds: float
     ledger: Ledger
 
-    @property
-    def per_minute(self) -> float:
-        return 60.0 * self.runs / self.seconds
-
 
 @dataclass(frozen=True)
-class Plain:
+class Plain(_Rate):
     """The same runs in `workers` plain processes, no engine: the repeat, the wall seconds."""
 
     repeat: int
     workers: int
     runs: int
     seconds: float
-
-    @property
-    def per_minute(self) -> float:
-        return 60.0 * self.runs / self.seconds
 
 
 def _warm() -> None:
