@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.sim import building as B
-from bench.sim.route import ODOMETRY_SIGMA, STEP, noisy_odometry, plan_and_drive
+from bench.sim.route import ODOMETRY_SIGMA, STEP, noisy_deltas, plan_and_drive
 from estimators.models import between, wrap_angle
 
 
@@ -85,10 +85,11 @@ def test_most_circles_come_within_camera_range_of_the_route(building, route):
 
 def test_odometry_is_the_true_step_plus_its_declared_noise(route):
     truth = route.truth[:400]
-    odo = noisy_odometry(truth, np.random.default_rng(3))
+    deltas, cov = noisy_deltas(truth, np.random.default_rng(3))
     true = np.array([between(a, b) for a, b in zip(truth[:-1], truth[1:])])
-    err = np.array([o.delta for o in odo]) - true
+    err = deltas - true
+    assert deltas.shape == (len(truth) - 1, 3)
     assert np.allclose(err.std(axis=0), ODOMETRY_SIGMA, rtol=0.15)
-    assert all(np.allclose(np.sqrt(np.diag(o.cov)), ODOMETRY_SIGMA) for o in odo)
-    again = noisy_odometry(truth, np.random.default_rng(3))
-    assert all(np.array_equal(a.delta, b.delta) for a, b in zip(odo, again))
+    assert np.allclose(np.sqrt(np.diag(cov)), ODOMETRY_SIGMA)
+    again, _ = noisy_deltas(truth, np.random.default_rng(3))
+    assert np.array_equal(deltas, again)

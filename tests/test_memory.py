@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bench.core.dataset import Dataset, RaggedRows, StepArrays, StepsBuilder, checked_observations
+from bench.core.dataset import Dataset, RaggedRows, StepArrays, StepsBuilder, checked_observations, observation_columns
 from bench.core.runner import run_one
 from bench.data.dlr import read_dlr, write_dlr
 from bench.experiments.perf_memory import FLOOR_STEPS, MemoryRun, PerfMemoryResult, long_run
@@ -76,7 +76,7 @@ def test_checked_observations_equal_the_constructors_and_refuse_what_it_refuses(
     a = rng.normal(size=(6, 2, 2))
     covs = a @ np.swapaxes(a, 1, 2) + 0.1 * np.eye(2)
     made = [Observation(i, p, c) for i, p, c in zip(range(6), rng.normal(size=(6, 2)), covs)]
-    columns = (np.array([o.landmark for o in made]), np.array([o.xy for o in made]), np.array([o.cov for o in made]))
+    columns = observation_columns(made)
     fast = checked_observations(*columns, "stream")
     assert fast == made and all(o.xy.tobytes() == m.xy.tobytes() for o, m in zip(fast, made))
     assert not fast[0].xy.flags.writeable and not fast[0].cov.flags.writeable

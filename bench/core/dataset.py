@@ -55,6 +55,14 @@ def _check_covariances(name: str, covs: np.ndarray) -> None:
         raise ValueError(f"{name}: not positive definite") from None
 
 
+def observation_columns(observations: Sequence[Observation]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (N,) landmark ids, (N, 2) xy and (N, 2, 2) covariances of `observations`: the columns
+    `checked_observations` makes them again from."""
+    return (np.array([o.landmark for o in observations], np.int64).reshape(-1),
+            np.array([o.xy for o in observations], float).reshape(-1, 2),
+            np.array([o.cov for o in observations], float).reshape(-1, 2, 2))
+
+
 def checked_observations(landmarks: np.ndarray, xy: np.ndarray, covs: np.ndarray, what: str) -> list[Observation]:
     """The observations of these columns ((N,) ids, (N, 2), (N, 2, 2)), checked a column at once
     by the rules of `Observation`'s constructor (covariances exactly symmetric, as it stores them):

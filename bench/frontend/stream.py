@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.core.dataset import Dataset, StepArrays
+from bench.core.dataset import Dataset, StepArrays, observation_columns
 from bench.core.errors import DataError
 from bench.core import engine
 from bench.frontend.pipeline import StreamConfig, process_frame
@@ -48,10 +48,8 @@ class Stream:
         """The observations made after the first pose as the columns of `StepArrays`: starts,
         landmarks, xy, covs (made once: every Monte Carlo seed's data set shares them)."""
         later = self.observations[1:]
-        flat = [o for obs in later for o in obs]
         starts = np.concatenate([[0], np.cumsum([len(obs) for obs in later], dtype=np.int64)])
-        return (starts, np.array([o.landmark for o in flat], np.int64).reshape(-1),
-                np.array([o.xy for o in flat], float).reshape(-1, 2), np.array([o.cov for o in flat], float).reshape(-1, 2, 2))
+        return (starts, *observation_columns([o for obs in later for o in obs]))
 
     def totals(self) -> dict[str, int]:
         names = ("detections", "matched", "clutter", "missed")

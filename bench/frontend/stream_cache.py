@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.core.dataset import checked_observations
+from bench.core.dataset import checked_observations, observation_columns
 from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
 from estimators import Observation
 
@@ -27,16 +27,16 @@ def save_stream(path: Path, observations: PerPose, counts: np.ndarray, config_ha
     """Write a stream (its observations per pose, its counts per pose) to `path`, with what it is
     the stream of (its configuration hash, the front-end's code version)."""
     step = [t for t, obs in enumerate(observations) for _ in obs]
-    flat = [o for obs in observations for o in obs]
+    landmark, xy, cov = observation_columns([o for obs in observations for o in obs])
     write_entry(path, {
         "format": np.array(FORMAT),
         "key": np.array(path.stem),
         "config_hash": np.array(config_hash),
         "code_version": np.array(code_version),
         "step": np.array(step, dtype=np.int64),
-        "landmark": np.array([o.landmark for o in flat], dtype=np.int64),
-        "xy": np.array([o.xy for o in flat], float).reshape(-1, 2),
-        "cov": np.array([o.cov for o in flat], float).reshape(-1, 2, 2),
+        "landmark": landmark,
+        "xy": xy,
+        "cov": cov,
         "counts": np.asarray(counts, dtype=np.int64),
     })
 

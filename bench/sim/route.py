@@ -14,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from bench.sim.building import Building, route_waypoints
-from estimators import Odometry
 from estimators.models import between
 from planners import OccupancyGrid, follow, path_length, plan_through
 
@@ -66,8 +65,3 @@ def noisy_deltas(truth: np.ndarray, rng: np.random.Generator, sigma=ODOMETRY_SIG
     deltas = np.array([between(a, b) + e for a, b, e in zip(truth[:-1], truth[1:], noise)]).reshape(-1, 3)
     return deltas, cov
 
-
-def noisy_odometry(truth: np.ndarray, rng: np.random.Generator, sigma=ODOMETRY_SIGMA) -> list[Odometry]:
-    """`noisy_deltas` as odometry messages."""
-    deltas, cov = noisy_deltas(truth, rng, sigma)
-    return [Odometry(d, cov) for d in deltas]
