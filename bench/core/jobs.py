@@ -70,7 +70,7 @@ class Outcome:
 
 
 # -- the worker side -------------------------------------------------------------------------
-def _run_job(data: Dataset, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
+def run_job(data: Dataset, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
     """Run `spec` under the outlier policy `robust` on `data` (in a worker, or inline)."""
     name, factory, policy = named_spec(spec, robust)
     return run_one(name, factory, data, progress=progress, robust=policy)
@@ -141,7 +141,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
     try:
         if engine.inline(workers, timeout):
             for i, spec in list(missing()):  # every data set built before any run
-                finish(i, spec, _run_job(datasets[i], spec, robust, progress))
+                finish(i, spec, run_job(datasets[i], spec, robust, progress))
         else:  # the cluster starts with the first run the cache does not hold, if any
             with engine.lease(workers) as runner:
                 shared: dict[int, engine.Shared] = {}
@@ -153,7 +153,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
 
                 tasks = (((i, spec), (data_of(i), spec, robust, progress)) for i, spec in missing())
                 try:
-                    for (i, spec), end in runner.run(_run_job, tasks, timeout):
+                    for (i, spec), end in runner.run(run_job, tasks, timeout):
                         finish(i, spec, end.value if end.failure is None else _crashed(spec, robust, end.failure))
                 finally:
                     runner.release(shared.values())

@@ -33,7 +33,7 @@ from pathlib import Path
 from bench.core import engine
 from bench.core.engine import Ledger
 from bench.core.run_cache import RunCache
-from bench.core.runner import named_spec, run_one
+from bench.core.jobs import run_job
 from bench.experiments.sweep import run_sweep
 from bench.frontend.scenario import Scenario, SeedSource
 from estimators.robust import DEFAULT
@@ -46,7 +46,6 @@ WORKERS = (1, 2)
 REPEATS = 3
 
 
-@dataclass(frozen=True)
 class _Rate:
     """The runs per minute of a timing with `runs` runs in `seconds` (its own fields)."""
 
@@ -85,12 +84,12 @@ def _warm() -> None:
 
 
 def _run_share(sources: Sequence[SeedSource], estimators: Sequence[str]) -> int:
-    """Every estimator on each data set of `sources`, one after the other, in this process."""
+    """Every estimator on each data set of `sources`, one after the other, in this process, as
+    the sweep runs each (`run_job`, the default outlier policy)."""
     for source in sources:
         data = source.dataset()
         for spec in estimators:
-            name, factory, policy = named_spec(spec, DEFAULT)
-            run_one(name, factory, data, progress="never", robust=policy)
+            run_job(data, spec, DEFAULT, "never")
     return len(sources) * len(estimators)
 
 
@@ -107,6 +106,10 @@ def run_plain(sources: Sequence[SeedSource], estimators: Sequence[str], workers:
         return Plain(repeat, workers, runs, time.perf_counter() - start)
 
 
+def _median_rate(timings: Sequence[SweepTiming | Plain], workers: int) -> float:
+    return statistics.median(t.per_minute for t in timings if t.workers == workers)
+
+
 @dataclass(frozen=True)
 class PerfEngineResult:
     estimators: tuple[str, ...]
@@ -118,7 +121,7 @@ class PerfEngineResult:
 
     def plain_rate(self, workers: int) -> float:
         """The median runs per minute of `workers` plain processes."""
-        return statistics.median(p.per_minute for p in self.plain if p.workers == workers)
+        return _median_rate(self.plain, workers)
 
     def plain_efficiency(self, workers: int) -> float:
         """What the machine allows: `plain_rate(workers)` over `workers` times `plain_rate(1)`."""
@@ -133,7 +136,7 @@ class PerfEngineResult:
 
     def rate(self, workers: int) -> float:
         """The median runs per minute with `workers` workers."""
-        return statistics.median(t.per_minute for t in self.of(workers))
+        return _median_rate(self.timings, workers)
 
     def efficiency(self, workers: int) -> float:
         """The median rate with `workers` workers over `workers` times the median rate with one."""
