@@ -97,6 +97,12 @@ def observe_many(poses: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     return np.stack([c * d0 + s * d1, -s * d0 + c * d1], axis=1)
 
 
+def between_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise `between` for poses a and b of shape (N, 3): b's position in a's frame
+    (`observe_many`) and the heading change, wrapped."""
+    return np.column_stack([observe_many(a, b[:, :2]), wrap_angle(b[:, 2] - a[:, 2])])
+
+
 def observe_jacobians_many(poses: np.ndarray, landmarks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Row-wise `observe_jacobians` for poses (N, 3) and landmarks (N, 2): (N, 2, 3), (N, 2, 2)."""
     d0 = landmarks[:, 0] - poses[:, 0]

@@ -131,3 +131,10 @@ def test_rotation_is_orthonormal_and_counter_clockwise():
     r = models.rotation(0.7)
     np.testing.assert_allclose(r @ r.T, np.eye(2), atol=1e-15)
     np.testing.assert_allclose(models.rotation(np.pi / 2) @ [1.0, 0.0], [0.0, 1.0], atol=1e-15)
+
+
+def test_between_many_is_between_row_by_row():
+    rng = np.random.default_rng(11)
+    a, b = rng.uniform(-5, 5, (20, 3)), rng.uniform(-5, 5, (20, 3))
+    rows = np.array([models.between(p, q) for p, q in zip(a, b)])
+    np.testing.assert_allclose(models.between_many(a, b), rows, rtol=0, atol=1e-12)

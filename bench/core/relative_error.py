@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.models import wrap_angle
+from estimators.models import between_many
 
 
 @dataclass(frozen=True)
@@ -54,13 +54,6 @@ def pairs_by_path(reference: np.ndarray, distance: float) -> list[tuple[int, int
     return pairs
 
 
-def between_many(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a_k^-1 b_k for each row of the (K, 3) poses a and b: b in a's frame, the heading wrapped."""
-    d = b[:, :2] - a[:, :2]
-    c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], wrap_angle(b[:, 2] - a[:, 2])])
-
-
 def pair_errors(estimate: np.ndarray, reference: np.ndarray, pairs: Sequence[tuple[int, int]]
                 ) -> tuple[np.ndarray, np.ndarray]:
     """(translation errors m, rotation errors deg) of each pair: |t(E)| and |theta(E)| of
@@ -83,4 +76,3 @@ def relative_pose_error(estimate: np.ndarray, reference: np.ndarray, distance: f
     translation, rotation = pair_errors(estimate, reference, pairs)
     return RelativeError(distance, float(np.sqrt(np.mean(translation**2))), float(np.sqrt(np.mean(rotation**2))),
                          len(pairs))
-

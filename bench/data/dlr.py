@@ -93,7 +93,6 @@ def _entries(cov: np.ndarray, layout) -> list[float]:
     return [cov[i, j] for _, i, j in layout]
 
 
-
 def truth_path(path: str | Path) -> Path:
     """Where the companion truth file of a DLR file lives."""
     return Path(f"{path}.truth")
