@@ -30,7 +30,7 @@ from bench.core.metrics import Evaluation
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark
 from bench.data import SpecSource
-from bench.experiments.table2 import VICTORIA, Row, simulated_title, summarise
+from bench.experiments.table2 import REAL, VICTORIA, Row, simulated_title, summarise
 from bench.frontend.scenario import Scenario
 from bench.sim.route import SPEED, STEP
 from estimators.configuration import canonical
@@ -203,7 +203,7 @@ def run_factor_graphs(seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = No
     if victoria:
         outcome = run_all([SpecSource(VICTORIA)], [c.name for c in victoria_park], cache=cache, workers=workers,
                           timeout=timeout, label="factor-graphs", names=[VICTORIA], robust=robust)
-        panels.append(panel(VICTORIA, "Victoria Park (gtsam's Data/victoria_park.txt)", [0], victoria_park,
+        panels.append(panel(VICTORIA, REAL[VICTORIA], [0], victoria_park,
                             outcome.benchmarks, VICTORIA_STEP_SECONDS, evaluation))
         computed, cached, notes = computed + outcome.computed, cached + outcome.cached, notes + list(outcome.cache_notes)
     stream = scenario.stream()
