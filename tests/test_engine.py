@@ -114,6 +114,22 @@ def test_a_shared_value_is_unpickled_once_per_worker():
     assert len(seen) == 40 and all(len(ids) == 1 for ids in by_worker.values())
 
 
+def _worker_config(_: int) -> dict:
+    import dask
+
+    return {key: dask.config.get(key) for key in engine.LOCAL_CONFIG}
+
+
+def test_the_workers_of_a_cluster_started_here_run_without_the_profiler_and_its_ticks():
+    """What slowed a run in a worker by 15-35 % against a plain process is off in every worker,
+    a restarted one too."""
+    with Engine(workers=1) as cluster:
+        assert list(cluster.map(_worker_config, range(1))) == [engine.LOCAL_CONFIG]
+        os.kill(next(iter(cluster._cluster.workers.values())).pid, signal.SIGKILL)
+        assert list(cluster.map(_worker_config, range(1))) == [engine.LOCAL_CONFIG]
+        assert engine.LOCAL_CONFIG["distributed.worker.profile.enabled"] is False
+
+
 def _square_or_fail(x: int) -> int:
     if x == 3:
         raise ValueError("three")

@@ -29,6 +29,7 @@ engine keeps a `Ledger` of what it cost (results/perf_table2.md and results/engi
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import logging
@@ -55,6 +56,19 @@ HELD_PREFIX = "vslam-bench-held-"  # the worker plugins holding `Shared` values
 CONNECT_TIMEOUT = 10.0  # seconds to reach a scheduler named by its address
 RESTART_TIMEOUT = 2.0  # seconds a nanny may take to restart a worker running a task past its limit
 K = TypeVar("K")
+# What a cluster started here changes in Dask's defaults, for its workers and its scheduler.
+# A task is on a worker only while it runs (Dask's default queues a second one behind it): a
+# worker's death then fails its running task alone, and a queued task's clock does not start
+# early. The workers' statistical profiler (a stack sample every 10 ms, holding the GIL) and the
+# event loops' 20 ms health tick made an EKF run 15-35 % slower in a worker than in a plain
+# process (results/engine.md); nothing here reads the profiles, and a 1 s tick still finds a
+# blocked loop.
+LOCAL_CONFIG = {
+    "distributed.scheduler.worker-saturation": 1.0,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
 
 
 class EngineError(BenchError):
@@ -281,16 +295,16 @@ class Engine:
             nannies = logging.getLogger("distributed.nanny")
             nannies.addHandler(self._deaths)
             nannies.setLevel(logging.INFO)
-            # A task is on a worker only while it runs (Dask's default queues a second one behind
-            # it): a worker's death then fails its running task alone, and a queued task's clock
-            # does not start early.
-            with _ctrl_c_ignored_by_children(), dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            with _ctrl_c_ignored_by_children(), dask.config.set(LOCAL_CONFIG):
                 self._cluster = LocalCluster(
                     n_workers=self.workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                     # no dashboard; the scheduler's own HTTP server (health, metrics) on a free port,
                     # not Dask's 8787, which a second command at the same time would find taken
                     dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
                     silence_logs=logging.ERROR, preload=[__name__],
+                    # a copy: each nanny keeps this process's config by reference, undone when the
+                    # block ends, and a worker it restarts later would start with Dask's defaults
+                    config=copy.deepcopy(dask.config.config),
                     env={k: "1" for k in BLAS_THREADS})
             self._client = Client(self._cluster)
         self._client.subscribe_topic(STARTED_TOPIC, self._on_start)
