@@ -21,7 +21,10 @@ from bench.data.dlr import write_dlr
 from test_runner import DeadReckoning, simulated
 
 LIMIT = 2.0
-SLACK = 10.0  # seconds beyond the limit a command may take: workers start, the table is written
+# seconds beyond the limit a command may take (workers start, the table is written): a hung run
+# sleeps an hour, so any bound far below that proves it was killed; this is no speed measurement,
+# and a loaded machine took 12.05 s where 10 s of slack allowed 12
+SLACK = 45.0
 TIMED_OUT = f"timed out after {LIMIT:g} s"
 STEPS = 30
 

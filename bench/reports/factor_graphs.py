@@ -14,14 +14,13 @@ from bench.core.style import marker, mpl_colour
 from bench.experiments.factor_graphs import (BUILDING, DEFAULT_SEEDS, VICTORIA_STEP_SECONDS, FactorGraphsResult, Panel,
                                              Point)
 from bench.reports.files import save_figure, write_report
-from bench.reports.table2 import evaluation_lines, rpe_cells, rpe_headings, runs_text
+from bench.reports.table2 import evaluation_lines, runs_text, with_rpe_cells, with_rpe_headings
 
 STEM = "factor_graphs"
 FIGURE = f"{STEM}.png"
 LINEAR_BELOW = 1e-3  # m: the figure's RMSE axis is logarithmic above, linear below (an RMSE of 0 shows)
 HEADINGS = ("configuration", "name", "on the front", "runs", "RMSE m (mean [95% CI])", "online RMSE m",
             "landmark RMSE m", "NEES", "online NEES", "seconds (mean [runs' range])", "status")
-RPE_AT = HEADINGS.index("landmark RMSE m") + 1  # the RPE columns, when asked for, come after it
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -53,12 +52,12 @@ def _cells(point: Point, front: Sequence[str]) -> list[str]:
     cells = [point.configuration.label, f"`{point.name}`", "yes" if point.name in front else "", str(row.runs), rmse,
              _f(point.online_rmse, ".4g"), _f(row.landmark_rmse, ".4g"), _f(row.nees, ".3g"),
              _f(row.online_nees, ".3g"), seconds, status]
-    return cells[:RPE_AT] + rpe_cells(row.rpe) + cells[RPE_AT:]
+    return with_rpe_cells(cells, HEADINGS, row.rpe)
 
 
 def panel_md(panel: Panel) -> list[str]:
     """One data set's table."""
-    headings = [*HEADINGS[:RPE_AT], *rpe_headings([p.row for p in panel.points]), *HEADINGS[RPE_AT:]]
+    headings = with_rpe_headings(HEADINGS, [p.row for p in panel.points])
     lines = [f"## {panel.title}", "",
              f"Reference: {panel.reference}. One step is {panel.step_seconds:.4g} s, so a lag of 1 s is "
              f"{1 / panel.step_seconds:.1f} steps. Stream hashes (one per seed): "

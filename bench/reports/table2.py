@@ -26,23 +26,32 @@ HEADINGS = ("estimator", "outlier policy", "runs", "RMSE m (mean ± std)", "RMSE
             "landmark RMSE m", "NEES (95% bounds)", "steps inside the seeds' NEES bounds", "online NEES (95% bounds)",
             "NIS per dof (95% bounds)", "seconds", "status")
 NEES_FIGURE = "table2_nees.png"
-RPE_AT = HEADINGS.index("landmark RMSE m") + 1  # the RPE columns, when asked for, come after it
+RPE_AFTER = "landmark RMSE m"  # the RPE columns, when asked for, come after this heading
 
 
 def _spread(mean: float | None, std: float | None, fmt: str) -> str:
     return "n/a" if mean is None else f"{mean:{fmt}} ± {std:{fmt}}"
 
 
-def rpe_headings(rows: Sequence[Row]) -> list[str]:
-    """The RPE columns' headings of a section's rows (none without RPE distances)."""
+def with_rpe_headings(headings: Sequence[str], rows: Sequence[Row]) -> list[str]:
+    """`headings` with the RPE columns of a table's rows after RPE_AFTER (none without RPE
+    distances)."""
     distances = [e.distance for e in rows[0].rpe] if rows else []
-    return [h for d in distances
-            for h in (f"RPE {d:g} m: trans. m (mean ± std)", f"RPE {d:g} m: rot. deg (mean ± std)")]
+    at = headings.index(RPE_AFTER) + 1
+    return [*headings[:at], *(h for d in distances for h in (f"RPE {d:g} m: trans. m (mean ± std)",
+                                                              f"RPE {d:g} m: rot. deg (mean ± std)")), *headings[at:]]
 
 
 def rpe_cells(rpe: Sequence[RpeSummary]) -> list[str]:
+    """Per RPE distance, translation and rotation, mean ± std."""
     return [c for e in rpe for c in (_spread(e.translation_mean, e.translation_std, ".3f"),
                                      _spread(e.rotation_mean, e.rotation_std, ".3f"))]
+
+
+def with_rpe_cells(cells: list[str], headings: Sequence[str], rpe: Sequence[RpeSummary]) -> list[str]:
+    """A row's `cells` (under `headings`) with its RPE cells where `with_rpe_headings` puts them."""
+    at = headings.index(RPE_AFTER) + 1
+    return cells[:at] + rpe_cells(rpe) + cells[at:]
 
 
 def _f(value: float | None, fmt: str = ".3f") -> str:
@@ -66,7 +75,7 @@ def _cells(row: Row) -> list[str]:
     cells = [row.name, row.robust, str(row.runs), rmse, ci, _f(row.paper_rmse, ".2f"), _f(row.max_error_x),
              _f(row.max_error_y), _f(row.landmark_rmse), _bounded(row.nees, row.nees_bounds), inside, online,
              _bounded(row.nis, row.nis_bounds, ".3f"), _f(row.seconds, ".3g"), status]
-    return cells[:RPE_AT] + rpe_cells(row.rpe) + cells[RPE_AT:]
+    return with_rpe_cells(cells, HEADINGS, row.rpe)
 
 
 def section_md(section: Section) -> list[str]:
@@ -75,7 +84,7 @@ def section_md(section: Section) -> list[str]:
              + ", ".join(f"`{h}`" for h in section.stream_hashes), ""]
     if section.note:
         lines += [section.note, ""]
-    headings = [*HEADINGS[:RPE_AT], *rpe_headings(section.rows), *HEADINGS[RPE_AT:]]
+    headings = with_rpe_headings(HEADINGS, section.rows)
     lines.append("| " + " | ".join(headings) + " |")
     lines.append("|" + "---|" * len(headings))
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in _cells(r)) + " |" for r in section.rows]
