@@ -1,5 +1,5 @@
 """The layout's rules hold: the import contracts of pyproject.toml (bench/'s floors point down,
-the three libraries never import bench nor each other, no cycles at any depth, imports inside
+the four libraries never import bench nor each other, no cycles at any depth, imports inside
 functions included), checked by import-linter as CI checks them."""
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def test_an_import_up_a_floor_breaks_the_contract(tmp_path):
     naming the import (the check can fail)."""
     import shutil
 
-    for name in ("bench", "estimators", "filters", "planners"):
+    for name in ("associators", "bench", "estimators", "filters", "planners"):
         shutil.copytree(ROOT / name, tmp_path / name, ignore=shutil.ignore_patterns("__pycache__"))
     shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
     runner = tmp_path / "bench" / "core" / "runner.py"

@@ -1,0 +1,15 @@
+"""Data association: which landmark, if any, each detection of a frame is the image of (issue 14).
+
+An associator is a pure function of what an estimator predicts (`Predicted`: the landmarks'
+predicted observations and their joint covariance at the current pose) and what the front-end
+detected (`Detected`), returning an `Association`. Built-ins: `nearest_neighbour` (individual
+compatibility, greedy) and `jcbb` (joint compatibility branch and bound, Neira and Tardos 2001).
+This package depends on numpy and scipy only, never on `bench` nor on the other libraries: the
+estimator side hands it arrays.
+"""
+
+from associators.jcbb import jcbb
+from associators.nearest import nearest_neighbour
+from associators.problem import Association, Detected, Predicted
+
+__all__ = ["Association", "Detected", "Predicted", "jcbb", "nearest_neighbour"]
