@@ -120,6 +120,25 @@ class GaussianFilter(ABC):
     def trajectory(self) -> np.ndarray:
         return np.array(self._history + [self.x[:3]], dtype=float).reshape(-1, 3)
 
+    def predicted(self, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """What this filter expects to observe of the landmarks `ids` (all in the state) from
+        its current pose: the predicted observations (m, 2) in the robot frame and their joint
+        covariance H P H^T (2m, 2m), the pose-landmark and landmark-landmark cross terms
+        included, through the filter's own linearisation: what an associator (`associators`)
+        gates detections by. The state is not changed."""
+        missing = [i for i in ids if i not in self.index]
+        if missing:
+            raise KeyError(f"predicted: landmarks {missing} are not in the state")
+        m = len(ids)
+        if m == 0:
+            return np.zeros((0, 2)), np.zeros((0, 0))
+        offsets = np.array([self.index[i] for i in ids])
+        landmarks, slots = np.unique(offsets, return_inverse=True)
+        active = np.concatenate([POSE, (landmarks[:, None] + np.arange(2)).ravel()])
+        st = Stacked(active, slots.ravel(), np.zeros(2 * m), np.zeros((m, 2, 2)))
+        h, innovation = self._linearise(st)
+        return -innovation.reshape(m, 2), h @ self._marginal(active) @ h.T
+
     def covariance(self) -> np.ndarray:
         """The full covariance of [pose, landmarks] (a copy), in the state's layout."""
         return self._marginal(np.arange(self.n))

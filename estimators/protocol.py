@@ -12,6 +12,11 @@ Optional, for the consistency tests (Bar-Shalom's NEES and NIS), read by the ben
   (the smoothers' final marginals), for the NEES of the final estimate;
 - `nis() -> (float, int)`: the normalised innovation squared of the last update() and its
   degrees of freedom (the filters).
+
+Optional, for data association (`associators`, issue 14):
+- `predicted(ids) -> (z (m, 2), cov (2m, 2m))`: the observations expected of landmarks `ids`
+  from the current pose and their joint covariance, cross terms included (the Kalman-type
+  filters of `estimators.gaussian`; the smoothers not yet).
 """
 
 from __future__ import annotations

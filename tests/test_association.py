@@ -181,3 +181,49 @@ def test_nothing_to_pair():
 def test_bad_input_names_the_field(build, message):
     with pytest.raises(ValueError, match=message):
         build()
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf-fej", "ckf", "srckf"])
+def test_a_filter_predicts_its_landmarks_observations_with_their_joint_covariance(name):
+    """The filters' `predicted` against the model applied by hand to their own state: the
+    observation of each landmark from the pose, and J P J^T with the Jacobians of every
+    landmark's observation in pose and landmark; then JCBB on it pairs fresh detections of
+    those landmarks with their ids."""
+    import estimators
+    from estimators.messages import Observation, Odometry
+    from estimators.models import observe_jacobians, observe_many
+
+    rng = np.random.default_rng(5)
+    world = {lid: rng.uniform([1.0, -2.0], [5.0, 2.0]) for lid in (3, 8, 21, 40)}
+    f = estimators.create(name)
+    f.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-5]))
+    truth = np.zeros(3)
+    for step in range(6):
+        seen = [Observation(lid, observe_many(truth[None], xy[None])[0] + rng.normal(0, 0.02, 2), np.eye(2) * 0.02**2)
+                for lid, xy in world.items()]
+        f.update(seen)
+        f.predict(Odometry([0.3, 0.0, 0.05], np.diag([0.01, 0.01, 0.005]) ** 2))
+        truth = truth + [0.3 * np.cos(truth[2]), 0.3 * np.sin(truth[2]), 0.05]
+    ids = [21, 3, 40]
+    z, cov = f.predicted(ids)
+    pose, _ = f.pose()
+    lms = f.landmarks()
+    full = f.covariance()
+    index = {lid: f.index[lid] for lid in ids}
+    rows = []
+    for lid in ids:
+        jp, jl = observe_jacobians(pose, lms[lid][0])
+        row = np.zeros((2, full.shape[0]))
+        row[:, :3], row[:, index[lid]:index[lid] + 2] = jp, jl
+        rows.append(row)
+    jac = np.vstack(rows)
+    expected = observe_many(np.broadcast_to(pose, (3, 3)), np.array([lms[lid][0] for lid in ids]))
+    assert np.allclose(z, expected, atol=1e-12)
+    if name != "ekf-fej":  # the first-estimates filter linearises elsewhere, by design
+        assert np.allclose(cov, jac @ full @ jac.T, rtol=1e-9, atol=1e-15)
+    assert np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
+    detections = observe_many(np.broadcast_to(truth, (3, 3)), np.array([world[lid] for lid in (40, 21, 3)]))
+    found = jcbb(Predicted(ids, z, cov), Detected(detections, np.tile(np.eye(2) * 0.02**2, (3, 1, 1))))
+    assert found.ids == (40, 21, 3)
+    with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the state"):
+        f.predicted([99])
