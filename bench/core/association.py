@@ -1,0 +1,157 @@
+"""The association stage (issue 14): between a frame's detections and the estimator. The
+estimator's landmarks are predicted (`predicted`, cross terms included) and an associator
+(`associators.nearest_neighbour`, `associators.jcbb`) pairs the detections with them; a
+detection that no landmark explains starts a tentative landmark, which becomes map only once
+seen `confirm` times near the same place within `expire` frames of each other, so that
+clutter seen once never does (the sighting that confirms it is fed to the estimator, the
+earlier ones are not). The truth (a
+detection's ground-truth id, -1 for clutter) is used for scoring only (`Scoring`).
+
+Landmarks made here get ids of their own, counted from 0, unrelated to the truth's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from associators import Association, Detected, Predicted, jcbb, nearest_neighbour
+from associators.problem import NONE
+from estimators.messages import Observation
+from estimators.models import inverse_observe_many
+
+ASSOCIATORS: dict[str, Callable[[Predicted, Detected], Association]] = {"nn": nearest_neighbour, "jcbb": jcbb}
+CONFIRM = 3  # sightings that make a tentative landmark a landmark
+TENTATIVE_SIGMAS = 3.0  # a detection within this many of its standard deviations (its largest), plus
+TENTATIVE_SLACK = 0.05  # m for the pose's drift between sightings, of a tentative landmark is another sighting of it
+EXPIRE = 10  # frames: a tentative landmark not seen again for this long is forgotten
+REACH = 15.0  # m: landmarks farther from the pose are not predicted (none is seen that far)
+
+
+@dataclass
+class _Tentative:
+    xy: np.ndarray  # world frame, the mean of its sightings
+    seen: int
+    last: int  # frame
+    truth: int  # the ground-truth id of its first sighting (scoring only)
+
+
+@dataclass
+class Scoring:
+    """How the associations of a run went against the truth. A landmark made here has the
+    identity of the detection that made it (a true id, or clutter). Per detection paired with
+    a landmark: correct when the landmark's identity is the detection's true id. recall's
+    denominator: the detections of a true landmark that a landmark already stands for."""
+
+    paired: int = 0
+    correct: int = 0
+    findable: int = 0
+    found: int = 0
+    made: dict[int, int] = field(default_factory=dict)  # landmark -> its identity (-1: clutter)
+    truths: dict[int, set[int]] = field(default_factory=dict)  # landmark -> the true ids paired with it
+
+    @property
+    def precision(self) -> float | None:
+        return self.correct / self.paired if self.paired else None
+
+    @property
+    def recall(self) -> float | None:
+        return self.found / self.findable if self.findable else None
+
+    @property
+    def from_clutter(self) -> int:
+        """Landmarks made from clutter."""
+        return sum(1 for t in self.made.values() if t == NONE)
+
+    @property
+    def duplicated(self) -> int:
+        """Landmarks beyond the first made from the same true landmark."""
+        identities = [t for t in self.made.values() if t != NONE]
+        return len(identities) - len(set(identities))
+
+    @property
+    def merged(self) -> int:
+        """Landmarks paired with detections of more than one true landmark."""
+        return sum(1 for ids in self.truths.values() if len(ids - {NONE}) > 1)
+
+
+class Associating:
+    """Feeds `estimator` (one with `pose()`, `landmarks()` and `predicted(ids)`) frame by frame,
+    associating each frame's detections with `associate` (a name of ASSOCIATORS or a function
+    of (Predicted, Detected))."""
+
+    def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
+                 confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH) -> None:
+        if isinstance(associate, str):
+            if associate not in ASSOCIATORS:
+                raise ValueError(f"association: unknown associator {associate!r}; known: {', '.join(ASSOCIATORS)}")
+            associate = ASSOCIATORS[associate]
+        if confirm < 1:
+            raise ValueError(f"association: confirm must be >= 1, got {confirm}")
+        self.estimator, self.associate = estimator, associate
+        self.confirm, self.expire, self.reach = confirm, expire, reach
+        self.tentative: list[_Tentative] = []
+        self.frame = 0
+        self.next_id = 0
+        self.score = Scoring()
+        self.associations: list[Association] = []
+
+    def observations(self, xy: np.ndarray, cov: np.ndarray, truth: Sequence[int] | None = None) -> list[Observation]:
+        """The observations of this frame's detections (xy (n, 2) robot frame, cov (n, 2, 2)) to
+        hand to the estimator's update: the ones paired with its landmarks, and those that
+        confirm a tentative landmark (with a new id). `truth`: each detection's ground-truth id
+        (-1 clutter), for the score only."""
+        xy, cov = np.asarray(xy, float).reshape(-1, 2), np.asarray(cov, float).reshape(-1, 2, 2)
+        truth = [NONE] * len(xy) if truth is None else [int(t) for t in truth]
+        pose, _ = self.estimator.pose()
+        means = self.estimator.landmarks()
+        near = [lid for lid, (m, _) in means.items() if np.hypot(*(m - pose[:2])) <= self.reach]
+        z, s = self.estimator.predicted(near)
+        found = self.associate(Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov))
+        self.associations.append(found)
+        out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
+        self._score(found.ids, truth)
+        loose = [i for i, lid in enumerate(found.ids) if lid == NONE]
+        world = inverse_observe_many(np.broadcast_to(pose, (len(loose), 3)), xy[loose]) if loose else np.zeros((0, 2))
+        for i, w in zip(loose, world):
+            gate = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
+            confirmed = self._sighting(w, gate, truth[i])
+            if confirmed is not None:
+                out.append(Observation(confirmed, xy[i], cov[i]))
+        self.tentative = [t for t in self.tentative if self.frame - t.last < self.expire]
+        self.frame += 1
+        return out
+
+    def _sighting(self, world: np.ndarray, gate: float, truth: int) -> int | None:
+        """One sighting of a tentative landmark at `world` (another of the nearest one within
+        `gate` m, else a new one): a new id if it is confirmed now."""
+        dist = [np.hypot(*(t.xy - world)) for t in self.tentative]
+        k = int(np.argmin(dist)) if dist else -1
+        if k < 0 or dist[k] > gate or self.tentative[k].last == self.frame:
+            self.tentative.append(_Tentative(world, 1, self.frame, truth))
+            k = len(self.tentative) - 1
+        else:
+            t = self.tentative[k]
+            t.xy, t.seen, t.last = (t.xy * t.seen + world) / (t.seen + 1), t.seen + 1, self.frame
+        if self.tentative[k].seen < self.confirm:
+            return None
+        made = self.tentative.pop(k)
+        lid, self.next_id = self.next_id, self.next_id + 1
+        self.score.made[lid] = made.truth
+        self.score.truths[lid] = {made.truth}
+        return lid
+
+    def _score(self, paired: Sequence[int], truth: Sequence[int]) -> None:
+        stands_for = set(self.score.made.values()) - {NONE}
+        for lid, t in zip(paired, truth):
+            if t != NONE and t in stands_for:
+                self.score.findable += 1
+            if lid == NONE:
+                continue
+            self.score.paired += 1
+            self.score.truths[lid].add(t)
+            if self.score.made[lid] == t != NONE:
+                self.score.correct += 1
+                self.score.found += 1

@@ -1,0 +1,144 @@
+"""The association stage (issue 14) on a simulated loop with clutter: the EKF fed through JCBB
+and through nearest neighbour instead of the given ids, scored against the truth; the
+tentative-landmark rule (clutter seen once never becomes map; clutter seen again at one place
+does, and is counted as made from clutter); the score's arithmetic by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import estimators
+from bench.core.association import Associating, Scoring
+from estimators.messages import Observation, Odometry
+from estimators.models import compose, observe_many
+
+
+def loop(seed: int, steps: int = 160, clutter: float = 1.0, odometry_sd=(0.02, 0.02, 0.01)):
+    """A robot driving a circle of radius 3 m among 40 landmarks at least 0.6 m apart: per step the true odometry
+    delta, a noisy one, and the frame's detections (robot frame, 0.03 m noise, within 4 m)
+    with their true ids, plus clutter (Poisson, `clutter` a frame) scattered within reach."""
+    rng = np.random.default_rng(seed)
+    world = np.zeros((0, 2))
+    while len(world) < 40:  # at least 0.6 m apart, as the building's circles are
+        p = rng.uniform(-5.0, 5.0, 2)
+        if not len(world) or np.min(np.hypot(*(world - p).T)) >= 0.6:
+            world = np.vstack([world, p])
+    delta = np.array([2 * np.pi * 3.0 / steps, 0.0, 2 * np.pi / steps])
+    pose = np.array([3.0, 0.0, np.pi / 2])
+    frames = []
+    for _ in range(steps):
+        local = observe_many(np.broadcast_to(pose, (40, 3)), world)
+        seen = np.flatnonzero((np.hypot(*local.T) < 4.0) & (local[:, 0] > 0.2))
+        xy = local[seen] + rng.normal(0.0, 0.03, (len(seen), 2))
+        k = rng.poisson(clutter)
+        junk = rng.uniform([0.2, -3.0], [4.0, 3.0], (k, 2))
+        order = rng.permutation(len(seen) + k)
+        frames.append((np.concatenate([xy, junk])[order], np.concatenate([seen, -np.ones(k, int)])[order]))
+        noisy = delta + rng.normal(0.0, odometry_sd)
+        frames[-1] += (noisy, pose.copy())
+        pose = compose(pose, delta)
+    return world, frames, np.diag(np.square(odometry_sd))
+
+
+def drive(frames, odometry_cov, associate=None):
+    """The EKF over the frames, fed through the stage, or (associate None) the given ids, each
+    landmark from its third sighting on, as the stage's tentative rule starts it; its final
+    trajectory's RMSE against the truth, and the stage (None with given ids)."""
+    f = estimators.create("ekf")
+    f.reset(np.array([3.0, 0.0, np.pi / 2]), np.diag([1e-6, 1e-6, 1e-7]))
+    stage = None if associate is None else Associating(f, associate)
+    cov = np.eye(2) * 0.03**2
+    seen = np.zeros(40, int)
+    for xy, ids, noisy, _ in frames:
+        if stage is None:
+            seen[ids[ids >= 0]] += 1
+            obs = [Observation(int(i), p, cov) for p, i in zip(xy, ids) if i >= 0 and seen[i] >= 3]
+        else:
+            obs = stage.observations(xy, np.tile(cov, (len(xy), 1, 1)), ids)
+        f.update(obs)
+        f.predict(Odometry(noisy, odometry_cov))
+    truth = np.array([pose for *_, pose in frames])
+    rmse = float(np.sqrt(np.mean(np.sum((f.trajectory()[:-1, :2] - truth[:, :2]) ** 2, axis=1))))
+    return rmse, stage
+
+
+@pytest.mark.parametrize("associate", ["jcbb", "nn"])
+def test_the_ekf_through_the_stage_maps_the_loop_as_the_given_ids_do(associate):
+    _, frames, odometry_cov = loop(seed=4, clutter=0.0)
+    given, _ = drive(frames, odometry_cov)
+    rmse, stage = drive(frames, odometry_cov, associate)
+    score = stage.score
+    sightings = np.bincount(np.concatenate([ids[ids >= 0] for _, ids, *_ in frames]), minlength=40)
+    assert score.precision >= 0.995 and score.recall >= 0.99
+    assert sorted(score.made.values()) == np.flatnonzero(sightings >= 3).tolist()  # each once
+    assert score.duplicated == 0 and score.merged == 0
+    assert rmse <= 1.05 * given
+
+
+@pytest.mark.parametrize("associate", ["jcbb", "nn"])
+def test_clutter_costs_some_pairs_but_hardly_becomes_map(associate):
+    """A clutter detection a frame, anywhere in view: those that fall inside a landmark's gate
+    are paired with it (about one in eight here); three falling near one place within ten frames
+    would become a landmark, which this clutter hardly ever does."""
+    _, frames, odometry_cov = loop(seed=4, clutter=1.0)
+    given, _ = drive(frames, odometry_cov)
+    rmse, stage = drive(frames, odometry_cov, associate)
+    score = stage.score
+    assert score.precision >= 0.95 and score.recall >= 0.99
+    clutter = sum(int((ids < 0).sum()) for _, ids, *_ in frames)
+    assert score.from_clutter <= 0.01 * clutter and score.duplicated <= 2
+    assert rmse <= 1.25 * given
+
+
+def test_jcbb_keeps_its_pairs_right_where_a_drifting_pose_misleads_nearest_neighbour():
+    """Dense landmarks, odometry ten times worse: the predictions drift by more than the
+    landmarks' spacing between two sightings, and only joint compatibility keeps the pairs."""
+    _, frames, odometry_cov = loop(seed=9, clutter=0.5, odometry_sd=(0.08, 0.08, 0.04))
+    _, jc = drive(frames, odometry_cov, "jcbb")
+    _, nn = drive(frames, odometry_cov, "nn")
+    assert jc.score.precision >= 0.99 and jc.score.recall >= 0.99 and jc.score.merged == 0
+    assert nn.score.precision < jc.score.precision - 0.1 and nn.score.merged > 0
+
+
+class _Still:
+    """An estimator standing at the origin with no landmarks of its own but those it is told."""
+
+    def __init__(self):
+        self.known: dict[int, np.ndarray] = {}
+
+    def pose(self):
+        return np.zeros(3), np.eye(3) * 1e-6
+
+    def landmarks(self):
+        return {k: (v, np.eye(2) * 1e-4) for k, v in self.known.items()}
+
+    def predicted(self, ids):
+        z = np.array([self.known[i] for i in ids]).reshape(-1, 2)
+        return z, np.eye(2 * len(ids)) * 1e-4
+
+
+def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
+    est = _Still()
+    stage = Associating(est, "jcbb", confirm=3)
+    cov = np.tile(np.eye(2) * 0.01**2, (1, 1, 1))
+    made = []
+    for frame in range(6):  # a fleck at a new place every frame
+        made += stage.observations([[1.0 + frame, 0.5]], cov, [-1])
+    assert made == [] and stage.score.made == {}
+    for frame in range(3):  # a reflection at one place, three frames running
+        made += stage.observations([[2.0, -1.0 + 0.01 * frame]], cov, [-1])
+    assert [o.landmark for o in made] == [0]
+    assert stage.score.from_clutter == 1
+
+
+def test_the_score_by_hand():
+    s = Scoring(made={0: 7, 1: 7, 2: -1, 3: 9}, truths={0: {7}, 1: {7}, 2: {-1}, 3: {9, 7}})
+    s.paired, s.correct, s.findable, s.found = 10, 8, 12, 8
+    assert (s.precision, s.recall) == (0.8, 8 / 12)
+    assert (s.from_clutter, s.duplicated, s.merged) == (1, 1, 1)
+
+
+def test_an_unknown_associator_is_named():
+    with pytest.raises(ValueError, match="unknown associator 'hungarian'; known: nn, jcbb"):
+        Associating(_Still(), "hungarian")
