@@ -102,16 +102,17 @@ def test_jcbb_keeps_its_pairs_right_where_a_drifting_pose_misleads_nearest_neigh
 
 
 class _Still:
-    """An estimator standing at the origin with no landmarks of its own but those it is told."""
+    """An estimator standing at the origin that predicts each landmark where it first saw it."""
 
     def __init__(self):
         self.known: dict[int, np.ndarray] = {}
 
+    def update(self, observations):
+        for o in observations:
+            self.known.setdefault(o.landmark, o.xy)
+
     def pose(self):
         return np.zeros(3), np.eye(3) * 1e-6
-
-    def landmarks(self):
-        return {k: (v, np.eye(2) * 1e-4) for k, v in self.known.items()}
 
     def predicted(self, ids):
         z = np.array([self.known[i] for i in ids]).reshape(-1, 2)
@@ -128,8 +129,11 @@ def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
     assert made == [] and stage.score.made == {}
     for frame in range(3):  # a reflection at one place, three frames running
         made += stage.observations([[2.0, -1.0 + 0.01 * frame]], cov, [-1])
+        est.update(made)
     assert [o.landmark for o in made] == [0]
     assert stage.score.from_clutter == 1
+    again = stage.observations([[2.0, -0.99]], cov, [-1])  # from now on it is paired, not made again
+    assert [o.landmark for o in again] == [0] and stage.score.paired == 1
 
 
 def test_the_score_by_hand():

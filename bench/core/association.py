@@ -78,9 +78,10 @@ class Scoring:
 
 
 class Associating:
-    """Feeds `estimator` (one with `pose()`, `landmarks()` and `predicted(ids)`) frame by frame,
-    associating each frame's detections with `associate` (a name of ASSOCIATORS or a function
-    of (Predicted, Detected))."""
+    """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
+    each frame's detections with `associate` (a name of ASSOCIATORS or a function of
+    (Predicted, Detected)). The landmarks predicted are those last seen within `reach` of the
+    pose (where the stage saw them: asking a smoother for its landmarks would settle it)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH) -> None:
@@ -96,6 +97,7 @@ class Associating:
         self.frame = 0
         self.next_id = 0
         self.score = Scoring()
+        self.where: dict[int, np.ndarray] = {}  # landmark -> where it was last seen (world): which to predict
         self.associations: list[Association] = []
 
     def observations(self, xy: np.ndarray, cov: np.ndarray, truth: Sequence[int] | None = None) -> list[Observation]:
@@ -106,19 +108,21 @@ class Associating:
         xy, cov = np.asarray(xy, float).reshape(-1, 2), np.asarray(cov, float).reshape(-1, 2, 2)
         truth = [NONE] * len(xy) if truth is None else [int(t) for t in truth]
         pose, _ = self.estimator.pose()
-        means = self.estimator.landmarks()
-        near = [lid for lid, (m, _) in means.items() if np.hypot(*(m - pose[:2])) <= self.reach]
+        near = [lid for lid, w in self.where.items() if np.hypot(*(w - pose[:2])) <= self.reach]
         z, s = self.estimator.predicted(near)
         found = self.associate(Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov))
         self.associations.append(found)
         out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
         self._score(found.ids, truth)
-        loose = [i for i, lid in enumerate(found.ids) if lid == NONE]
-        world = inverse_observe_many(np.broadcast_to(pose, (len(loose), 3)), xy[loose]) if loose else np.zeros((0, 2))
-        for i, w in zip(loose, world):
+        world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
+        for i, lid in enumerate(found.ids):
+            if lid != NONE:
+                self.where[lid] = world[i]
+                continue
             gate = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
-            confirmed = self._sighting(w, gate, truth[i])
+            confirmed = self._sighting(world[i], gate, truth[i])
             if confirmed is not None:
+                self.where[confirmed] = world[i]
                 out.append(Observation(confirmed, xy[i], cov[i]))
         self.tentative = [t for t in self.tentative if self.frame - t.last < self.expire]
         self.frame += 1
