@@ -24,6 +24,7 @@ import gtsam_unstable
 import numpy as np
 from gtsam.symbol_shorthand import L, X
 
+from estimators.gaussian import Stacked, linearised
 from estimators.messages import PRIOR_COV, Observation, Odometry, prior
 from estimators.models import compose, inverse_observe, rotation, wrap_angle
 from estimators.robust import NONE, Robust
@@ -176,6 +177,35 @@ def online_pose(solver, step: int) -> tuple[np.ndarray, np.ndarray]:
     key = pose_key(step)
     mean = pose_array(solver.calculateEstimatePose2(key))
     return mean, pose_cov_from_gtsam(mean, solver.marginalCovariance(key))
+
+
+def predicted_observations(solver, step: int, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """What an incremental `solver` (an `ISAM2`) expects to observe of the landmarks `ids` from
+    the pose after `step` steps, as it estimates them now: the observations (m, 2) and their
+    joint covariance J S J^T (2m, 2m), S the joint marginal of that pose and those landmarks (the
+    pose's rows turned from GTSAM's tangent space into the world frame), J the observation
+    model's Jacobians: the cross terms an associator needs."""
+    m = len(ids)
+    if m == 0:
+        return np.zeros((0, 2)), np.zeros((0, 0))
+    keys = [pose_key(step), *(landmark_key(i) for i in ids)]
+    pose = pose_array(solver.calculateEstimatePose2(keys[0]))
+    points = np.array([solver.calculateEstimatePoint2(k) for k in keys[1:]], dtype=float).reshape(m, 2)
+    joint = solver.jointMarginalCovariance(gtsam.KeyVector(keys))
+    sizes = [3] + [2] * m
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    cov = np.zeros((starts[-1], starts[-1]))
+    for a, ka in enumerate(keys):
+        for b, kb in enumerate(keys):
+            cov[starts[a]:starts[a + 1], starts[b]:starts[b + 1]] = joint.at(ka, kb)
+    to_world = np.eye(starts[-1])
+    to_world[:3, :3] = _frame(pose[2])
+    cov = to_world @ cov @ to_world.T
+    # the filters' own stacked linearisation, on the state [pose, the landmarks in `ids` order]
+    stacked = Stacked(np.arange(starts[-1]), np.arange(m), np.zeros(2 * m), np.zeros((m, 2, 2)))
+    h, innovation = linearised(np.concatenate([pose, points.ravel()]), stacked)
+    out = h @ cov @ h.T
+    return -innovation.reshape(m, 2), 0.5 * (out + out.T)
 
 
 def pose_covariances(values: gtsam.Values, marginal: Callable[[int], np.ndarray], steps: int) -> np.ndarray:

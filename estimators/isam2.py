@@ -49,6 +49,7 @@ from estimators.factors import (
     pose_array,
     pose_covariances,
     pose_key,
+    predicted_observations,
     time_series,
 )
 from estimators.messages import Observation, Odometry
@@ -136,6 +137,17 @@ class ISAM2SLAM:
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         estimate = self.estimate()
         return landmark_marginals(estimate, self._settled.marginalCovariance, self.graph.landmark_ids)
+
+    @explained
+    def predicted(self, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """What the online answer expects to observe of the landmarks `ids` from its newest
+        pose, with the joint covariance of those predictions, cross terms included, from the
+        incremental iSAM2's joint marginal (pending steps added; no settling): what an
+        associator (`associators`) gates detections by."""
+        missing = [i for i in ids if i not in self.graph.landmark_ids]
+        if missing:
+            raise KeyError(f"predicted: landmarks {missing} are not in the graph")
+        return predicted_observations(self._current(), self.graph.step, ids)
 
     @explained
     def trajectory(self) -> np.ndarray:

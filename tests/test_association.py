@@ -183,27 +183,40 @@ def test_bad_input_names_the_field(build, message):
         build()
 
 
+WORLD = {3: (2.0, -1.5), 8: (4.5, 1.0), 21: (3.0, 1.8), 40: (5.0, -0.5)}
+
+
+def six_steps(name: str, **params):
+    """`name` after six steps among WORLD's four landmarks (each seen at every step, 2 cm noise;
+    the heading turns 0.9 rad), and the true pose."""
+    import estimators
+    from estimators.messages import Observation, Odometry
+    from estimators.models import compose, observe_many
+
+    rng = np.random.default_rng(5)
+    f = estimators.create(name, **params)
+    f.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-5]))
+    truth = np.zeros(3)
+    for step in range(6):
+        f.update([Observation(lid, observe_many(truth[None], np.array([xy]))[0] + rng.normal(0, 0.02, 2),
+                              np.eye(2) * 0.02**2) for lid, xy in WORLD.items()])
+        delta = np.array([0.3, 0.0, 0.15])  # forward noise six times the lateral: a pose
+        sd = np.array([0.03, 0.005, 0.005])  # covariance that a wrong frame would turn
+        f.predict(Odometry(delta + rng.normal(0.0, sd), np.diag(sd**2)))
+        truth = compose(truth, delta)
+    return f, truth
+
+
 @pytest.mark.parametrize("name", ["ekf", "ekf-fej", "ckf", "srckf"])
 def test_a_filter_predicts_its_landmarks_observations_with_their_joint_covariance(name):
     """The filters' `predicted` against the model applied by hand to their own state: the
     observation of each landmark from the pose, and J P J^T with the Jacobians of every
     landmark's observation in pose and landmark; then JCBB on it pairs fresh detections of
     those landmarks with their ids."""
-    import estimators
-    from estimators.messages import Observation, Odometry
     from estimators.models import observe_jacobians, observe_many
 
-    rng = np.random.default_rng(5)
-    world = {lid: rng.uniform([1.0, -2.0], [5.0, 2.0]) for lid in (3, 8, 21, 40)}
-    f = estimators.create(name)
-    f.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-5]))
-    truth = np.zeros(3)
-    for step in range(6):
-        seen = [Observation(lid, observe_many(truth[None], xy[None])[0] + rng.normal(0, 0.02, 2), np.eye(2) * 0.02**2)
-                for lid, xy in world.items()]
-        f.update(seen)
-        f.predict(Odometry([0.3, 0.0, 0.05], np.diag([0.01, 0.01, 0.005]) ** 2))
-        truth = truth + [0.3 * np.cos(truth[2]), 0.3 * np.sin(truth[2]), 0.05]
+    f, truth = six_steps(name)
+    world = {lid: np.array(xy) for lid, xy in WORLD.items()}
     ids = [21, 3, 40]
     z, cov = f.predicted(ids)
     pose, _ = f.pose()
@@ -227,3 +240,26 @@ def test_a_filter_predicts_its_landmarks_observations_with_their_joint_covarianc
     assert found.ids == (40, 21, 3)
     with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the state"):
         f.predicted([99])
+
+
+def test_isam2_predicts_as_the_ekf_does_on_the_same_steps():
+    """iSAM2's `predicted` (its online answer's joint marginal, pending steps included) against
+    the EKF's on the same six steps: the same expectation to a few mm and the same covariance
+    to 15 %, cross terms included (a pose block left in GTSAM's tangent frame, or the cross
+    terms dropped, differ by far more at a heading of 0.9 rad); and JCBB pairs on it."""
+    from estimators.models import observe_many
+
+    ekf, truth = six_steps("ekf")
+    isam2, _ = six_steps("isam2")
+    ids = [40, 8, 3]
+    z_e, s_e = ekf.predicted(ids)
+    z_i, s_i = isam2.predicted(ids)
+    assert np.allclose(z_i, z_e, atol=0.005)
+    assert np.linalg.norm(s_i - s_e) <= 0.15 * np.linalg.norm(s_e)
+    off = ~np.kron(np.eye(3, dtype=bool), np.ones((2, 2), bool))
+    assert np.linalg.norm(s_i[off] - s_e[off]) <= 0.15 * np.linalg.norm(s_e[off])
+    detections = observe_many(np.broadcast_to(truth, (3, 3)), np.array([WORLD[lid] for lid in (3, 40, 8)]))
+    found = jcbb(Predicted(ids, z_i, s_i), Detected(detections, np.tile(np.eye(2) * 0.02**2, (3, 1, 1))))
+    assert found.ids == (3, 40, 8)
+    with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the graph"):
+        isam2.predicted([99])
