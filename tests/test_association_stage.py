@@ -41,11 +41,11 @@ def loop(seed: int, steps: int = 160, clutter: float = 1.0, odometry_sd=(0.02, 0
     return world, frames, np.diag(np.square(odometry_sd))
 
 
-def drive(frames, odometry_cov, associate=None):
-    """The EKF over the frames, fed through the stage, or (associate None) the given ids, each
-    landmark from its third sighting on, as the stage's tentative rule starts it; its final
+def drive(frames, odometry_cov, associate=None, estimator="ekf"):
+    """`estimator` over the frames, fed through the stage, or (associate None) the given ids,
+    each landmark from its third sighting on, as the stage's tentative rule starts it; its final
     trajectory's RMSE against the truth, and the stage (None with given ids)."""
-    f = estimators.create("ekf")
+    f = estimators.create(estimator)
     f.reset(np.array([3.0, 0.0, np.pi / 2]), np.diag([1e-6, 1e-6, 1e-7]))
     stage = None if associate is None else Associating(f, associate)
     cov = np.eye(2) * 0.03**2
@@ -73,6 +73,15 @@ def test_the_ekf_through_the_stage_maps_the_loop_as_the_given_ids_do(associate):
     assert score.precision >= 0.995 and score.recall >= 0.99
     assert sorted(score.made.values()) == np.flatnonzero(sightings >= 3).tolist()  # each once
     assert score.duplicated == 0 and score.merged == 0
+    assert rmse <= 1.05 * given
+
+
+def test_isam2_through_the_stage_maps_the_loop_as_the_given_ids_do():
+    """The same loop with iSAM2: its online answer predicted (pending steps included) every frame."""
+    _, frames, odometry_cov = loop(seed=4, clutter=0.0, steps=100)
+    given, _ = drive(frames, odometry_cov, estimator="isam2")
+    rmse, stage = drive(frames, odometry_cov, "jcbb", estimator="isam2")
+    assert stage.score.precision >= 0.995 and stage.score.recall >= 0.99 and stage.score.merged == 0
     assert rmse <= 1.05 * given
 
 
