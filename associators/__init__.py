@@ -4,6 +4,8 @@ An associator is a pure function of what an estimator predicts (`Predicted`: the
 predicted observations and their joint covariance at the current pose) and what the front-end
 detected (`Detected`), returning an `Association`. Built-ins: `nearest_neighbour` (individual
 compatibility, greedy) and `jcbb` (joint compatibility branch and bound, Neira and Tardos 2001).
+`available()` and `get(name)` include plug-ins (entry points `vslam_bench.associators`), and
+`associators.testing.check_associator` is the conformance suite a plug-in runs in its tests.
 This package depends on numpy and scipy only, never on `bench` nor on the other libraries: the
 estimator side hands it arrays.
 """
@@ -11,5 +13,7 @@ estimator side hands it arrays.
 from associators.jcbb import jcbb
 from associators.nearest import nearest_neighbour
 from associators.problem import Association, Detected, Predicted
+from associators.registry import ENTRY_POINT_GROUP, UnknownAssociatorError, available, get
 
-__all__ = ["Association", "Detected", "Predicted", "jcbb", "nearest_neighbour"]
+__all__ = ["ENTRY_POINT_GROUP", "Association", "Detected", "Predicted", "UnknownAssociatorError", "available", "get",
+           "jcbb", "nearest_neighbour"]

@@ -153,5 +153,7 @@ def test_the_score_by_hand():
 
 
 def test_an_unknown_associator_is_named():
-    with pytest.raises(ValueError, match="unknown associator 'hungarian'; known: nn, jcbb"):
+    from associators.registry import UnknownAssociatorError
+
+    with pytest.raises(UnknownAssociatorError, match="unknown associator 'hungarian'; known: nn, jcbb"):
         Associating(_Still(), "hungarian")

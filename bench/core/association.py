@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from associators import Association, Detected, Predicted, jcbb, nearest_neighbour
+from associators import Association, Detected, Predicted
 from associators.problem import NONE
+from associators.registry import get
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many
 
-ASSOCIATORS: dict[str, Callable[[Predicted, Detected], Association]] = {"nn": nearest_neighbour, "jcbb": jcbb}
 CONFIRM = 3  # sightings that make a tentative landmark a landmark
 TENTATIVE_SIGMAS = 3.0  # a detection within this many of its standard deviations (its largest), plus
 TENTATIVE_SLACK = 0.05  # m for the pose's drift between sightings, of a tentative landmark is another sighting of it
@@ -79,16 +79,14 @@ class Scoring:
 
 class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
-    each frame's detections with `associate` (a name of ASSOCIATORS or a function of
-    (Predicted, Detected)). The landmarks predicted are those last seen within `reach` of the
+    each frame's detections with `associate` (a name `associators.registry` knows, built-in or
+    plug-in, or a function of (Predicted, Detected)). The landmarks predicted are those last seen within `reach` of the
     pose (where the stage saw them: asking a smoother for its landmarks would settle it)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH) -> None:
         if isinstance(associate, str):
-            if associate not in ASSOCIATORS:
-                raise ValueError(f"association: unknown associator {associate!r}; known: {', '.join(ASSOCIATORS)}")
-            associate = ASSOCIATORS[associate]
+            associate = get(associate)
         if confirm < 1:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
