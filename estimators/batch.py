@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from estimators.factors import explained, landmark_marginals, pose_covariances, pose_marginal, time_series
+from estimators.factors import (Solution, explained, landmark_marginals, pose_covariances, pose_marginal,
+                                predicted_observations, time_series)
 from estimators.isam2 import ISAM2SLAM
 from estimators.messages import Observation, Odometry
 from estimators.robust import DEFAULT, Robust
@@ -108,6 +109,17 @@ class BatchSLAM:
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         values = self.optimum().values
         return landmark_marginals(values, self._marginals().marginalCovariance, self.initializer.graph.landmark_ids)
+
+    @explained
+    def predicted(self, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """What the optimum expects to observe of the landmarks `ids` from its newest pose, with
+        the joint covariance of those predictions from the joint marginal (cross terms included):
+        what an associator (`associators`) gates detections by. Each new input solves again."""
+        missing = [i for i in ids if i not in self.initializer.graph.landmark_ids]
+        if missing:
+            raise KeyError(f"predicted: landmarks {missing} are not in the graph")
+        solution = Solution(self.optimum().values, self._marginals())
+        return predicted_observations(solution, self.initializer.graph.step, ids)
 
     @explained
     def trajectory(self) -> np.ndarray:

@@ -179,12 +179,29 @@ def online_pose(solver, step: int) -> tuple[np.ndarray, np.ndarray]:
     return mean, pose_cov_from_gtsam(mean, solver.marginalCovariance(key))
 
 
+class Solution:
+    """A batch solution (its values and their `Marginals`) read as an incremental solver is
+    read, for `predicted_observations`: GTSAM's method names."""
+
+    def __init__(self, values: gtsam.Values, marginals: gtsam.Marginals) -> None:
+        self.values, self.marginals = values, marginals
+
+    def calculateEstimatePose2(self, key: int) -> gtsam.Pose2:
+        return self.values.atPose2(key)
+
+    def calculateEstimatePoint2(self, key: int) -> np.ndarray:
+        return self.values.atPoint2(key)
+
+    def jointMarginalCovariance(self, keys: gtsam.KeyVector) -> gtsam.JointMarginal:
+        return self.marginals.jointMarginalCovariance(keys)
+
+
 def predicted_observations(solver, step: int, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-    """What an incremental `solver` (an `ISAM2`) expects to observe of the landmarks `ids` from
-    the pose after `step` steps, as it estimates them now: the observations (m, 2) and their
-    joint covariance J S J^T (2m, 2m), S the joint marginal of that pose and those landmarks (the
-    pose's rows turned from GTSAM's tangent space into the world frame), J the observation
-    model's Jacobians: the cross terms an associator needs."""
+    """What a `solver` (an `ISAM2`, a batch `Solution`) expects to observe of the landmarks
+    `ids` from the pose after `step` steps, as it estimates them now: the observations (m, 2)
+    and their joint covariance J S J^T (2m, 2m), S the joint marginal of that pose and those
+    landmarks (the pose's rows turned from GTSAM's tangent space into the world frame), J the
+    observation model's Jacobians: the cross terms an associator needs."""
     m = len(ids)
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 0))

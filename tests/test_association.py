@@ -242,18 +242,19 @@ def test_a_filter_predicts_its_landmarks_observations_with_their_joint_covarianc
         f.predicted([99])
 
 
-def test_isam2_predicts_as_the_ekf_does_on_the_same_steps():
-    """iSAM2's `predicted` (its online answer's joint marginal, pending steps included) against
-    the EKF's on the same six steps: the same expectation to a few mm and the same covariance
+@pytest.mark.parametrize("name", ["isam2", "batch"])
+def test_a_smoother_predicts_as_the_ekf_does_on_the_same_steps(name):
+    """iSAM2's `predicted` (its online answer's joint marginal, pending steps included) and the
+    batch optimum's (its joint marginal) against the EKF's on the same six steps: the same expectation to a few mm and the same covariance
     to 15 %, cross terms included (a pose block left in GTSAM's tangent frame, or the cross
     terms dropped, differ by far more at a heading of 0.9 rad); and JCBB pairs on it."""
     from estimators.models import observe_many
 
     ekf, truth = six_steps("ekf")
-    isam2, _ = six_steps("isam2")
+    smoother, _ = six_steps(name)
     ids = [40, 8, 3]
     z_e, s_e = ekf.predicted(ids)
-    z_i, s_i = isam2.predicted(ids)
+    z_i, s_i = smoother.predicted(ids)
     assert np.allclose(z_i, z_e, atol=0.005)
     assert np.linalg.norm(s_i - s_e) <= 0.15 * np.linalg.norm(s_e)
     off = ~np.kron(np.eye(3, dtype=bool), np.ones((2, 2), bool))
@@ -262,4 +263,4 @@ def test_isam2_predicts_as_the_ekf_does_on_the_same_steps():
     found = jcbb(Predicted(ids, z_i, s_i), Detected(detections, np.tile(np.eye(2) * 0.02**2, (3, 1, 1))))
     assert found.ids == (3, 40, 8)
     with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the graph"):
-        isam2.predicted([99])
+        smoother.predicted([99])
