@@ -157,3 +157,22 @@ def test_an_unknown_associator_is_named():
 
     with pytest.raises(UnknownAssociatorError, match="unknown associator 'hungarian'; known: nn, jcbb"):
         Associating(_Still(), "hungarian")
+
+
+@pytest.mark.parametrize("name", ["ekf", "isam2"])
+def test_a_run_through_the_stage_is_measured_against_the_truth_as_one_on_the_given_ids(name):
+    """`Associated` in the benchmark runner: the run's map named after the true landmarks, so
+    its RMSE and landmark RMSE come out of the same metrics as the given ids' run."""
+    from bench.core.association import Associated
+    from bench.core.runner import evaluate, run_one, truth_reference
+    from test_runner import simulated
+
+    data = simulated(seed=2, n_steps=80)
+    reference = truth_reference(data)
+    given = run_one(name, lambda: estimators.create(name), data, progress="never")
+    through = run_one(name, lambda: Associated(estimators.create(name), "jcbb"), data, progress="never")
+    assert through.ok, through.error
+    assert set(through.landmarks) == set(given.landmarks)  # every landmark is seen 3 times or more
+    m_given, m_through = evaluate(given, reference), evaluate(through, reference)
+    assert m_through.rmse <= 1.1 * m_given.rmse + 0.01
+    assert m_through.landmark_rmse <= 1.1 * m_given.landmark_rmse + 0.01

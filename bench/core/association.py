@@ -157,3 +157,48 @@ class Associating:
             if self.score.made[lid] == t != NONE:
                 self.score.correct += 1
                 self.score.found += 1
+
+
+class Associated:
+    """An estimator fed through the association stage, as an estimator: update() takes the
+    observations as a data set gives them (their ids the truth, for the score only) and hands
+    the estimator the stage's; landmarks() names each landmark after the true one it was made
+    from (the first made of each: those made from clutter, and later duplicates, are left out,
+    and counted by the score), so a run's metrics compare its map with the truth as a run on
+    the given ids does. Everything else is the estimator's own (`inner`)."""
+
+    def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
+                 **options) -> None:
+        self.inner = estimator
+        self._make = lambda: Associating(estimator, associate, **options)
+        self.stage = self._make()
+
+    def __getattr__(self, name: str):  # what the runner may look for: nis, trajectory_covariances, ...
+        return getattr(self.inner, name)
+
+    def reset(self, pose, cov) -> None:
+        self.inner.reset(pose, cov)
+        self.stage = self._make()
+
+    def predict(self, odometry) -> None:
+        self.inner.predict(odometry)
+
+    def update(self, observations: Sequence[Observation]) -> None:
+        xy = np.array([o.xy for o in observations], float).reshape(-1, 2)
+        cov = np.array([o.cov for o in observations], float).reshape(-1, 2, 2)
+        self.inner.update(self.stage.observations(xy, cov, [o.landmark for o in observations]))
+
+    def pose(self):
+        return self.inner.pose()
+
+    def trajectory(self):
+        return self.inner.trajectory()
+
+    def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        mine = self.inner.landmarks()
+        named: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for lid in sorted(self.stage.score.made):
+            truth = self.stage.score.made[lid]
+            if truth != NONE and truth not in named and lid in mine:
+                named[truth] = mine[lid]
+        return named
