@@ -4,7 +4,7 @@ of a set of pairs taken together, and the chi-square gates they are held to."""
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg, stats
+from scipy import linalg
 
 from associators.problem import Detected, Predicted
 
@@ -14,6 +14,8 @@ DEFAULT_PROBABILITY = 0.999  # of a true pairing passing its gate
 def gate(dof: int, probability: float = DEFAULT_PROBABILITY) -> float:
     """The chi-square quantile a squared Mahalanobis distance of `dof` degrees of freedom stays
     below with `probability`."""
+    from scipy import stats  # here: loading scipy.stats costs every command that merely names an associator
+
     if not 0.0 < probability < 1.0:
         raise ValueError(f"gate: probability must be in (0, 1), got {probability}")
     return float(stats.chi2.ppf(probability, dof))

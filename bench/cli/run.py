@@ -4,17 +4,23 @@ Rerun recording."""
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from pathlib import Path
+
+import associators
 
 from bench.cli.exits import failures
 from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
                                robust_option, timeout_option)
+from bench.core.association import Associated
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
-from bench.core.runner import run_estimators
+from bench.core.runner import named_spec, run_estimators
 from bench.data import load
 from bench.reports.run import markdown, write_outputs
+
+GIVEN = "given"
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -26,10 +32,36 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
+    parser.add_argument("--association", type=association_name, default=GIVEN,
+                        help="given (default: the data set's ids) or an associator the estimators are fed through "
+                             f"instead, the ids kept to score it ({', '.join(associators.available())} or a plug-in); "
+                             "each such row is named ESTIMATOR+ASSOCIATOR and its run is not cached")
+
+
+def association_name(value: str) -> str:
+    if value != GIVEN and value not in associators.available():
+        raise argparse.ArgumentTypeError(f"unknown associator {value!r}; known: {', '.join([GIVEN, *associators.available()])}")
+    return value
+
+
+def associated(names: list[str], association: str, robust) -> list:
+    """The estimators of `names` fed through the association stage (`Associated`), as
+    (NAME+ASSOCIATION, factory) pairs; `names` themselves with the given ids."""
+    if association == GIVEN:
+        return names
+    specs = []
+    for name in names:
+        _, factory, _ = named_spec(name, robust)
+        specs.append((f"{name}+{association}", functools.partial(_fed, factory, association)))
+    return specs
+
+
+def _fed(factory, association: str) -> Associated:
+    return Associated(factory(), association)
 
 
 def run(args: argparse.Namespace) -> int:
-    names = estimator_names(args)
+    names = associated(estimator_names(args), args.association, args.robust)
     dataset = load(args.dataset)
     out = out_of(args, Path("results") / "runs" / dataset.name)
     if args.timeout is None:

@@ -76,6 +76,12 @@ class Scoring:
         """Landmarks paired with detections of more than one true landmark."""
         return sum(1 for ids in self.truths.values() if len(ids - {NONE}) > 1)
 
+    def summary(self) -> dict[str, float | int | None]:
+        """The score as plain numbers (a run's `association`, its reports)."""
+        return {"precision": self.precision, "recall": self.recall, "paired": self.paired,
+                "landmarks": len(self.made), "from_clutter": self.from_clutter, "duplicated": self.duplicated,
+                "merged": self.merged}
+
 
 class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
@@ -193,6 +199,10 @@ class Associated:
 
     def trajectory(self):
         return self.inner.trajectory()
+
+    def association_score(self) -> dict[str, float | int | None]:
+        """How the associations went against the ids the data set gave (`Scoring.summary`)."""
+        return self.stage.score.summary()
 
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         mine = self.inner.landmarks()

@@ -80,7 +80,8 @@ class RunResult:
     nothing was recorded; final_covariances (T + 1, 3, 3) the covariance of each pose of the
     trajectory where the estimator gives one; nis (T + 1, 2) each update's NIS and its degrees
     of freedom where it gives them; robust the outlier policy it ran under, as its row shows it
-    (`policy_of`; "as built" for a factory handed in)."""
+    (`policy_of`; "as built" for a factory handed in); association the score of an estimator fed
+    through the association stage (`bench.core.association.Associated`), else None."""
 
     name: str
     error: str | None
@@ -94,6 +95,7 @@ class RunResult:
     pose_steps: np.ndarray | None = None
     final_covariances: np.ndarray | None = None
     nis: np.ndarray | None = None
+    association: dict[str, float | int | None] | None = None  # an estimator fed through the association stage
 
     @property
     def ok(self) -> bool:
@@ -266,12 +268,16 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
         if callable(getattr(estimator, "trajectory_covariances", None)):
             stage = "trajectory_covariances()"
             final = np.array(estimator.trajectory_covariances(), float)
+        stage = "association_score()"
+        score = getattr(estimator, "association_score", None)
+        association = dict(score()) if callable(score) else None
     except BaseException as exc:  # one estimator must not take the benchmark down
         if stops_the_command(exc):
             raise
         return failed(f"{stage}: {failure_reason(exc)}")
     steps = None if every in (0, 1) else np.arange(0, n + 1, every)
-    result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n, robust, steps, final, nis)
+    result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n, robust, steps, final, nis,
+                       association)
     problem = output_problem(result)
     return result if problem is None else failed(problem)
 

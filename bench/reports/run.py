@@ -105,7 +105,28 @@ def evaluated(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> li
 
 def metrics_json(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> dict[str, dict]:
     return {r.name: {**{f: getattr(m, f) for f in JSON_FIELDS}, "robust": r.robust, "alignment": m.alignment,
-                     "rpe": [asdict(e) for e in m.rpe]} for r, m in evaluated(benchmark, evaluation)}
+                     "rpe": [asdict(e) for e in m.rpe],
+                     **({"association": r.association} if r.association is not None else {})}
+            for r, m in evaluated(benchmark, evaluation)}
+
+
+ASSOCIATION_COLUMNS = (("precision", "precision", ".4f"), ("recall", "recall", ".4f"), ("paired", "pairs", "d"),
+                       ("landmarks", "landmarks made", "d"), ("from_clutter", "from clutter", "d"),
+                       ("duplicated", "duplicated", "d"), ("merged", "merged", "d"))
+
+
+def association_md(benchmark: Benchmark) -> list[str]:
+    """The association scores of the runs fed through the association stage (none: no lines)."""
+    scored = [r for r in benchmark.results if r.association is not None]
+    if not scored:
+        return []
+    lines = ["", "Association (each run fed through the association stage, scored against the ids the data set "
+             "gives: precision and recall of its pairs, landmarks it made, of them from clutter, duplicated and "
+             "merged):", "", "| estimator | " + " | ".join(h for _, h, _ in ASSOCIATION_COLUMNS) + " |",
+             "|---|" + "---|" * len(ASSOCIATION_COLUMNS)]
+    lines += ["| " + " | ".join([r.name] + [_cell(r.association.get(k), f) for k, _, f in ASSOCIATION_COLUMNS]) + " |"
+              for r in scored]
+    return lines
 
 
 def _values(benchmark: Benchmark, result: RunResult, metrics: Metrics, shown: Sequence[Column]) -> list:
@@ -157,7 +178,7 @@ def markdown(benchmark: Benchmark, command: str, evaluation: Evaluation = Evalua
     ]
     lines += ["| " + " | ".join(_cell(v, c.fmt) for c, v in zip(shown, _values(benchmark, r, m, shown))) + " |"
               for r, m in rows]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + association_md(benchmark)) + "\n"
 
 
 def csv_text(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) -> str:

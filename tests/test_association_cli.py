@@ -1,0 +1,50 @@
+"""`vslam-bench run --association` (issue 14): the estimators fed through the association stage
+on a DLR file whose ids are its truth, each row named ESTIMATOR+ASSOCIATOR, its score in the
+table and in metrics.json, its map measured against the truth; an unknown associator is a
+one-line error."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from test_runner import simulated
+
+from bench.cli.main import main
+from bench.data.dlr import write_dlr
+
+
+@pytest.fixture(scope="module")
+def dlr_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("dlr") / "loop.txt"
+    write_dlr(simulated(seed=2, n_steps=80), path)
+    return path
+
+
+def run(dlr_file, out, *options):
+    return main(["run", "--dataset", f"dlr:{dlr_file}", "--estimator", "ekf", "--estimator", "isam2", "--no-rerun",
+                 "--progress", "never", "--out", str(out), *options])
+
+
+def test_a_dlr_file_through_jcbb_is_scored_against_its_ids(dlr_file, tmp_path, capsys):
+    assert run(dlr_file, tmp_path / "given") == 0
+    given = json.loads((tmp_path / "given" / "metrics.json").read_text())
+    assert run(dlr_file, tmp_path / "jcbb", "--association", "jcbb") == 0
+    table = capsys.readouterr().out
+    metrics = json.loads((tmp_path / "jcbb" / "metrics.json").read_text())
+    assert set(metrics) == {"ekf+jcbb", "isam2+jcbb"} and all("association" not in m for m in given.values())
+    for name in ("ekf", "isam2"):
+        score = metrics[f"{name}+jcbb"]["association"]
+        assert score["precision"] == 1.0 and score["recall"] == 1.0 and score["duplicated"] == 0
+        assert metrics[f"{name}+jcbb"]["rmse"] <= 1.1 * given[name]["rmse"] + 0.01
+        assert metrics[f"{name}+jcbb"]["landmark_rmse"] <= 1.1 * given[name]["landmark_rmse"] + 0.02
+        assert f"| {name}+jcbb | 1.0000 | 1.0000 |" in table
+    assert "Association (each run fed through the association stage" in table
+
+
+def test_an_unknown_associator_is_a_one_line_error(dlr_file, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exited:
+        run(dlr_file, tmp_path, "--association", "hungarian")
+    err = capsys.readouterr().err
+    assert exited.value.code == 2
+    assert "unknown associator 'hungarian'; known: given, nn, jcbb" in err and "Traceback" not in err
