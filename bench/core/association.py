@@ -1,11 +1,12 @@
 """The association stage (issue 14): between a frame's detections and the estimator. The
 estimator's landmarks are predicted (`predicted`, cross terms included) and an associator
-(`associators.nearest_neighbour`, `associators.jcbb`) pairs the detections with them; a
-detection that no landmark explains starts a tentative landmark, which becomes map only once
-seen `confirm` times near the same place within `expire` frames of each other, so that
+(`associators.nearest_neighbour`, `associators.jcbb`, a plug-in) pairs the detections with
+them; a detection that no landmark explains starts a tentative landmark, which becomes map only
+once seen `confirm` times near the same place within `expire` frames of each other, so that
 clutter seen once never does (the sighting that confirms it is fed to the estimator, the
-earlier ones are not). The truth (a
-detection's ground-truth id, -1 for clutter) is used for scoring only (`Scoring`).
+earlier ones are not). The truth (a detection's ground-truth id, -1 for clutter) is used for
+scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
+through the stage (`vslam-bench run --association`).
 
 Landmarks made here get ids of their own, counted from 0, unrelated to the truth's.
 """
