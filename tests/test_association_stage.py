@@ -176,3 +176,20 @@ def test_a_run_through_the_stage_is_measured_against_the_truth_as_one_on_the_giv
     m_given, m_through = evaluate(given, reference), evaluate(through, reference)
     assert m_through.rmse <= 1.1 * m_given.rmse + 0.01
     assert m_through.landmark_rmse <= 1.1 * m_given.landmark_rmse + 0.01
+
+
+def test_the_score_counts_the_associators_time_and_its_frames_out_of_budget():
+    import functools
+
+    from associators import jcbb
+
+    est = _Still()
+    est.known = {k: np.array([1.0 + 0.1 * k, 0.0]) for k in range(8)}  # eight landmarks, all in every gate
+    stage = Associating(est, functools.partial(jcbb, budget=3))
+    stage.where = {k: v for k, v in est.known.items()}
+    cov = np.tile(np.eye(2) * 0.5, (8, 1, 1))
+    stage.observations(np.array(list(est.known.values())), cov, list(range(8)))
+    stage.observations(np.zeros((0, 2)), np.zeros((0, 2, 2)))  # no detections: not timed
+    summary = stage.score.summary()
+    assert summary["frames"] == 1 and summary["exhausted"] == 1 and summary["median_ms"] > 0
+    assert summary["p99_ms"] == pytest.approx(summary["median_ms"])

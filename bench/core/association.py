@@ -13,6 +13,7 @@ Landmarks made here get ids of their own, counted from 0, unrelated to the truth
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -52,6 +53,8 @@ class Scoring:
     found: int = 0
     made: dict[int, int] = field(default_factory=dict)  # landmark -> its identity (-1: clutter)
     truths: dict[int, set[int]] = field(default_factory=dict)  # landmark -> the true ids paired with it
+    seconds: list[float] = field(default_factory=list)  # the associator's time, per frame with detections
+    exhausted: int = 0  # frames whose search stopped at its budget
 
     @property
     def precision(self) -> float | None:
@@ -78,10 +81,14 @@ class Scoring:
         return sum(1 for ids in self.truths.values() if len(ids - {NONE}) > 1)
 
     def summary(self) -> dict[str, float | int | None]:
-        """The score as plain numbers (a run's `association`, its reports)."""
+        """The score as plain numbers (a run's `association`, its reports): with the associator's
+        median and 99th-percentile milliseconds per frame and the frames it ran out of budget."""
+        ms = 1e3 * np.asarray(self.seconds)
         return {"precision": self.precision, "recall": self.recall, "paired": self.paired,
                 "landmarks": len(self.made), "from_clutter": self.from_clutter, "duplicated": self.duplicated,
-                "merged": self.merged}
+                "merged": self.merged, "frames": len(ms),
+                "median_ms": float(np.median(ms)) if len(ms) else None,
+                "p99_ms": float(np.quantile(ms, 0.99)) if len(ms) else None, "exhausted": self.exhausted}
 
 
 class Associating:
@@ -103,7 +110,6 @@ class Associating:
         self.next_id = 0
         self.score = Scoring()
         self.where: dict[int, np.ndarray] = {}  # landmark -> where it was last seen (world): which to predict
-        self.associations: list[Association] = []
 
     def observations(self, xy: np.ndarray, cov: np.ndarray, truth: Sequence[int] | None = None) -> list[Observation]:
         """The observations of this frame's detections (xy (n, 2) robot frame, cov (n, 2, 2)) to
@@ -115,8 +121,11 @@ class Associating:
         pose, _ = self.estimator.pose()
         near = [lid for lid, w in self.where.items() if np.hypot(*(w - pose[:2])) <= self.reach]
         z, s = self.estimator.predicted(near)
+        start = time.perf_counter()
         found = self.associate(Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov))
-        self.associations.append(found)
+        if len(xy):
+            self.score.seconds.append(time.perf_counter() - start)
+        self.score.exhausted += int(found.exhausted)
         out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
         self._score(found.ids, truth)
         world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
@@ -160,8 +169,8 @@ class Associating:
             if lid == NONE:
                 continue
             self.score.paired += 1
-            self.score.truths[lid].add(t)
-            if self.score.made[lid] == t != NONE:
+            self.score.truths.setdefault(lid, set()).add(t)
+            if self.score.made.get(lid, NONE) == t != NONE:  # a landmark not made here is nobody's
                 self.score.correct += 1
                 self.score.found += 1
 

@@ -112,7 +112,9 @@ def metrics_json(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) ->
 
 ASSOCIATION_COLUMNS = (("precision", "precision", ".4f"), ("recall", "recall", ".4f"), ("paired", "pairs", "d"),
                        ("landmarks", "landmarks made", "d"), ("from_clutter", "from clutter", "d"),
-                       ("duplicated", "duplicated", "d"), ("merged", "merged", "d"))
+                       ("duplicated", "duplicated", "d"), ("merged", "merged", "d"),
+                       ("median_ms", "ms per frame (median)", ".3g"), ("p99_ms", "ms per frame (99 %)", ".3g"),
+                       ("exhausted", "frames out of budget", "d"))
 
 
 def association_md(benchmark: Benchmark) -> list[str]:
@@ -122,7 +124,8 @@ def association_md(benchmark: Benchmark) -> list[str]:
         return []
     lines = ["", "Association (each run fed through the association stage, scored against the ids the data set "
              "gives: precision and recall of its pairs, landmarks it made, of them from clutter, duplicated and "
-             "merged):", "", "| estimator | " + " | ".join(h for _, h, _ in ASSOCIATION_COLUMNS) + " |",
+             "merged; the associator's time per frame with detections, and the frames its search ran out of "
+             "budget):", "", "| estimator | " + " | ".join(h for _, h, _ in ASSOCIATION_COLUMNS) + " |",
              "|---|" + "---|" * len(ASSOCIATION_COLUMNS)]
     lines += ["| " + " | ".join([r.name] + [_cell(r.association.get(k), f) for k, _, f in ASSOCIATION_COLUMNS]) + " |"
               for r in scored]
