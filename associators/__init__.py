@@ -7,7 +7,8 @@ compatibility, greedy) and `jcbb` (joint compatibility branch and bound, Neira a
 `available()` and `get(name)` include plug-ins (entry points `vslam_bench.associators`), and
 `associators.testing.check_associator` is the conformance suite a plug-in runs in its tests.
 This package depends on numpy and scipy only, never on `bench` nor on the other libraries: the
-estimator side hands it arrays.
+estimator side hands it arrays. scipy loads when a gate is first computed, so that naming or
+checking an associator, as every `vslam-bench run` does, keeps it out of the command.
 """
 
 from associators.jcbb import jcbb

@@ -4,7 +4,6 @@ of a set of pairs taken together, and the chi-square gates they are held to."""
 from __future__ import annotations
 
 import numpy as np
-from scipy import linalg
 
 from associators.problem import Detected, Predicted
 
@@ -14,7 +13,7 @@ DEFAULT_PROBABILITY = 0.999  # of a true pairing passing its gate
 def gate(dof: int, probability: float = DEFAULT_PROBABILITY) -> float:
     """The chi-square quantile a squared Mahalanobis distance of `dof` degrees of freedom stays
     below with `probability`."""
-    from scipy import stats  # here: loading scipy.stats costs every command that merely names an associator
+    from scipy import stats  # scipy loads at the first use: a command that only names an associator needs none
 
     if not 0.0 < probability < 1.0:
         raise ValueError(f"gate: probability must be in (0, 1), got {probability}")
@@ -49,6 +48,8 @@ class Joint:
     def extended(self, i: int, j: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The factor and whitened innovation with (detection i, landmark position j) added; None
         if that covariance is not positive definite (a pairing that repeats a landmark)."""
+        from scipy import linalg
+
         p, d = self.predicted, self.detected
         nu = d.z[i] - p.z[j]
         corner = p.block([j], [j]) + d.cov[i]
@@ -83,6 +84,8 @@ class Joint:
 def joint_nis(predicted: Predicted, detected: Detected, pairs: list[tuple[int, int]]) -> float:
     """The joint squared Mahalanobis distance of `pairs` (detection, landmark position) together,
     from scratch (the reference `Joint` is tested against)."""
+    from scipy import linalg
+
     if not pairs:
         return 0.0
     det, lm = [i for i, _ in pairs], [j for _, j in pairs]

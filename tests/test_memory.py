@@ -185,12 +185,12 @@ def test_the_memory_report_states_the_floor_the_growth_and_the_target():
     assert "peak at 215 MiB" in text and "ekf peaks at 300 MiB on 20,000 steps (9 s; 240 MiB without it) and 350 MiB on 200,000 steps (90 s; 280 MiB without it)" in text
 
 
-HEAVY = ("gtsam", "rerun", "cv2", "matplotlib", "scipy.stats", "bench.frontend.scenario")
+HEAVY = ("gtsam", "rerun", "cv2", "matplotlib", "scipy", "scipy.stats", "bench.frontend.scenario")
 
 
 def test_a_filter_run_without_recording_loads_none_of_the_heavy_libraries(long_file, tmp_path):
     """The floor of the long run's peak: `run` imports only its own command, so an EKF on a DLR file
-    with --no-rerun never loads GTSAM, Rerun, OpenCV, matplotlib, scipy.stats or the building."""
+    with --no-rerun never loads GTSAM, Rerun, OpenCV, matplotlib, scipy (nor its stats) or the building."""
     script = ("import sys; from bench.cli.main import main; code = main(sys.argv[1:]); "
               f"print(sorted(m for m in {HEAVY!r} if m in sys.modules)); sys.exit(code)")
     argv = ["run", "--dataset", f"dlr:{long_file}", "--estimator", "ekf", "--progress", "never", "--out",
