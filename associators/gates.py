@@ -3,6 +3,8 @@ of a set of pairs taken together, and the chi-square gates they are held to."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from associators.problem import Detected, Predicted
@@ -10,9 +12,10 @@ from associators.problem import Detected, Predicted
 DEFAULT_PROBABILITY = 0.999  # of a true pairing passing its gate
 
 
+@functools.lru_cache(maxsize=1024)
 def gate(dof: int, probability: float = DEFAULT_PROBABILITY) -> float:
     """The chi-square quantile a squared Mahalanobis distance of `dof` degrees of freedom stays
-    below with `probability`."""
+    below with `probability` (kept: JCBB asks for one per possible set size, every frame)."""
     from scipy import stats  # scipy loads at the first use: a command that only names an associator needs none
 
     if not 0.0 < probability < 1.0:
@@ -25,7 +28,7 @@ def individual(predicted: Predicted, detected: Detected) -> np.ndarray:
     under the prediction's own block plus the detection's covariance."""
     nu = detected.z[:, None, :] - predicted.z[None, :, :]  # (n, m, 2)
     m = len(predicted.ids)
-    own = np.stack([predicted.cov[2 * k:2 * k + 2, 2 * k:2 * k + 2] for k in range(m)]) if m else np.zeros((0, 2, 2))
+    own = predicted.cov.reshape(m, 2, m, 2)[np.arange(m), :, np.arange(m), :]  # (m, 2, 2): each its own block
     s = own[None, :, :, :] + detected.cov[:, None, :, :]  # (n, m, 2, 2)
     return np.einsum("nmi,nmij,nmj->nm", nu, np.linalg.inv(s), nu)
 
