@@ -147,7 +147,7 @@ def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
 
 def test_the_score_by_hand():
     s = Scoring(made={0: 7, 1: 7, 2: -1, 3: 9}, truths={0: {7}, 1: {7}, 2: {-1}, 3: {9, 7}})
-    s.paired, s.correct, s.findable, s.found = 10, 8, 12, 8
+    s.paired, s.correct, s.findable = 10, 8, 12
     assert (s.precision, s.recall) == (0.8, 8 / 12)
     assert (s.from_clutter, s.duplicated, s.merged) == (1, 1, 1)
 

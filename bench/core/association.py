@@ -48,9 +48,8 @@ class Scoring:
     denominator: the detections of a true landmark that a landmark already stands for."""
 
     paired: int = 0
-    correct: int = 0
+    correct: int = 0  # also recall's numerator: a correct pair is a detection found
     findable: int = 0
-    found: int = 0
     made: dict[int, int] = field(default_factory=dict)  # landmark -> its identity (-1: clutter)
     truths: dict[int, set[int]] = field(default_factory=dict)  # landmark -> the true ids paired with it
     seconds: list[float] = field(default_factory=list)  # the associator's time, per frame with detections
@@ -62,7 +61,7 @@ class Scoring:
 
     @property
     def recall(self) -> float | None:
-        return self.found / self.findable if self.findable else None
+        return self.correct / self.findable if self.findable else None
 
     @property
     def from_clutter(self) -> int:
@@ -94,8 +93,9 @@ class Scoring:
 class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
     each frame's detections with `associate` (a name `associators.registry` knows, built-in or
-    plug-in, or a function of (Predicted, Detected)). The landmarks predicted are those last seen within `reach` of the
-    pose (where the stage saw them: asking a smoother for its landmarks would settle it)."""
+    plug-in, or a function of (Predicted, Detected)). The landmarks predicted are those last
+    seen within `reach` of the pose (where the stage saw them: asking a smoother for its
+    landmarks would settle it)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH) -> None:
@@ -172,7 +172,6 @@ class Associating:
             self.score.truths.setdefault(lid, set()).add(t)
             if self.score.made.get(lid, NONE) == t != NONE:  # a landmark not made here is nobody's
                 self.score.correct += 1
-                self.score.found += 1
 
 
 class Associated:
