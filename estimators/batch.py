@@ -115,11 +115,9 @@ class BatchSLAM:
         """What the optimum expects to observe of the landmarks `ids` from its newest pose, with
         the joint covariance of those predictions from the joint marginal (cross terms included):
         what an associator (`associators`) gates detections by. Each new input solves again."""
-        missing = [i for i in ids if i not in self.initializer.graph.landmark_ids]
-        if missing:
-            raise KeyError(f"predicted: landmarks {missing} are not in the graph")
         solution = Solution(self.optimum().values, self._marginals())
-        return predicted_observations(solution, self.initializer.graph.step, ids)
+        return predicted_observations(solution, self.initializer.graph.step, ids,
+                                      self.initializer.graph.landmark_ids)
 
     @explained
     def trajectory(self) -> np.ndarray:

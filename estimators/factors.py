@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import re
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 
 import gtsam
 import gtsam_unstable
@@ -196,12 +196,17 @@ class Solution:
         return self.marginals.jointMarginalCovariance(keys)
 
 
-def predicted_observations(solver, step: int, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+def predicted_observations(solver, step: int, ids: Sequence[int], known: Collection[int]
+                           ) -> tuple[np.ndarray, np.ndarray]:
     """What a `solver` (an `ISAM2`, a batch `Solution`) expects to observe of the landmarks
-    `ids` from the pose after `step` steps, as it estimates them now: the observations (m, 2)
-    and their joint covariance J S J^T (2m, 2m), S the joint marginal of that pose and those
-    landmarks (the pose's rows turned from GTSAM's tangent space into the world frame), J the
-    observation model's Jacobians: the cross terms an associator needs."""
+    `ids` (all among `known`, its graph's) from the pose after `step` steps, as it estimates them
+    now: the observations (m, 2) and their joint covariance J S J^T (2m, 2m), S the joint
+    marginal of that pose and those landmarks (the pose's rows turned from GTSAM's tangent space
+    into the world frame), J the observation model's Jacobians: the cross terms an associator
+    needs."""
+    missing = [i for i in ids if i not in known]
+    if missing:
+        raise KeyError(f"predicted: landmarks {missing} are not in the graph")
     m = len(ids)
     if m == 0:
         return np.zeros((0, 2)), np.zeros((0, 0))
@@ -219,8 +224,7 @@ def predicted_observations(solver, step: int, ids: Sequence[int]) -> tuple[np.nd
     to_world[:3, :3] = _frame(pose[2])
     cov = to_world @ cov @ to_world.T
     # the filters' own stacked linearisation, on the state [pose, the landmarks in `ids` order]
-    stacked = Stacked(np.arange(starts[-1]), np.arange(m), np.zeros(2 * m), np.zeros((m, 2, 2)))
-    h, innovation = linearised(np.concatenate([pose, points.ravel()]), stacked)
+    h, innovation = linearised(np.concatenate([pose, points.ravel()]), Stacked.at(3 + 2 * np.arange(m)))
     out = h @ cov @ h.T
     return -innovation.reshape(m, 2), 0.5 * (out + out.T)
 

@@ -132,12 +132,9 @@ class GaussianFilter(ABC):
         m = len(ids)
         if m == 0:
             return np.zeros((0, 2)), np.zeros((0, 0))
-        offsets = np.array([self.index[i] for i in ids])
-        landmarks, slots = np.unique(offsets, return_inverse=True)
-        active = np.concatenate([POSE, (landmarks[:, None] + np.arange(2)).ravel()])
-        st = Stacked(active, slots.ravel(), np.zeros(2 * m), np.zeros((m, 2, 2)))
+        st = Stacked.at(np.array([self.index[i] for i in ids]))
         h, innovation = self._linearise(st)
-        return -innovation.reshape(m, 2), h @ self._marginal(active) @ h.T
+        return -innovation.reshape(m, 2), h @ self._marginal(st.active) @ h.T
 
     def covariance(self) -> np.ndarray:
         """The full covariance of [pose, landmarks] (a copy), in the state's layout."""
@@ -245,10 +242,18 @@ class Stacked:
 
     @classmethod
     def of(cls, offsets: np.ndarray, observations: Sequence[Observation]) -> Stacked:
+        return cls.at(offsets, np.concatenate([obs.xy for obs in observations]),
+                      np.stack([obs.cov for obs in observations]))
+
+    @classmethod
+    def at(cls, offsets: np.ndarray, z: np.ndarray | None = None, covs: np.ndarray | None = None) -> Stacked:
+        """One observation of the landmark at each state offset of `offsets` (their values z
+        (2m,) and covs (m, 2, 2); none: zeros, a prediction's layout)."""
+        m = len(offsets)
         landmarks, slots = np.unique(offsets, return_inverse=True)
-        z = np.concatenate([obs.xy for obs in observations])
         active = np.concatenate([POSE, (landmarks[:, None] + np.arange(2)).ravel()])
-        return cls(active, slots.ravel(), z, np.stack([obs.cov for obs in observations]))
+        return cls(active, slots.ravel(), np.zeros(2 * m) if z is None else z,
+                   np.zeros((m, 2, 2)) if covs is None else covs)
 
     def noise(self) -> np.ndarray:
         """The block-diagonal covariance R (2m x 2m) of the stacked measurement."""

@@ -144,10 +144,7 @@ class ISAM2SLAM:
         pose, with the joint covariance of those predictions, cross terms included, from the
         incremental iSAM2's joint marginal (pending steps added; no settling): what an
         associator (`associators`) gates detections by."""
-        missing = [i for i in ids if i not in self.graph.landmark_ids]
-        if missing:
-            raise KeyError(f"predicted: landmarks {missing} are not in the graph")
-        return predicted_observations(self._current(), self.graph.step, ids)
+        return predicted_observations(self._current(), self.graph.step, ids, self.graph.landmark_ids)
 
     @explained
     def trajectory(self) -> np.ndarray:
