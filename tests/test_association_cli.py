@@ -48,3 +48,16 @@ def test_an_unknown_associator_is_a_one_line_error(dlr_file, tmp_path, capsys):
     err = capsys.readouterr().err
     assert exited.value.code == 2
     assert "unknown associator 'hungarian'; known: given, nn, jcbb" in err and "Traceback" not in err
+
+
+def test_the_building_runs_through_jcbb_on_every_detection_and_on_the_given_ids_without_clutter(tmp_path, capsys):
+    common = ["run", "--dataset", "dlr-sim", "--steps", "25", "--estimator", "ekf", "--no-rerun", "--progress", "never",
+              "--cache", str(tmp_path / "cache")]
+    assert main([*common, "--out", str(tmp_path / "given")]) == 0
+    assert main([*common, "--out", str(tmp_path / "jcbb"), "--association", "jcbb", "--light", "2"]) == 0
+    given = json.loads((tmp_path / "given" / "metrics.json").read_text())
+    through = json.loads((tmp_path / "jcbb" / "metrics.json").read_text())
+    assert set(given) == {"ekf"} and set(through) == {"ekf+jcbb"}
+    score = through["ekf+jcbb"]["association"]
+    assert score["paired"] > 0 and score["precision"] > 0.5 and score["frames"] == 26
+    assert len(list((tmp_path / "cache" / "streams").glob("*.npz"))) == 2  # two lights, two streams

@@ -230,3 +230,32 @@ def test_an_ellipse_above_the_horizon_has_no_floor_position():
     above = Detection(centre=np.array([160.0, 2.0]), axes=np.array([3.0, 2.0]), angle=0.0,
                       white=False, quality=1.0, area=18.0, contrast=100.0)
     assert np.isnan(pipeline.floor_positions([above], CAM)).all()
+
+
+def test_the_stream_keeps_its_clutter_as_sightings_of_id_minus_one_and_the_given_ids_leave_it_out(tmp_path):
+    poses, odo = _route(8)
+    cfg = StreamConfig(light=1.5, use_filter=False)
+    stream = build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True)
+    for seen, given, (_, matched, clutter, _) in zip(stream.sightings, stream.observations, stream.counts):
+        assert tuple(o for o in seen if o.landmark >= 0) == given and len(given) == matched
+        assert all(o.landmark == -1 for o in seen if o.landmark < 0) and len(seen) - matched <= clutter
+    assert sum(o.landmark < 0 for seen in stream.sightings for o in seen) > 0
+    assert build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True).sightings == stream.sightings
+    deltas = np.array([o.delta for o in odo])
+    everything = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True)
+    given = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor")
+    assert everything.initial_observations == stream.sightings[0]
+    assert [s.observations for s in everything.steps] == list(stream.sightings[1:])
+    assert -1 in everything.landmark_ids() and -1 not in given.landmark_ids()
+    assert everything.name != given.name and "+clutter" in everything.name
+
+
+def test_a_frames_clutter_sightings_are_its_unidentified_detections_on_the_floor():
+    pose = np.array([4.0, 0.2, 0.1])
+    frame = render(WORLD, pose, 1.5, np.random.default_rng(1))
+    result = process_frame(frame.image, pose, WORLD, frame.landmark_ids, frame.landmark_px,
+                           StreamConfig(use_filter=False))
+    on_floor = np.all(np.isfinite(result.floor_xy), axis=1)
+    assert [o.landmark for o in result.sightings] == result.ids[on_floor].tolist()
+    assert np.array_equal([o.xy for o in result.sightings], result.floor_xy[on_floor])
+    assert tuple(o for o in result.sightings if o.landmark >= 0) == result.observations

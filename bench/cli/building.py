@@ -1,6 +1,7 @@
 """The options of the commands that drive the simulated building (table2, sweep, navigate,
-export-dlr): its light, its filter, the stream and run caches, the Monte Carlo seeds; apart from
-`bench.cli.options` because they load the building's front-end, which the other commands need not.
+export-dlr, and run on the building): its light, its filter, the stream and run caches, the Monte
+Carlo seeds; apart from `bench.cli.options`, and the front-end loaded only when a scenario is made
+(`scenario_of`), because the other commands need not load it.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from bench.cli.options import estimator_option, positive_int, timeout_option, workers_option, writable
 from bench.core.run_cache import RunCache
-from bench.frontend.scenario import DEFAULT_LIGHT, Scenario
+from bench.sim.building import DEFAULT_LIGHT
 
 
 def light(text: str) -> float:
@@ -59,8 +60,11 @@ def simulation_options(parser: argparse.ArgumentParser, seeds: int, seeds_help: 
     run_options(parser)
 
 
-def scenario_of(args: argparse.Namespace) -> Scenario:
-    """The simulated scenario the options describe (light options where the command has them)."""
+def scenario_of(args: argparse.Namespace):
+    """The simulated scenario (`bench.frontend.scenario.Scenario`) the options describe (light
+    options where the command has them); the front-end loaded only here, when it is needed."""
+    from bench.frontend.scenario import Scenario
+
     return Scenario(light=getattr(args, "light", DEFAULT_LIGHT), use_filter=not getattr(args, "no_filter", False),
                     cache_dir=writable(args.cache / "streams", "--cache"), max_steps=args.steps)
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import associators
 
+from bench.cli.building import light_options, scenario_of, stream_options
 from bench.cli.exits import failures
 from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
                                robust_option, timeout_option)
@@ -19,16 +20,23 @@ from bench.core.progress import MODES
 from bench.core.runner import named_spec, run_estimators
 from bench.data import load
 from bench.reports.run import markdown, write_outputs
+from bench.sim.building import DATASET_NAME
 
 GIVEN = "given"
+BUILDING = DATASET_NAME  # the front-end is loaded only for it (`scenario_of`)
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--dataset", default="victoria-park", help="data set spec (see `list`)")
+    parser.add_argument("--dataset", default="victoria-park",
+                        help=f"data set spec (see `list`), or {BUILDING} for the simulated building's stream "
+                             "(its light set by --light and --no-filter; odometry of Monte Carlo seed 0; with an "
+                             "associator, every detection, clutter included)")
     estimator_option(parser)
     robust_option(parser)
     evaluation_options(parser)
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
+    light_options(parser)
+    stream_options(parser)
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
@@ -60,10 +68,18 @@ def _fed(factory, association: str) -> Associated:
     return Associated(factory(), association)
 
 
+def dataset_of(args: argparse.Namespace):
+    """The data set --dataset names: a loader's spec, or the building's stream (with its
+    clutter when the estimators are fed through an associator)."""
+    if args.dataset != BUILDING:
+        return load(args.dataset)
+    return scenario_of(args).dataset(0, clutter=args.association != GIVEN)
+
+
 def run(args: argparse.Namespace) -> int:
     names = associated(estimator_names(args), args.association, args.robust)
-    dataset = load(args.dataset)
-    out = out_of(args, Path("results") / "runs" / dataset.name)
+    dataset = dataset_of(args)
+    out = out_of(args, Path("results") / "runs" / dataset.name.split(" [")[0])  # the building's without its hash
     if args.timeout is None:
         benchmark = run_estimators(dataset, names, progress=args.progress, robust=args.robust)
     else:  # one run at a time, each in a worker process that can be killed

@@ -65,13 +65,17 @@ def floor_roi(camera: Camera) -> np.ndarray:
 class FrameResult:
     """What the front-end made of one frame: every detection, where each lies on the floor
     (robot frame, NaN if above the horizon), its ground-truth landmark id (-1: clutter, not
-    the image of any circle in view), and the observations of the identified ones."""
+    the image of any circle in view), and the observations of the identified ones; `sightings`:
+    the observation of every detection with a floor point in the detector's order, clutter
+    included with the id -1 (what an association stage is given, the ids for its score)."""
 
     detections: tuple[Detection, ...]
     floor_xy: np.ndarray
     ids: np.ndarray
     observations: tuple[Observation, ...]
     missed: int
+    sightings: tuple[Observation, ...] = ()  # every detection with a floor point, landmark its true id or -1
+
 
 
 def centres(detections: Sequence[Detection]) -> np.ndarray:
@@ -279,8 +283,12 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     ids = associate(detections, xy, pose, world, visible_ids, visible_px, camera, config.circle_radius)
     matched = np.flatnonzero((ids >= 0) & np.all(np.isfinite(xy), axis=1))
     ids[np.setdiff1d(np.flatnonzero(ids >= 0), matched)] = -1  # no floor point: nothing to observe
-    covs = observation_covariance([detections[i] for i in matched], xy[matched], camera, config.noise,
-                                  config.circle_radius)
-    observations = tuple(Observation(int(ids[i]), xy[i], c) for i, c in zip(matched, covs))
+    clutter = np.flatnonzero((ids < 0) & np.all(np.isfinite(xy), axis=1))
+    made: dict[int, Observation] = {}
+    for rows in (matched, clutter):  # each group's covariances computed apart: the identified ones are
+        covs = observation_covariance([detections[i] for i in rows], xy[rows], camera, config.noise,
+                                      config.circle_radius)  # those of a stream made without the clutter
+        made.update((int(i), Observation(int(ids[i]), xy[i], c)) for i, c in zip(rows, covs))
+    observations = tuple(made[int(i)] for i in matched)
     missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
-    return FrameResult(detections, xy, ids, observations, missed)
+    return FrameResult(detections, xy, ids, observations, missed, tuple(made[i] for i in sorted(made)))

@@ -19,14 +19,12 @@ import numpy as np
 from bench.core.dataset import Dataset
 from bench.frontend.pipeline import StreamConfig
 from bench.frontend.stream import DEFAULT_CACHE, Stream, build_stream, to_dataset
-from bench.sim.building import CEILING, CIRCLE_RADIUS, Building, build
+from bench.sim.building import CEILING, CIRCLE_RADIUS, DATASET_NAME, DEFAULT_LIGHT, Building, build
 from bench.sim.render import World
 from bench.sim.route import Route, noisy_deltas, plan_and_drive
 from estimators import Odometry
 from estimators.models import between
 
-DEFAULT_LIGHT = 1.0  # "strong office lighting", the renderer's documented level 1
-DATASET_NAME = "dlr-sim"
 
 
 @lru_cache(maxsize=4)
@@ -99,26 +97,29 @@ class Scenario:
         return build_stream(self.world, truth, true_odometry(truth), self.stream_config,
                             cache_dir=self.cache_dir, quiet=quiet)
 
-    def sources(self, stream: Stream, seeds: Sequence[int]) -> list[SeedSource]:
+    def sources(self, stream: Stream, seeds: Sequence[int], clutter: bool = False) -> list[SeedSource]:
         """Monte Carlo seeds `seeds` on `stream`, as sources of `bench.core.jobs.run_all`."""
-        return [SeedSource(self, stream, seed) for seed in seeds]
+        return [SeedSource(self, stream, seed, clutter) for seed in seeds]
 
-    def dataset(self, seed: int, stream: Stream | None = None) -> Dataset:
-        """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry."""
+    def dataset(self, seed: int, stream: Stream | None = None, clutter: bool = False) -> Dataset:
+        """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry;
+        with `clutter`, every sighting (`to_dataset`), for an association stage."""
         stream = self.stream(quiet=True) if stream is None else stream
         truth = self.route.truth
         deltas, cov = noisy_deltas(truth, np.random.default_rng(seed))
-        return to_dataset(stream, truth, deltas, cov, self.world, name=DATASET_NAME)
+        return to_dataset(stream, truth, deltas, cov, self.world, name=DATASET_NAME, clutter=clutter)
 
 
 @dataclass(frozen=True, eq=False)
 class SeedSource:
     """Monte Carlo seed `seed` of `scenario` on its observation stream `stream` (a
-    `bench.core.jobs.Source`: the stream travels to each worker once)."""
+    `bench.core.jobs.Source`: the stream travels to each worker once); with `clutter`, every
+sighting."""
 
     scenario: Scenario
     stream: Stream
     seed: int
+    clutter: bool = False
 
     def dataset(self) -> Dataset:
-        return self.scenario.dataset(self.seed, self.stream)
+        return self.scenario.dataset(self.seed, self.stream, self.clutter)

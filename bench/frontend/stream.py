@@ -30,30 +30,47 @@ from estimators import Observation, Odometry
 
 CODE_VERSION = "frontend-10"  # bump when anything that changes a stream's numbers changes
 DEFAULT_CACHE = Path(".cache") / "streams"
+CLUTTER_SUFFIX = "+clutter"  # a data set's name when it holds the clutter too
 EXPOSURE_STREAM = 2**32 - 1  # the exposure draw's seed, beside the per-frame ones (seed, t)
 
 
 @dataclass(frozen=True, eq=False)
 class Stream:
-    """Per pose (T + 1) the observations made there; per pose the counts (detections,
-    matched, clutter, missed); the configuration hash; whether it came from the cache."""
+    """Per pose (T + 1) the sightings made there: an observation of every detection with a
+    floor point, in the detector's order, its landmark the true id or -1 for clutter; per pose
+    the counts (detections, matched, clutter, missed); the configuration hash; whether it came
+    from the cache. `observations` are the identified sightings, what the given ids hand an
+    estimator (the ground-truth gate)."""
 
-    observations: tuple[tuple[Observation, ...], ...]
+    sightings: tuple[tuple[Observation, ...], ...]
     counts: np.ndarray
     config_hash: str
     cached: bool = False
 
     @cached_property
+    def observations(self) -> tuple[tuple[Observation, ...], ...]:
+        """Per pose the sightings of true landmarks (clutter removed by the truth)."""
+        return tuple(tuple(o for o in seen if o.landmark >= 0) for seen in self.sightings)
+
+    @cached_property
     def rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The observations made after the first pose as the columns of `StepArrays`: starts,
         landmarks, xy, covs (made once: every Monte Carlo seed's data set shares them)."""
-        later = self.observations[1:]
-        starts = np.concatenate([[0], np.cumsum([len(obs) for obs in later], dtype=np.int64)])
-        return (starts, *observation_columns([o for obs in later for o in obs]))
+        return _rows(self.observations[1:])
+
+    @cached_property
+    def sighting_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """`rows` of every sighting, clutter included."""
+        return _rows(self.sightings[1:])
 
     def totals(self) -> dict[str, int]:
         names = ("detections", "matched", "clutter", "missed")
         return {n: int(v) for n, v in zip(names, self.counts.sum(axis=0))}
+
+
+def _rows(per_pose: Sequence[Sequence[Observation]]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    starts = np.concatenate([[0], np.cumsum([len(obs) for obs in per_pose], dtype=np.int64)])
+    return (starts, *observation_columns([o for obs in per_pose for o in obs]))
 
 
 def exposures(n: int, sd: float, rng: np.random.Generator) -> np.ndarray:
@@ -117,7 +134,7 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
     else:
         stream = _compute(world, poses, config, digest, workers or os.cpu_count() or 1)
         if path is not None:
-            save_stream(path, stream.observations, stream.counts, digest, CODE_VERSION)
+            save_stream(path, stream.sightings, stream.counts, digest, CODE_VERSION)
     if not quiet:
         t = stream.totals()
         print(f"observation stream {digest[:16]} ({'cached' if stream.cached else 'built'}): "
@@ -154,7 +171,7 @@ def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start:
         n_det = len(result.detections)
         n_obs = len(result.observations)
         counts[i] = (n_det, n_obs, n_det - n_obs, result.missed)
-        observations.append(result.observations)
+        observations.append(result.sightings)
     return observations, counts
 
 
@@ -172,18 +189,21 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str,
 
 
 def to_dataset(stream: Stream, poses: np.ndarray, deltas: np.ndarray, odometry_cov: np.ndarray, world: World,
-               name: str = "simulated") -> Dataset:
+               name: str = "simulated", clutter: bool = False) -> Dataset:
     """The stream as a Dataset for the runner: observations at pose 0 are the initial ones,
     step t pairs odometry delta t (`deltas` (T, 3); `odometry_cov` (3, 3) or one per step) with
     the observations at pose t + 1. Its steps are `StepArrays` (a data set sent to many workers:
-    the building's pickle in 4 ms, not 470 as messages, and unpickle in 5 ms, not 210)."""
+    the building's pickle in 4 ms, not 470 as messages, and unpickle in 5 ms, not 210).
+    With `clutter`, every sighting, clutter included with the landmark id -1: the input of an
+    association stage (`bench.core.association`), never of an estimator fed the ids."""
     poses = _check_route(poses, deltas)
-    steps = StepArrays(deltas, np.broadcast_to(odometry_cov, (len(deltas), 3, 3)), *stream.rows)
+    rows = stream.sighting_rows if clutter else stream.rows
+    steps = StepArrays(deltas, np.broadcast_to(odometry_cov, (len(deltas), 3, 3)), *rows)
     return Dataset(
-        name=f"{name} [{stream.config_hash[:16]}]",
+        name=f"{name}{CLUTTER_SUFFIX if clutter else ''} [{stream.config_hash[:16]}]",
         steps=steps,
         truth=poses,
         landmarks_truth={int(i): p for i, p in zip(world.ids, world.landmarks)},
         prior_pose=poses[0].copy(),
-        initial_observations=stream.observations[0],
+        initial_observations=(stream.sightings if clutter else stream.observations)[0],
     )

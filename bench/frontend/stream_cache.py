@@ -20,14 +20,14 @@ from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
 from estimators import Observation
 
 PerPose = tuple[tuple[Observation, ...], ...]
-FORMAT = "stream-2"  # bump when the entry layout changes
+FORMAT = "stream-3"  # bump when the entry layout changes
 
 
-def save_stream(path: Path, observations: PerPose, counts: np.ndarray, config_hash: str, code_version: str) -> None:
-    """Write a stream (its observations per pose, its counts per pose) to `path`, with what it is
-    the stream of (its configuration hash, the front-end's code version)."""
-    step = [t for t, obs in enumerate(observations) for _ in obs]
-    landmark, xy, cov = observation_columns([o for obs in observations for o in obs])
+def save_stream(path: Path, sightings: PerPose, counts: np.ndarray, config_hash: str, code_version: str) -> None:
+    """Write a stream (its sightings per pose, clutter's with the id -1; its counts per pose) to
+    `path`, with what it is the stream of (its configuration hash, the front-end's code version)."""
+    step = [t for t, obs in enumerate(sightings) for _ in obs]
+    landmark, xy, cov = observation_columns([o for obs in sightings for o in obs])
     write_entry(path, {
         "format": np.array(FORMAT),
         "key": np.array(path.stem),
@@ -43,7 +43,7 @@ def save_stream(path: Path, observations: PerPose, counts: np.ndarray, config_ha
 
 def load_stream(path: Path, digest: str, n_poses: int, code_version: str, notes: list[str]
                 ) -> tuple[PerPose, np.ndarray] | None:
-    """The observations and counts per pose stored at `path`, checked to be the stream of
+    """The sightings and counts per pose stored at `path`, checked to be the stream of
     configuration `digest` and `code_version` with n_poses frames; None if there is none, or
     if it is damaged or another's (then said in `notes` and removed: build it again)."""
     return read_entry(path, lambda arrays: _stream_of(arrays, path.stem, digest, n_poses, code_version), notes)
@@ -63,6 +63,8 @@ def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str
                                 "the stream's observations")
     for t, observation in zip(step.tolist(), made):
         per_step[t].append(observation)
-    if [len(o) for o in per_step] != counts[:, 1].tolist():
-        raise ValueError("the observations per pose differ from the matched counts")
+    if [sum(o.landmark >= 0 for o in seen) for seen in per_step] != counts[:, 1].tolist():
+        raise ValueError("the identified sightings per pose differ from the matched counts")
+    if any(len(seen) > n for seen, n in zip(per_step, counts[:, 0].tolist())):
+        raise ValueError("a pose has more sightings than detections")
     return tuple(tuple(o) for o in per_step), counts

@@ -24,6 +24,8 @@ RESOLUTION = 0.1  # m per cell of the floor-plan lattice
 BOUNDS = (-2.0, -9.0, 62.0, 47.0)  # xmin, ymin, xmax, ymax of the simulated world (m)
 CORRIDOR = 2.4  # corridor width (m)
 CIRCLE_RADIUS = 0.10  # m, like the DLR building's circles
+DATASET_NAME = "dlr-sim"  # the name of its data sets (bench.frontend.scenario), like the DLR building's
+DEFAULT_LIGHT = 1.0  # its lamps' default: "strong office lighting", the renderer's documented level 1
 LAMP_SPACING = 4.0  # m between ceiling lamps along a corridor
 CEILING = 3.0  # m
 
