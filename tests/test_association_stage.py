@@ -71,7 +71,7 @@ def test_the_ekf_through_the_stage_maps_the_loop_as_the_given_ids_do(associate):
     score = stage.score
     sightings = np.bincount(np.concatenate([ids[ids >= 0] for _, ids, *_ in frames]), minlength=40)
     assert score.precision >= 0.995 and score.recall >= 0.99
-    assert sorted(score.made.values()) == np.flatnonzero(sightings >= 3).tolist()  # each once
+    assert sorted(score.identities().values()) == np.flatnonzero(sightings >= 3).tolist()  # each once
     assert score.duplicated == 0 and score.merged == 0
     assert rmse <= 1.05 * given
 
@@ -107,7 +107,7 @@ def test_jcbb_keeps_its_pairs_right_where_a_drifting_pose_misleads_nearest_neigh
     _, jc = drive(frames, odometry_cov, "jcbb")
     _, nn = drive(frames, odometry_cov, "nn")
     assert jc.score.precision >= 0.99 and jc.score.recall >= 0.99 and jc.score.merged == 0
-    assert nn.score.precision < jc.score.precision - 0.1 and nn.score.merged > 0
+    assert 1 - nn.score.precision > 20 * (1 - jc.score.precision) and nn.score.merged > 0
 
 
 class _Still:
@@ -146,10 +146,20 @@ def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
 
 
 def test_the_score_by_hand():
-    s = Scoring(made={0: 7, 1: 7, 2: -1, 3: 9}, truths={0: {7}, 1: {7}, 2: {-1}, 3: {9, 7}})
-    s.paired, s.correct, s.findable = 10, 8, 12
-    assert (s.precision, s.recall) == (0.8, 8 / 12)
+    """Five landmarks, each made by three sightings at frame 2: 0 and 1 both of true landmark 7
+    (a duplicate), 2 of clutter, 3 of 9 but paired with 7 three times as well (a merge), 4 made
+    from a clutter sighting and two of 5, and paired with 5 after: it stands for 5."""
+    made = {0: (2, [7, 7, 7]), 1: (2, [7, 7, 7]), 2: (2, [-1, -1, -1]), 3: (2, [9, 9, 9]), 4: (2, [-1, 5, 5])}
+    pairs = [(0, 7), (0, 7), (1, 7), (2, -1), (3, 9), (3, 9), (3, 9), (3, 7), (3, 7), (3, 7), (4, 5), (4, -1)]
+    sightings = [(1, 7), (3, 7), (3, 7), (3, 7), (4, 9), (4, 9), (4, 9), (5, 7), (5, 7), (5, 7), (6, 5), (9, 11)]
+    s = Scoring(pairs=pairs, sightings=sightings, made=made)
+    assert s.identities() == {0: 7, 1: 7, 2: -1, 3: 9, 4: 5}
+    assert s.paired == 12 and s.correct == 3 + 3 + 1  # 0 and 1 twice and once, 3 thrice, 4 once
+    assert s.findable == 10  # all but the sighting of 7 at frame 1 (before 0 and 1 were made) and of 11 (never made)
+    assert (s.precision, s.recall) == (7 / 12, 7 / 10)
     assert (s.from_clutter, s.duplicated, s.merged) == (1, 1, 1)
+    stray = [p for p in pairs if p != (3, 7)] + [(3, 7)]
+    assert Scoring(pairs=stray, sightings=sightings, made=made).merged == 0  # 7 once: a stray pair
 
 
 def test_an_unknown_associator_is_named():
@@ -193,3 +203,47 @@ def test_the_score_counts_the_associators_time_and_its_frames_out_of_budget():
     summary = stage.score.summary()
     assert summary["frames"] == 1 and summary["exhausted"] == 1 and summary["median_ms"] > 0
     assert summary["p99_ms"] == pytest.approx(summary["median_ms"])
+
+
+class _Asked(_Still):
+    """`_Still`, noting which landmarks it is asked to predict."""
+
+    def __init__(self):
+        super().__init__()
+        self.asked: list[list[int]] = []
+
+    def predicted(self, ids):
+        self.asked.append(list(ids))
+        return super().predicted(ids)
+
+
+def test_only_the_landmarks_within_the_reach_the_detections_have_shown_are_predicted():
+    """Detections so far reach 4 m and 0.5 rad: a landmark 4.8 m ahead (inside the range margin)
+    is asked for, one 6 m ahead, one behind and one 1 m to the side at 90 degrees are not."""
+    est = _Asked()
+    stage = Associating(est, "jcbb")
+    cov = np.tile(np.eye(2) * 0.01**2, (2, 1, 1))
+    stage.observations(np.array([[4.0, 0.0], [2.0, 2.0 * np.tan(0.5)]]), cov, [-1, -1])
+    places = {0: [4.8, 0.0], 1: [6.0, 0.0], 2: [-2.0, 0.0], 3: [0.0, 1.0], 4: [3.0, 3.0 * np.tan(0.6)]}
+    est.known = {k: np.array(v) for k, v in places.items()}
+    stage.where = {k: np.array(v) for k, v in places.items()}
+    stage.observations(np.array([[1.0, 0.0]]), cov[:1], [-1])
+    assert sorted(est.asked[-1]) == [0, 4]  # 4 at 0.6 rad lies inside the 0.2 rad margin of 0.5
+    stage.observations(np.array([[0.15, 1.2]]), cov[:1], [-1])  # a detection at 83 degrees widens the view,
+    assert sorted(est.asked[-1]) == [0, 3, 4]  # in its own frame: the landmark at 90 degrees is asked for
+    assert 6.0 > stage.seen_range + 1.0 and 2 not in est.asked[-1]  # never the one behind, nor the far one
+
+
+def test_a_detection_left_unpaired_inside_a_landmarks_wide_gate_makes_no_landmark():
+    """A landmark at (2, 0) predicted to 1 cm; a detection 20 cm beside it fails the pairing gate
+    (a squared distance of 200) and, from one sighting on, starts a landmark, unless the
+    wide gate (new_gate) holds it: ambiguous, it is neither paired nor new. One 1 m away is new."""
+    cov = np.eye(2)[None] * 0.01**2
+    for new_gate, made in ((None, [1, 2]), (1000.0, [1])):
+        est = _Still()
+        stage = Associating(est, "jcbb", confirm=1, new_gate=new_gate)
+        first = stage.observations(np.array([[2.0, 0.0]]), cov, [7])
+        est.update(first)
+        beside = stage.observations(np.array([[2.2, 0.0], [2.0, 1.0]]), np.tile(cov, (2, 1, 1)), [-1, 8])
+        assert [o.landmark for o in first] == [0] and [o.landmark for o in beside] == made
+        assert stage.score.paired == 0  # the one beside was paired with nothing either way

@@ -1,10 +1,11 @@
 """The association stage (issue 14): between a frame's detections and the estimator. The
 estimator's landmarks are predicted (`predicted`, cross terms included) and an associator
 (`associators.nearest_neighbour`, `associators.jcbb`, a plug-in) pairs the detections with
-them; a detection that no landmark explains starts a tentative landmark, which becomes map only
-once seen `confirm` times near the same place within `expire` frames of each other, so that
-clutter seen once never does (the sighting that confirms it is fed to the estimator, the
-earlier ones are not). The truth (a detection's ground-truth id, -1 for clutter) is used for
+them; a detection that no landmark explains, and that lies near none (`NEW_GATE`: there it is
+ambiguous), starts a tentative landmark, which becomes map only once seen `confirm` times near
+the same place within `expire` frames of each other, so that clutter seen once never does (the
+sighting that confirms it is fed to the estimator, the earlier ones are not: on the building
+that costs the filters dearly, see the README). The truth (a detection's ground-truth id, -1 for clutter) is used for
 scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
 through the stage (`vslam-bench run --association`).
 
@@ -14,6 +15,7 @@ Landmarks made here get ids of their own, counted from 0, unrelated to the truth
 from __future__ import annotations
 
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -23,13 +25,21 @@ from associators import Association, Detected, Predicted
 from associators.problem import NONE
 from associators.registry import get
 from estimators.messages import Observation
-from estimators.models import inverse_observe_many
+from estimators.models import inverse_observe_many, observe_many
 
 CONFIRM = 3  # sightings that make a tentative landmark a landmark
 TENTATIVE_SIGMAS = 3.0  # a detection within this many of its standard deviations (its largest), plus
 TENTATIVE_SLACK = 0.05  # m for the pose's drift between sightings, of a tentative landmark is another sighting of it
 EXPIRE = 10  # frames: a tentative landmark not seen again for this long is forgotten
-REACH = 15.0  # m: landmarks farther from the pose are not predicted (none is seen that far)
+NEW_GATE = 50.0  # squared Mahalanobis distance: an unpaired detection this near a predicted landmark
+# (about 7 sigma) is ambiguous and starts nothing; on the building's first 200 frames it took the
+# duplicates of 16 in 90 landmarks to 0 (from the first sighting on) at 2.5 % of the recall
+REACH = 15.0  # m: landmarks farther from the pose are never predicted
+# The sensor's reach as its detections show it: a landmark is predicted only if it lies within
+# the farthest range and the widest bearing any detection has had so far, with these margins
+# (the pose's and the landmark's error) — a camera's field of view, a laser's half circle.
+RANGE_MARGIN = 1.0  # m
+BEARING_MARGIN = 0.2  # rad
 
 
 @dataclass
@@ -37,23 +47,53 @@ class _Tentative:
     xy: np.ndarray  # world frame, the mean of its sightings
     seen: int
     last: int  # frame
-    truth: int  # the ground-truth id of its first sighting (scoring only)
+    truths: list[int]  # the ground-truth ids of its sightings (scoring only)
 
 
 @dataclass
 class Scoring:
-    """How the associations of a run went against the truth. A landmark made here has the
-    identity of the detection that made it (a true id, or clutter). Per detection paired with
-    a landmark: correct when the landmark's identity is the detection's true id. recall's
-    denominator: the detections of a true landmark that a landmark already stands for."""
+    """How the associations of a run went against the truth. A landmark made here stands for
+    the true landmark (or clutter, -1) most of its detections came from, those that made it and
+    those paired with it (its identity: a first sighting of a circle the truth calls clutter, at
+    its rim or half out of view, does not make the landmark clutter's). A detection paired with
+    a landmark is correct when its true id is the landmark's identity; recall's denominator: the
+    detections of a true landmark made after a landmark standing for it was made."""
 
-    paired: int = 0
-    correct: int = 0  # also recall's numerator: a correct pair is a detection found
-    findable: int = 0
-    made: dict[int, int] = field(default_factory=dict)  # landmark -> its identity (-1: clutter)
-    truths: dict[int, set[int]] = field(default_factory=dict)  # landmark -> the true ids paired with it
+    pairs: list[tuple[int, int]] = field(default_factory=list)  # (landmark, true id) per detection paired
+    sightings: list[tuple[int, int]] = field(default_factory=list)  # (frame, true id) per detection of a true landmark
+    made: dict[int, tuple[int, list[int]]] = field(default_factory=dict)  # landmark -> (frame, the truths that made it)
     seconds: list[float] = field(default_factory=list)  # the associator's time, per frame with detections
     exhausted: int = 0  # frames whose search stopped at its budget
+    merge_count: int = CONFIRM  # a landmark is two merged when another true one is paired with it this often
+
+    def _counts(self) -> dict[int, Counter]:
+        """Per landmark made, how often each true id (-1 clutter) made it or was paired with it."""
+        counts = {lid: Counter(truths) for lid, (_, truths) in self.made.items()}
+        for lid, t in self.pairs:
+            counts.setdefault(lid, Counter())[t] += 1
+        return counts
+
+    def identities(self) -> dict[int, int]:
+        """Landmark -> the true id (-1 clutter) it stands for: its detections' most common (the
+        lower id on a tie)."""
+        return {lid: min(c, key=lambda t: (-c[t], t)) for lid, c in self._counts().items() if lid in self.made}
+
+    @property
+    def paired(self) -> int:
+        return len(self.pairs)
+
+    @property
+    def correct(self) -> int:
+        who = self.identities()
+        return sum(1 for lid, t in self.pairs if t != NONE and who.get(lid, NONE) == t)
+
+    @property
+    def findable(self) -> int:
+        first: dict[int, int] = {}
+        for lid, t in self.identities().items():
+            if t != NONE:
+                first[t] = min(first.get(t, self.made[lid][0]), self.made[lid][0])
+        return sum(1 for frame, t in self.sightings if t in first and frame > first[t])
 
     @property
     def precision(self) -> float | None:
@@ -61,23 +101,27 @@ class Scoring:
 
     @property
     def recall(self) -> float | None:
-        return self.correct / self.findable if self.findable else None
+        findable = self.findable
+        return self.correct / findable if findable else None
 
     @property
     def from_clutter(self) -> int:
         """Landmarks made from clutter."""
-        return sum(1 for t in self.made.values() if t == NONE)
+        return sum(1 for t in self.identities().values() if t == NONE)
 
     @property
     def duplicated(self) -> int:
-        """Landmarks beyond the first made from the same true landmark."""
-        identities = [t for t in self.made.values() if t != NONE]
+        """Landmarks beyond the first standing for the same true landmark."""
+        identities = [t for t in self.identities().values() if t != NONE]
         return len(identities) - len(set(identities))
 
     @property
     def merged(self) -> int:
-        """Landmarks paired with detections of more than one true landmark."""
-        return sum(1 for ids in self.truths.values() if len(ids - {NONE}) > 1)
+        """Landmarks paired with a true landmark besides their identity `merge_count` times or
+        more (a stray pair or two is a loss of precision, not two landmarks in one)."""
+        who = self.identities()
+        return sum(1 for lid, c in self._counts().items()
+                   if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid])))
 
     def summary(self) -> dict[str, float | int | None]:
         """The score as plain numbers (a run's `association`, its reports): with the associator's
@@ -93,23 +137,28 @@ class Scoring:
 class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
     each frame's detections with `associate` (a name `associators.registry` knows, built-in or
-    plug-in, or a function of (Predicted, Detected)). The landmarks predicted are those last
-    seen within `reach` of the pose (where the stage saw them: asking a smoother for its
-    landmarks would settle it)."""
+    plug-in, or a function of (Predicted, Detected)); a detection left unpaired within `new_gate`
+    of a predicted landmark (None: no such zone) starts no landmark. The landmarks predicted are those whose
+    place (where the stage last saw them: asking a smoother for its landmarks would settle it)
+    lies within the sensor's reach so far (the farthest range, the widest bearing of a
+    detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
-                 confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH) -> None:
+                 confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH,
+                 new_gate: float | None = NEW_GATE) -> None:
         if isinstance(associate, str):
             associate = get(associate)
         if confirm < 1:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
         self.confirm, self.expire, self.reach = confirm, expire, reach
+        self.new_gate = new_gate
         self.tentative: list[_Tentative] = []
         self.frame = 0
         self.next_id = 0
         self.score = Scoring()
         self.where: dict[int, np.ndarray] = {}  # landmark -> where it was last seen (world): which to predict
+        self.seen_range, self.seen_bearing = 0.0, 0.0  # the farthest and widest detection so far
 
     def observations(self, xy: np.ndarray, cov: np.ndarray, truth: Sequence[int] | None = None) -> list[Observation]:
         """The observations of this frame's detections (xy (n, 2) robot frame, cov (n, 2, 2)) to
@@ -119,7 +168,10 @@ class Associating:
         xy, cov = np.asarray(xy, float).reshape(-1, 2), np.asarray(cov, float).reshape(-1, 2, 2)
         truth = [NONE] * len(xy) if truth is None else [int(t) for t in truth]
         pose, _ = self.estimator.pose()
-        near = [lid for lid, w in self.where.items() if np.hypot(*(w - pose[:2])) <= self.reach]
+        if len(xy):
+            self.seen_range = max(self.seen_range, float(np.max(np.hypot(xy[:, 0], xy[:, 1]))))
+            self.seen_bearing = max(self.seen_bearing, float(np.max(np.abs(np.arctan2(xy[:, 1], xy[:, 0])))))
+        near = self._in_view(pose)
         z, s = self.estimator.predicted(near)
         start = time.perf_counter()
         found = self.associate(Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov))
@@ -129,9 +181,12 @@ class Associating:
         out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
         self._score(found.ids, truth)
         world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
+        near_one = self._near_a_landmark(z, s, xy, cov)
         for i, lid in enumerate(found.ids):
             if lid != NONE:
                 self.where[lid] = world[i]
+                continue
+            if near_one[i]:
                 continue
             gate = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
             confirmed = self._sighting(world[i], gate, truth[i])
@@ -142,43 +197,60 @@ class Associating:
         self.frame += 1
         return out
 
+    def _near_a_landmark(self, z: np.ndarray, s: np.ndarray, xy: np.ndarray, cov: np.ndarray) -> np.ndarray:
+        """Per detection, whether it lies inside some predicted landmark's wide gate: left unpaired
+        there it is ambiguous, neither that landmark nor a new one."""
+        if self.new_gate is None or not len(z) or not len(xy):
+            return np.zeros(len(xy), bool)
+        blocks = np.stack([s[2 * j:2 * j + 2, 2 * j:2 * j + 2] for j in range(len(z))])
+        d = xy[:, None, :] - z[None, :, :]
+        total = blocks[None, :, :, :] + cov[:, None, :, :]
+        d2 = np.einsum("nmi,nmi->nm", d, np.linalg.solve(total, d[..., None])[..., 0])
+        return np.min(d2, axis=1) <= self.new_gate
+
+    def _in_view(self, pose: np.ndarray) -> list[int]:
+        """The landmarks whose last place lies within the sensor's reach so far from `pose`."""
+        if not self.where:
+            return []
+        ids = list(self.where)
+        local = observe_many(np.broadcast_to(pose, (len(ids), 3)), np.array([self.where[i] for i in ids]))
+        far = np.hypot(local[:, 0], local[:, 1])
+        wide = np.abs(np.arctan2(local[:, 1], local[:, 0]))
+        ok = (far <= min(self.reach, self.seen_range + RANGE_MARGIN)) & (wide <= self.seen_bearing + BEARING_MARGIN)
+        return [i for i, k in zip(ids, ok) if k]
+
     def _sighting(self, world: np.ndarray, gate: float, truth: int) -> int | None:
         """One sighting of a tentative landmark at `world` (another of the nearest one within
         `gate` m, else a new one): a new id if it is confirmed now."""
         dist = [np.hypot(*(t.xy - world)) for t in self.tentative]
         k = int(np.argmin(dist)) if dist else -1
         if k < 0 or dist[k] > gate or self.tentative[k].last == self.frame:
-            self.tentative.append(_Tentative(world, 1, self.frame, truth))
+            self.tentative.append(_Tentative(world, 1, self.frame, [truth]))
             k = len(self.tentative) - 1
         else:
             t = self.tentative[k]
             t.xy, t.seen, t.last = (t.xy * t.seen + world) / (t.seen + 1), t.seen + 1, self.frame
+            t.truths.append(truth)
         if self.tentative[k].seen < self.confirm:
             return None
         made = self.tentative.pop(k)
         lid, self.next_id = self.next_id, self.next_id + 1
-        self.score.made[lid] = made.truth
-        self.score.truths[lid] = {made.truth}
+        self.score.made[lid] = (self.frame, made.truths)
         return lid
 
     def _score(self, paired: Sequence[int], truth: Sequence[int]) -> None:
-        stands_for = set(self.score.made.values()) - {NONE}
         for lid, t in zip(paired, truth):
-            if t != NONE and t in stands_for:
-                self.score.findable += 1
-            if lid == NONE:
-                continue
-            self.score.paired += 1
-            self.score.truths.setdefault(lid, set()).add(t)
-            if self.score.made.get(lid, NONE) == t != NONE:  # a landmark not made here is nobody's
-                self.score.correct += 1
+            if t != NONE:
+                self.score.sightings.append((self.frame, t))
+            if lid != NONE:
+                self.score.pairs.append((int(lid), t))
 
 
 class Associated:
     """An estimator fed through the association stage, as an estimator: update() takes the
     observations as a data set gives them (their ids the truth, for the score only) and hands
-    the estimator the stage's; landmarks() names each landmark after the true one it was made
-    from (the first made of each: those made from clutter, and later duplicates, are left out,
+    the estimator the stage's; landmarks() names each landmark after the true one it stands for
+    (`Scoring.identities`; the first made of each: those of clutter, and later duplicates, are left out,
     and counted by the score), so a run's metrics compare its map with the truth as a run on
     the given ids does. Everything else is the estimator's own (`inner`)."""
 
@@ -216,8 +288,7 @@ class Associated:
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         mine = self.inner.landmarks()
         named: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        for lid in sorted(self.stage.score.made):
-            truth = self.stage.score.made[lid]
+        for lid, truth in sorted(self.stage.score.identities().items()):
             if truth != NONE and truth not in named and lid in mine:
                 named[truth] = mine[lid]
         return named
