@@ -201,15 +201,21 @@ def predicted_observations(solver, step: int, ids: Sequence[int], known: Collect
     """What a `solver` (an `ISAM2`, a batch `Solution`) expects to observe of the landmarks
     `ids` (all among `known`, its graph's) from the pose after `step` steps, as it estimates them
     now: the observations (m, 2) and their joint covariance J S J^T (2m, 2m), S the joint
-    marginal of that pose and those landmarks (the pose's rows turned from GTSAM's tangent space
-    into the world frame), J the observation model's Jacobians: the cross terms an associator
-    needs."""
+    marginal of that pose and those landmarks (`joint_state`), J the observation model's
+    Jacobians: the cross terms an associator needs."""
     missing = [i for i in ids if i not in known]
     if missing:
         raise KeyError(f"predicted: landmarks {missing} are not in the graph")
-    m = len(ids)
-    if m == 0:
+    if len(ids) == 0:
         return np.zeros((0, 2)), np.zeros((0, 0))
+    return observed_from(*joint_state(solver, step, ids))
+
+
+def joint_state(solver, step: int, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The state [pose after `step` steps, the landmarks `ids`] (3 + 2m,) as `solver` estimates
+    it now and its joint marginal covariance, the pose's rows turned from GTSAM's tangent space
+    into the world frame."""
+    m = len(ids)
     keys = [pose_key(step), *(landmark_key(i) for i in ids)]
     pose = pose_array(solver.calculateEstimatePose2(keys[0]))
     points = np.array([solver.calculateEstimatePoint2(k) for k in keys[1:]], dtype=float).reshape(m, 2)
@@ -222,9 +228,14 @@ def predicted_observations(solver, step: int, ids: Sequence[int], known: Collect
             cov[starts[a]:starts[a + 1], starts[b]:starts[b + 1]] = joint.at(ka, kb)
     to_world = np.eye(starts[-1])
     to_world[:3, :3] = _frame(pose[2])
-    cov = to_world @ cov @ to_world.T
-    # the filters' own stacked linearisation, on the state [pose, the landmarks in `ids` order]
-    h, innovation = linearised(np.concatenate([pose, points.ravel()]), Stacked.at(3 + 2 * np.arange(m)))
+    return np.concatenate([pose, points.ravel()]), to_world @ cov @ to_world.T
+
+
+def observed_from(state: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The observations (m, 2) of the m landmarks of `state` = [pose, landmarks] from its pose,
+    and their covariance H cov H^T (2m, 2m): the filters' own stacked linearisation."""
+    m = (len(state) - 3) // 2
+    h, innovation = linearised(state, Stacked.at(3 + 2 * np.arange(m)))
     out = h @ cov @ h.T
     return -innovation.reshape(m, 2), 0.5 * (out + out.T)
 

@@ -62,9 +62,11 @@ import numpy as np
 from estimators.factors import (
     GraphBuilder,
     explained,
+    joint_state,
     landmark_key,
     noise,
     landmark_marginals,
+    observed_from,
     online_pose,
     pose_array,
     pose_key,
@@ -156,6 +158,32 @@ class FixedLagSLAM:
         out = dict(self._left_landmarks)
         out.update(landmark_marginals(self.smoother.calculateEstimate(), self.smoother.marginalCovariance, inside))
         return {lid: (mean.copy(), cov.copy()) for lid, (mean, cov) in sorted(out.items())}
+
+    @explained
+    def predicted(self, ids: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """What the window expects to observe of the landmarks `ids` from its newest pose (see
+        `estimators.factors.predicted_observations`): those inside it through its iSAM2's joint
+        marginal, cross terms included; one that has left through the estimate and covariance it
+        left with, uncorrelated with the rest (its cross terms went into the window's marginal
+        factor, out of reach), as its next sighting will find it: afresh."""
+        self._hand_over()
+        missing = [i for i in ids if landmark_key(i) not in self._stamps and i not in self._left_landmarks]
+        if missing:
+            raise KeyError(f"predicted: landmarks {missing} are not in the graph, nor have they left it")
+        if len(ids) == 0:
+            return np.zeros((0, 2)), np.zeros((0, 0))
+        inside = [i for i in ids if landmark_key(i) in self._stamps]
+        left = [i for i in ids if landmark_key(i) not in self._stamps]
+        state, cov = joint_state(self.smoother.getISAM2(), self.graph.step, inside)
+        if left:
+            state = np.concatenate([state, *(self._left_landmarks[i][0] for i in left)])
+            cov = np.pad(cov, (0, 2 * len(left)))
+            for k, i in enumerate(left, start=len(inside)):
+                cov[3 + 2 * k:5 + 2 * k, 3 + 2 * k:5 + 2 * k] = self._left_landmarks[i][1]
+        z, s = observed_from(state, cov)
+        at = [(inside + left).index(i) for i in ids]  # back to the order asked for
+        rows = np.ravel([[2 * k, 2 * k + 1] for k in at])
+        return z[at], s[np.ix_(rows, rows)]
 
     @explained
     def trajectory(self) -> np.ndarray:

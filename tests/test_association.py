@@ -242,10 +242,10 @@ def test_a_filter_predicts_its_landmarks_observations_with_their_joint_covarianc
         f.predicted([99])
 
 
-@pytest.mark.parametrize("name", ["isam2", "batch"])
+@pytest.mark.parametrize("name", ["isam2", "batch", "fixed-lag"])
 def test_a_smoother_predicts_as_the_ekf_does_on_the_same_steps(name):
-    """iSAM2's `predicted` (its online answer's joint marginal, pending steps included) and the
-    batch optimum's (its joint marginal) against the EKF's on the same six steps: the same expectation to a few mm and the same covariance
+    """iSAM2's `predicted` (its online answer's joint marginal, pending steps included), the
+    batch optimum's (its joint marginal) and the fixed-lag window's (its iSAM2's) against the EKF's on the same six steps: the same expectation to a few mm and the same covariance
     to 15 %, cross terms included (a pose block left in GTSAM's tangent frame, or the cross
     terms dropped, differ by far more at a heading of 0.9 rad); and JCBB pairs on it."""
     from estimators.models import observe_many
@@ -264,3 +264,39 @@ def test_a_smoother_predicts_as_the_ekf_does_on_the_same_steps(name):
     assert found.ids == (3, 40, 8)
     with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the graph"):
         smoother.predicted([99])
+
+
+def test_the_fixed_lag_smoother_predicts_a_landmark_that_left_its_window_from_what_it_left_with():
+    """Landmarks 3 and 21 seen at the first step only, 40 and 8 at every step, a window of three
+    steps: 3 and 21 leave it. Predicted, a landmark inside is what the window alone says of it;
+    one that left is observed from the pose at the estimate it left with, its covariance that of
+    the pose and its own, uncorrelated (H_pose P_pose H_pose^T + H_l P_l H_l^T); the order asked
+    for is kept."""
+    import estimators
+    from estimators.messages import Observation, Odometry
+    from estimators.models import compose, observe_jacobians, observe_many
+
+    rng = np.random.default_rng(2)
+    f = estimators.create("fixed-lag", lag=0.5, step_seconds=0.16)
+    f.reset(np.zeros(3), np.diag([1e-4, 1e-4, 1e-5]))
+    truth = np.zeros(3)
+    for step in range(6):
+        seen = (3, 21, 40, 8) if step == 0 else (40, 8)
+        f.update([Observation(lid, observe_many(truth[None], np.array([WORLD[lid]]))[0] + rng.normal(0, 0.02, 2),
+                              np.eye(2) * 0.02**2) for lid in seen])
+        delta = np.array([0.3, 0.0, 0.15])
+        f.predict(Odometry(delta + rng.normal(0.0, 0.01, 3), np.eye(3) * 1e-4))
+        truth = compose(truth, delta)
+    assert set(f._left_landmarks) == {3, 21}
+    z, s = f.predicted([40, 3])
+    z_in, s_in = f.predicted([40])
+    assert np.allclose(z[0], z_in[0]) and np.allclose(s[:2, :2], s_in)
+    pose, pose_cov = f.pose()
+    mean, cov = f.landmarks()[3]
+    jp, jl = observe_jacobians(pose, mean)
+    assert np.allclose(z[1], observe_many(pose[None], mean[None])[0], atol=1e-12)
+    assert np.allclose(s[2:, 2:], jp @ pose_cov @ jp.T + jl @ cov @ jl.T, rtol=1e-6, atol=1e-12)
+    z_swapped, s_swapped = f.predicted([3, 40])
+    assert np.allclose(z_swapped, z[::-1]) and np.allclose(s_swapped, s[np.ix_([2, 3, 0, 1], [2, 3, 0, 1])])
+    with pytest.raises(KeyError, match=r"landmarks \[99\] are not in the graph"):
+        f.predicted([99])
