@@ -61,3 +61,16 @@ def test_the_building_runs_through_jcbb_on_every_detection_and_on_the_given_ids_
     score = through["ekf+jcbb"]["association"]
     assert score["paired"] > 0 and score["precision"] > 0.5 and score["frames"] == 26
     assert len(list((tmp_path / "cache" / "streams").glob("*.npz"))) == 2  # two lights, two streams
+
+
+def test_the_recording_of_a_run_through_jcbb_draws_its_pairs(dlr_file, tmp_path):
+    import rerun.chunk as rc
+
+    assert main(["run", "--dataset", f"dlr:{dlr_file}", "--estimator", "ekf", "--progress", "never", "--out",
+                 str(tmp_path), "--association", "jcbb"]) == 0
+    score = json.loads((tmp_path / "metrics.json").read_text())["ekf+jcbb"]["association"]
+    strips = sum(len(c.to_record_batch().to_pydict()["LineStrips3D:strips"][k])
+                 for c in rc.RrdReader(tmp_path / "run.rrd").stream()
+                 if c.entity_path.lstrip("/") == "world/ekf\\+jcbb/associations" and not c.is_static
+                 for k in range(c.num_rows))
+    assert strips == score["paired"] > 0

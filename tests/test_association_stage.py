@@ -73,6 +73,9 @@ def test_the_ekf_through_the_stage_maps_the_loop_as_the_given_ids_do(associate):
     assert score.precision >= 0.995 and score.recall >= 0.99
     assert sorted(score.identities().values()) == np.flatnonzero(sightings >= 3).tolist()  # each once
     assert score.duplicated == 0 and score.merged == 0
+    links = score.links()  # the pairs as a recording draws them: by frame, right ones flagged
+    assert len(links) == score.paired and links[:, 5].sum() == score.correct and np.all(np.diff(links[:, 0]) >= 0)
+    assert np.median(np.hypot(*(links[:, 1:3] - links[:, 3:5]).T)) < 0.1  # a detection lies near its landmark
     assert rmse <= 1.05 * given
 
 

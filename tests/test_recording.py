@@ -303,3 +303,21 @@ def test_bad_inputs_name_what_is_wrong(tmp_path):
     with pytest.raises(ValueError, match="unique"):
         write_recording(tmp_path / "dup.rrd", name="dup", truth=None, landmarks_truth=None, walls=None,
                         tracks=[EstimatorTrack("ekf", np.zeros((1, 3)))] * 2)
+
+
+def test_an_association_stages_pairs_are_lines_per_step_the_wrong_ones_in_their_own_colour(tmp_path):
+    rng = np.random.default_rng(3)
+    poses = _poses(rng, 6)
+    links = np.array([[1, 0.0, 0.0, 0.1, 0.0, 1], [1, 1.0, 1.0, 1.0, 1.2, 0], [4, 2.0, 0.0, 2.0, 0.1, 1]])
+    path = write_recording(tmp_path / "pairs.rrd", name="pairs", truth=None, landmarks_truth=None, walls=None,
+                           tracks=[EstimatorTrack("ekf+jcbb", poses, associations=links)])
+    rows, chunks, _ = _rows(path)
+    entity = "world/ekf\\+jcbb/associations"  # the row's name, escaped as an entity path part
+    assert rows[entity] == 2  # the steps with pairs
+    assert _column(chunks[entity], "step") == [1, 4]
+    strips = _column(chunks[entity], "LineStrips3D:strips")
+    np.testing.assert_allclose(np.array(strips[0][1]), [[1.0, 1.0, 0.0], [1.0, 1.2, 0.0]], atol=1e-6)
+    colours = [_rgb(c) for c in _column(chunks[entity], "LineStrips3D:colors")[0]]
+    assert colours == [recording.RIGHT_PAIR, recording.WRONG_PAIR]
+    with pytest.raises(ValueError, match="ekf: associations must come in step order, within 0..5"):
+        EstimatorTrack("ekf", poses, associations=links[::-1])

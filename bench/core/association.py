@@ -60,6 +60,8 @@ class Scoring:
     detections of a true landmark made after a landmark standing for it was made."""
 
     pairs: list[tuple[int, int]] = field(default_factory=list)  # (landmark, true id) per detection paired
+    drawn: list[tuple[int, float, float, float, float]] = field(default_factory=list)  # per pair, in the same
+    # order: (frame, the detection's x, y, the landmark's predicted x, y), world frame, as the estimator placed them
     sightings: list[tuple[int, int]] = field(default_factory=list)  # (frame, true id) per detection of a true landmark
     made: dict[int, tuple[int, list[int]]] = field(default_factory=dict)  # landmark -> (frame, the truths that made it)
     seconds: list[float] = field(default_factory=list)  # the associator's time, per frame with detections
@@ -123,6 +125,14 @@ class Scoring:
         return sum(1 for lid, c in self._counts().items()
                    if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid])))
 
+    def links(self) -> np.ndarray:
+        """Every pair as a line to draw (K, 6): frame, the detection's x, y, the landmark's
+        predicted x, y (world frame, by the pose estimated then) and 1 where it is correct (its
+        true id is the landmark's identity), else 0."""
+        who = self.identities()
+        right = [float(t != NONE and who.get(lid, NONE) == t) for lid, t in self.pairs]
+        return np.column_stack([np.array(self.drawn, float).reshape(-1, 5), right]) if right else np.zeros((0, 6))
+
     def summary(self) -> dict[str, float | int | None]:
         """The score as plain numbers (a run's `association`, its reports): with the associator's
         median and 99th-percentile milliseconds per frame and the frames it ran out of budget."""
@@ -181,6 +191,7 @@ class Associating:
         out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
         self._score(found.ids, truth)
         world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
+        self._draw(found.ids, near, z, world, pose)
         near_one = self._near_a_landmark(z, s, xy, cov)
         for i, lid in enumerate(found.ids):
             if lid != NONE:
@@ -238,6 +249,14 @@ class Associating:
         self.score.made[lid] = (self.frame, made.truths)
         return lid
 
+    def _draw(self, paired: Sequence[int], near: list[int], z: np.ndarray, world: np.ndarray, pose: np.ndarray) -> None:
+        """Each pair's line, from the detection to where its landmark was predicted (`Scoring.drawn`)."""
+        at = {lid: k for k, lid in enumerate(near)}
+        rows = [(i, at[lid]) for i, lid in enumerate(paired) if lid != NONE]
+        if rows:
+            predicted = inverse_observe_many(np.broadcast_to(pose, (len(rows), 3)), z[[k for _, k in rows]])
+            self.score.drawn.extend((self.frame, *world[i], *p) for (i, _), p in zip(rows, predicted))
+
     def _score(self, paired: Sequence[int], truth: Sequence[int]) -> None:
         for lid, t in zip(paired, truth):
             if t != NONE:
@@ -284,6 +303,10 @@ class Associated:
     def association_score(self) -> dict[str, float | int | None]:
         """How the associations went against the ids the data set gave (`Scoring.summary`)."""
         return self.stage.score.summary()
+
+    def association_links(self) -> np.ndarray:
+        """Every pair the stage made, as lines to draw (`Scoring.links`): what a recording shows."""
+        return self.stage.score.links()
 
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         mine = self.inner.landmarks()

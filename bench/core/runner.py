@@ -81,7 +81,8 @@ class RunResult:
     trajectory where the estimator gives one; nis (T + 1, 2) each update's NIS and its degrees
     of freedom where it gives them; robust the outlier policy it ran under, as its row shows it
     (`policy_of`; "as built" for a factory handed in); association the score of an estimator fed
-    through the association stage (`bench.core.association.Associated`), else None."""
+    through the association stage (`bench.core.association.Associated`), else None, and
+    association_links its pairs as lines to draw (frame, detection x, y, landmark x, y, correct)."""
 
     name: str
     error: str | None
@@ -96,6 +97,7 @@ class RunResult:
     final_covariances: np.ndarray | None = None
     nis: np.ndarray | None = None
     association: dict[str, float | int | None] | None = None  # an estimator fed through the association stage
+    association_links: np.ndarray | None = None  # its pairs as lines (K, 6), `Scoring.links`
 
     @property
     def ok(self) -> bool:
@@ -271,13 +273,16 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
         stage = "association_score()"
         score = getattr(estimator, "association_score", None)
         association = dict(score()) if callable(score) else None
+        stage = "association_links()"
+        links = getattr(estimator, "association_links", None)
+        links = np.asarray(links(), float).reshape(-1, 6) if callable(links) else None
     except BaseException as exc:  # one estimator must not take the benchmark down
         if stops_the_command(exc):
             raise
         return failed(f"{stage}: {failure_reason(exc)}")
     steps = None if every in (0, 1) else np.arange(0, n + 1, every)
     result = RunResult(name, None, trajectory, landmarks, means, covs, seconds, n, robust, steps, final, nis,
-                       association)
+                       association, links)
     problem = output_problem(result)
     return result if problem is None else failed(problem)
 

@@ -5,6 +5,7 @@ made (simulated building, DLR file, Victoria Park). The entity tree follows the 
 
     world/walls, world/landmarks, world/truth (+ /path)         the ground truth (static walls
     world/<estimator>/{pose, pose/ellipse, path, landmarks, ellipses}      and landmarks)
+    world/<estimator>/associations      each frame's pairs, detection to landmark (through a stage)
     camera/{raw, mask, filtered, detections}                     the image pipeline
     plan/{grid, path}                                            the A* plan (static)
     errors/<estimator>                                           position error against truth
@@ -55,6 +56,8 @@ _RESERVED = frozenset({"truth", "landmarks", "walls"})
 _GRID_COLOUR = (200, 200, 200)
 _PLAN_COLOUR = (0, 170, 170)
 _POLARITY_COLOURS = np.array([(0, 255, 255), (255, 0, 255)], dtype=np.uint8)  # dark, bright
+RIGHT_PAIR = (40, 180, 60)  # an association stage's pair whose detection is of the landmark's true identity
+WRONG_PAIR = (230, 30, 30)  # one whose detection is of another landmark, or clutter
 _GRID_DEPTH = 0.02  # the occupied plan cells lie this far (m) below the floor, under the paths
 _POINT = rr.Radius.ui_points(4.0)
 _LINE = rr.Radius.ui_points(1.5)
@@ -66,13 +69,16 @@ Snapshot = Mapping[int, tuple[np.ndarray, np.ndarray]]
 class EstimatorTrack:
     """What one estimator produced: poses (N, 3) for steps 0..N-1 (N < T+1 when it stopped
     early), pose_covs (N, 3, 3) or None, landmark_snapshots {step: {id: (mean(2,), cov(2,2))}}
-    at a few steps (e.g. every 25 and the last), and failed: why it failed, or None."""
+    at a few steps (e.g. every 25 and the last), failed: why it failed, or None; associations
+    (K, 6) the pairs of an association stage, or None: step, detection x, y, landmark x, y, and 1
+    where the pair is right, 0 where it is wrong (`bench.core.association.Scoring.links`)."""
 
     name: str
     poses: np.ndarray
     pose_covs: np.ndarray | None = None
     landmark_snapshots: Mapping[int, Snapshot] | None = None
     failed: str | None = None
+    associations: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if not self.name or self.name in _RESERVED:
@@ -82,6 +88,11 @@ class EstimatorTrack:
         if self.pose_covs is not None:
             covs = checked_array(self.pose_covs, (len(poses), 3, 3), f"{self.name}: pose_covs")
             object.__setattr__(self, "pose_covs", covs)
+        if self.associations is not None:
+            links = checked_array(self.associations, (None, 6), f"{self.name}: associations")
+            if len(links) and not (np.all(np.diff(links[:, 0]) >= 0) and 0 <= links[0, 0] and links[-1, 0] < max(len(poses), 1)):
+                raise ValueError(f"{self.name}: associations must come in step order, within 0..{len(poses) - 1}")
+            object.__setattr__(self, "associations", links)
         for step in self.landmark_snapshots or {}:
             if not 0 <= step < max(len(poses), 1):
                 raise ValueError(f"{self.name}: landmark snapshot at step {step} is outside 0..{len(poses) - 1}")
@@ -290,11 +301,26 @@ def _send_estimator(rec: rr.RecordingStream, track: EstimatorTrack, truth: np.nd
             strips=on_floor(ellipse_polygons(track.poses[part, :2], track.pose_covs[part, :2, :2])),
             colors=_colours(colour, len(part)), radii=np.full(len(part), _LINE)))
     _send_landmarks(rec, base, track, colour, density.ellipses_per_track)
+    if track.associations is not None and len(track.associations):
+        _send_associations(rec, f"{base}/associations", track.associations)
     m = 0 if truth is None else min(n, len(truth))
     if m:
         error = np.hypot(*(track.poses[:m, :2] - truth[:m, :2]).T)
         _send_in_parts(rec, f"errors/{part}", np.arange(m), COLUMN_ROWS, lambda at: rr.Scalars.columns(scalars=error[at]))
         rec.log(f"errors/{part}", rr.SeriesLines(colors=colour, names=track.name), static=True)
+
+
+def _send_associations(rec: rr.RecordingStream, entity: str, links: np.ndarray) -> None:
+    """Each step's pairs as lines from the detection to its landmark, the right ones in
+    RIGHT_PAIR's colour, the wrong ones in WRONG_PAIR's; one call per COLUMN_ROWS steps."""
+    steps, starts, counts = np.unique(links[:, 0].astype(np.int64), return_index=True, return_counts=True)
+    strips = on_floor(links[:, 1:5].reshape(-1, 2)).reshape(-1, 2, 3)
+    colours = np.where(links[:, 5:6] > 0, np.array(RIGHT_PAIR, np.uint8), np.array(WRONG_PAIR, np.uint8)).astype(np.uint8)
+    for a in range(0, len(steps), COLUMN_ROWS):
+        part = slice(a, a + COLUMN_ROWS)
+        rows = slice(starts[a], starts[a] + counts[part].sum())
+        rec.send_columns(entity, _steps(steps[part]), rr.LineStrips3D.columns(
+            strips=strips[rows], colors=colours[rows], radii=np.full(rows.stop - rows.start, _LINE)).partition(counts[part]))
 
 
 def _encoded(image: np.ndarray, ext: str, params: list[int]) -> rr.EncodedImage:
@@ -425,13 +451,14 @@ def write_recording(
 def tracks_of(benchmark: Benchmark) -> list[EstimatorTrack]:
     """Every run of a benchmark as a track (the covariance of each pose of its trajectory where
     there is one: a smoother's final marginals, a filter's poses as recorded at every step; its
-    final landmarks; a failed run as an empty track saying why)."""
+    final landmarks; an association stage's pairs; a failed run as an empty track saying why)."""
     out = []
     for r in benchmark.results:
         if r.ok:
             every_step = r.pose_covariances if r.pose_steps is None else None
             covariances = r.final_covariances if r.final_covariances is not None else every_step
-            out.append(EstimatorTrack(r.name, r.trajectory, covariances, {r.n_steps: r.landmarks}, None))
+            out.append(EstimatorTrack(r.name, r.trajectory, covariances, {r.n_steps: r.landmarks}, None,
+                                      r.association_links))
         else:
             out.append(EstimatorTrack(r.name, np.zeros((0, 3)), None, None, r.error))
     return out
