@@ -74,3 +74,15 @@ def test_the_recording_of_a_run_through_jcbb_draws_its_pairs(dlr_file, tmp_path)
                  if c.entity_path.lstrip("/") == "world/ekf\\+jcbb/associations" and not c.is_static
                  for k in range(c.num_rows))
     assert strips == score["paired"] > 0
+
+
+def test_synthetic_clutter_goes_through_the_stage_and_needs_an_associator(dlr_file, tmp_path, capsys):
+    assert run(dlr_file, tmp_path / "clean", "--association", "jcbb") == 0
+    assert run(dlr_file, tmp_path / "junk", "--association", "jcbb", "--clutter", "0.5") == 0
+    table = capsys.readouterr().out
+    clean = json.loads((tmp_path / "clean" / "metrics.json").read_text())["ekf+jcbb"]["association"]
+    junk = json.loads((tmp_path / "junk" / "metrics.json").read_text())["ekf+jcbb"]["association"]
+    assert "+50% clutter" in table and junk["paired"] >= clean["paired"] and junk["precision"] <= clean["precision"]
+    assert run(dlr_file, tmp_path, "--clutter", "0.5") != 0
+    err = capsys.readouterr().err
+    assert "--clutter needs --association" in err and "Traceback" not in err

@@ -250,3 +250,30 @@ def test_a_detection_left_unpaired_inside_a_landmarks_wide_gate_makes_no_landmar
         beside = stage.observations(np.array([[2.2, 0.0], [2.0, 1.0]]), np.tile(cov, (2, 1, 1)), [-1, 8])
         assert [o.landmark for o in first] == [0] and [o.landmark for o in beside] == made
         assert stage.score.paired == 0  # the one beside was paired with nothing either way
+
+
+def test_synthetic_clutter_is_a_share_of_the_detections_within_their_reach_and_seeded():
+    from test_runner import simulated
+
+    from bench.core.association import with_clutter
+
+    data = simulated(seed=2, n_steps=120)
+    plain = [o for s in data.steps for o in s.observations]
+    xy = np.array([o.xy for o in plain])
+    cluttered = with_clutter(data, 0.3)
+    mixed = [o for s in cluttered.steps for o in s.observations]
+    junk = np.array([o.xy for o in mixed if o.landmark == -1])
+    assert [o for o in mixed if o.landmark != -1] == plain  # every detection kept, in its order
+    expected = 0.3 * len(plain)
+    assert abs(len(junk) - expected) < 4 * np.sqrt(expected)
+    ranges = np.hypot(*junk.T)
+    assert ranges.min() >= np.hypot(*xy.T).min() and ranges.max() <= np.hypot(*xy.T).max()
+    assert np.abs(np.arctan2(junk[:, 1], junk[:, 0])).max() <= np.abs(np.arctan2(xy[:, 1], xy[:, 0])).max()
+    assert "+30% clutter" in cluttered.name and cluttered.stream_hash() == with_clutter(data, 0.3).stream_hash()
+    assert with_clutter(data, 0.3, seed=1).stream_hash() != cluttered.stream_hash()
+    assert with_clutter(data, 0.0).stream_hash() == data.stream_hash()
+    some = next(i for i, s in enumerate(cluttered.steps) if any(o.landmark == -1 for o in s.observations))
+    first = [o.landmark for o in cluttered.steps[some].observations]
+    assert first[-1] != -1 or first[0] == -1 or len(set(first)) > 2  # mixed in, not only appended
+    with pytest.raises(ValueError, match="clutter share must be >= 0"):
+        with_clutter(data, -0.1)

@@ -14,7 +14,8 @@ from bench.cli.building import light_options, scenario_of, stream_options
 from bench.cli.exits import failures
 from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
                                robust_option, timeout_option)
-from bench.core.association import Associated
+from bench.core.association import Associated, with_clutter
+from bench.core.errors import ConfigError
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import named_spec, run_estimators
@@ -35,6 +36,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     robust_option(parser)
     evaluation_options(parser)
     parser.add_argument("--out", type=Path, help="output directory (default: results/runs/<data set>)")
+    parser.add_argument("--clutter", type=share, default=0.0, metavar="SHARE",
+                        help="with --association: add synthetic clutter, SHARE (e.g. 0.3) of the detections, "
+                             "uniform over the reach the detections show (seeded: the same every run)")
     light_options(parser)
     stream_options(parser)
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
@@ -44,6 +48,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="given (default: the data set's ids) or an associator the estimators are fed through "
                              f"instead, the ids kept to score it ({', '.join(associators.available())} or a plug-in); "
                              "each such row is named ESTIMATOR+ASSOCIATOR and its run is not cached")
+
+
+def share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"clutter share must be a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"clutter share must be a finite number >= 0, got {text}")
+    return value
 
 
 def association_name(value: str) -> str:
@@ -70,10 +84,15 @@ def _fed(factory, association: str) -> Associated:
 
 def dataset_of(args: argparse.Namespace):
     """The data set --dataset names: a loader's spec, or the building's stream (with its
-    clutter when the estimators are fed through an associator)."""
+    clutter when the estimators are fed through an associator); with --clutter, synthetic
+    clutter added (`with_clutter`)."""
+    if args.clutter and args.association == GIVEN:
+        raise ConfigError("--clutter needs --association: the given ids would hand the clutter to the estimators")
     if args.dataset != BUILDING:
-        return load(args.dataset)
-    return scenario_of(args).dataset(0, clutter=args.association != GIVEN)
+        dataset = load(args.dataset)
+    else:
+        dataset = scenario_of(args).dataset(0, clutter=args.association != GIVEN)
+    return with_clutter(dataset, args.clutter) if args.clutter else dataset
 
 
 def run(args: argparse.Namespace) -> int:

@@ -17,13 +17,14 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from associators import Association, Detected, Predicted
 from associators.problem import NONE
 from associators.registry import get
+from bench.core.dataset import Dataset, StepsBuilder
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many, observe_many
 
@@ -315,3 +316,46 @@ class Associated:
             if truth != NONE and truth not in named and lid in mine:
                 named[truth] = mine[lid]
         return named
+
+
+def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:
+    """`dataset` with synthetic clutter added: per step (and at the first pose) Poisson(share x
+    its detections) sightings of id -1, uniform in range and bearing over the sensor's reach
+    the data set's own detections show (their nearest and farthest range, their widest
+    bearing), each with the covariance of one of that step's detections (of the data set's,
+    where it has none), put among them at random places (theirs kept in order). Seeded by
+    `seed`: the same data set and share give the same clutter. A data set for an association
+    stage only (its -1 ids are clutter to the score); its meta, side information per
+    observation, is left out."""
+    if not (np.isfinite(share) and share >= 0):
+        raise ValueError(f"clutter share must be >= 0, got {share}")
+    everything = [*dataset.initial_observations, *(o for s in dataset.steps for o in s.observations)]
+    if not everything:
+        raise ValueError(f"{dataset.name}: no detections to add clutter among")
+    xy = np.array([o.xy for o in everything])
+    ranges, bearings = np.hypot(xy[:, 0], xy[:, 1]), np.arctan2(xy[:, 1], xy[:, 0])
+    low, high, wide = float(ranges.min()), float(ranges.max()), float(np.abs(bearings).max())
+    covs = np.array([o.cov for o in everything])
+    rng = np.random.default_rng(seed)
+
+    def cluttered(observations: Sequence[Observation]) -> tuple[Observation, ...]:
+        k = int(rng.poisson(share * len(observations)))
+        if k == 0:
+            return tuple(observations)
+        r, b = rng.uniform(low, high, k), rng.uniform(-wide, wide, k)
+        pool = [o.cov for o in observations] or covs
+        junk = [Observation(NONE, (ri * np.cos(bi), ri * np.sin(bi)), pool[j])
+                for ri, bi, j in zip(r, b, rng.integers(0, len(pool), k))]
+        slots = np.zeros(len(observations) + k, bool)
+        slots[rng.choice(len(slots), k, replace=False)] = True  # where the clutter goes; the detections keep their order
+        real, fake = iter(observations), iter(junk)
+        return tuple(next(fake) if is_junk else next(real) for is_junk in slots)
+
+    built = StepsBuilder()
+    initial = cluttered(dataset.initial_observations)
+    for step in dataset.steps:
+        built.step(step.odometry)
+        for o in cluttered(step.observations):
+            built.observe(o)
+    return replace(dataset, name=f"{dataset.name} +{share:.0%} clutter", steps=built.build(),
+                   initial_observations=initial, meta={})
