@@ -277,3 +277,26 @@ def test_synthetic_clutter_is_a_share_of_the_detections_within_their_reach_and_s
     assert first[-1] != -1 or first[0] == -1 or len(set(first)) > 2  # mixed in, not only appended
     with pytest.raises(ValueError, match="clutter share must be >= 0"):
         with_clutter(data, -0.1)
+
+
+def test_without_truth_the_reference_of_a_cluttered_data_set_is_the_batch_optimum_on_its_ids():
+    """The batch reference is solved on the identified observations (`Dataset.identified`): the
+    same trajectory as on the data set without clutter, where on the clutter it fails (GTSAM takes
+    no id -1)."""
+    from dataclasses import replace
+
+    from test_runner import simulated
+
+    from bench.core.association import fed_through, with_clutter
+    from bench.core.jobs import Built, run_all
+    from bench.core.runner import run_estimators
+
+    plain = replace(simulated(seed=2, n_steps=60), truth=None)
+    cluttered = with_clutter(plain, 0.3)
+    assert cluttered.identified().stream_hash() == plain.stream_hash() and plain.identified() is plain
+    inline = run_estimators(cluttered, fed_through(["ekf"], "jcbb", None), progress="never")
+    alone = run_estimators(plain, ["ekf"], progress="never")
+    (jobs,) = run_all([Built(cluttered)], fed_through(["ekf"], "jcbb", None), workers=1).benchmarks
+    for benchmark in (inline, jobs):
+        assert benchmark.reference is not None, benchmark.reference_error
+        assert np.array_equal(benchmark.reference.trajectory, alone.reference.trajectory)

@@ -50,6 +50,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "factor-graphs": ("bench.cli.factor_graphs", "RMSE against seconds per run of iSAM2's relinearisation settings, "
                       "the batch solvers and the fixed-lag smoother's lags, with the filters, on the building and "
                       "Victoria Park, the Pareto fronts drawn (results/factor_graphs.md)"),
+    "association": ("bench.cli.association", "every estimator through nearest neighbour and JCBB instead of the given "
+                    "ids on the building at three lights, with synthetic clutter, and on Victoria Park "
+                    "(results/association.md)"),
     "sweep": ("bench.cli.sweep", "the light ablation: RMSE against light intensity with the filter on and off"),
     "export-dlr": ("bench.cli.export",
                    "write the simulated building's run as a DLR Spatial Cognition file (with its truth)"),

@@ -153,6 +153,17 @@ def robust_option(parser: argparse.ArgumentParser, several: bool = False) -> Non
     )
 
 
+def share(text: str) -> float:
+    """A share (of the detections, for synthetic clutter): a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"clutter share must be a number >= 0, got {text!r}") from None
+    if not 0 <= value < float("inf"):
+        raise argparse.ArgumentTypeError(f"clutter share must be a finite number >= 0, got {text}")
+    return value
+
+
 def timeout_option(parser: argparse.ArgumentParser) -> None:
     """--timeout SECONDS: the time limit of each estimator run, into args.timeout (None: none)."""
     parser.add_argument(

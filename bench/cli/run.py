@@ -4,7 +4,6 @@ Rerun recording."""
 from __future__ import annotations
 
 import argparse
-import functools
 import sys
 from pathlib import Path
 
@@ -13,12 +12,12 @@ import associators
 from bench.cli.building import light_options, scenario_of, stream_options
 from bench.cli.exits import failures
 from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
-                               robust_option, timeout_option)
-from bench.core.association import Associated, with_clutter
+                               robust_option, share, timeout_option)
+from bench.core.association import fed_through, with_clutter
 from bench.core.errors import ConfigError
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
-from bench.core.runner import named_spec, run_estimators
+from bench.core.runner import run_estimators
 from bench.data import load
 from bench.reports.run import markdown, write_outputs
 from bench.sim.building import DATASET_NAME
@@ -50,16 +49,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "each such row is named ESTIMATOR+ASSOCIATOR and its run is not cached")
 
 
-def share(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"clutter share must be a number >= 0, got {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"clutter share must be a finite number >= 0, got {text}")
-    return value
-
-
 def association_name(value: str) -> str:
     if value != GIVEN and value not in associators.available():
         raise argparse.ArgumentTypeError(f"unknown associator {value!r}; known: {', '.join([GIVEN, *associators.available()])}")
@@ -67,19 +56,9 @@ def association_name(value: str) -> str:
 
 
 def associated(names: list[str], association: str, robust) -> list:
-    """The estimators of `names` fed through the association stage (`Associated`), as
-    (NAME+ASSOCIATION, factory) pairs; `names` themselves with the given ids."""
-    if association == GIVEN:
-        return names
-    specs = []
-    for name in names:
-        _, factory, _ = named_spec(name, robust)
-        specs.append((f"{name}+{association}", functools.partial(_fed, factory, association)))
-    return specs
-
-
-def _fed(factory, association: str) -> Associated:
-    return Associated(factory(), association)
+    """The estimators of `names` fed through the association stage (`fed_through`), or
+    `names` themselves with the given ids."""
+    return names if association == GIVEN else fed_through(names, association, robust)
 
 
 def dataset_of(args: argparse.Namespace):

@@ -14,6 +14,7 @@ Landmarks made here get ids of their own, counted from 0, unrelated to the truth
 
 from __future__ import annotations
 
+import functools
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -22,9 +23,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from associators import Association, Detected, Predicted
+from associators.gates import gate
 from associators.problem import NONE
 from associators.registry import get
 from bench.core.dataset import Dataset, StepsBuilder
+from bench.core.runner import named_spec
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many, observe_many
 
@@ -159,6 +162,7 @@ class Associating:
                  new_gate: float | None = NEW_GATE) -> None:
         if isinstance(associate, str):
             associate = get(associate)
+        gate(2)  # the gates' quantiles loaded now (scipy), not inside the first frame's timing
         if confirm < 1:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
@@ -359,3 +363,13 @@ def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:
             built.observe(o)
     return replace(dataset, name=f"{dataset.name} +{share:.0%} clutter", steps=built.build(),
                    initial_observations=initial, meta={})
+
+
+def _fed(factory: Callable[[], object], associate: str) -> Associated:
+    return Associated(factory(), associate)
+
+
+def fed_through(names: Sequence[str], associate: str, robust) -> list[tuple[str, Callable[[], Associated]]]:
+    """(NAME+ASSOCIATOR, factory) for each registry estimator of `names` (built under the outlier
+    policy `robust`) fed through the association stage with `associate`: specs the runner takes."""
+    return [(f"{name}+{associate}", functools.partial(_fed, named_spec(name, robust)[1], associate)) for name in names]

@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 from array import array
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, TypeVar, overload
 
 import numpy as np
@@ -277,6 +277,22 @@ class Dataset:
         for s in self.steps:
             ids.update(o.landmark for o in s.observations)
         return ids
+
+    def identified(self) -> Dataset:
+        """This data set without its clutter (observations of ids < 0, as a stream that keeps it
+        has them): what the given ids hand an estimator, and what its batch reference is solved
+        on; itself when it has none."""
+        if all(o.landmark >= 0 for o in self.initial_observations) and all(
+                o.landmark >= 0 for s in self.steps for o in s.observations):
+            return self
+        built = StepsBuilder()
+        for step in self.steps:
+            built.step(step.odometry)
+            for o in step.observations:
+                if o.landmark >= 0:
+                    built.observe(o)
+        return replace(self, steps=built.build(),
+                       initial_observations=tuple(o for o in self.initial_observations if o.landmark >= 0), meta={})
 
     def stream_hash(self) -> str:
         """A short SHA-256 of every number an estimator sees: equal hashes, equal inputs."""

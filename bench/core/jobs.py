@@ -71,9 +71,11 @@ class Outcome:
 
 # -- the worker side -------------------------------------------------------------------------
 def run_job(data: Dataset, spec: EstimatorSpec, robust: Robust, progress: str) -> RunResult:
-    """Run `spec` under the outlier policy `robust` on `data` (in a worker, or inline)."""
+    """Run `spec` under the outlier policy `robust` on `data` (in a worker, or inline); the batch
+    reference on its identified observations (`Dataset.identified`: the truth has no clutter)."""
     name, factory, policy = named_spec(spec, robust)
-    return run_one(name, factory, data, progress=progress, robust=policy)
+    return run_one(name, factory, data.identified() if name == REFERENCE_ESTIMATOR else data, progress=progress,
+                   robust=policy)
 
 
 # -- the parent side -------------------------------------------------------------------------

@@ -347,7 +347,7 @@ def run_estimators(
     batch = None
     if reference is None and needs_batch(dataset, names):
         name, factory, policy = named_spec(REFERENCE_ESTIMATOR, robust)
-        batch = run_one(name, factory, dataset, progress=mode, robust=policy)
+        batch = run_one(name, factory, dataset.identified(), progress=mode, robust=policy)  # the truth has no clutter
     return benchmark_of(dataset, results, robust, batch, reference)
 
 

@@ -1,0 +1,152 @@
+"""Unknown data association measured (issue 14, results/association.md): every estimator fed
+through each associator instead of the given ids, on the building's stream with its clutter at
+several lights, with synthetic clutter added at light 1, and on Victoria Park (its ids as the
+truth), beside the same estimator on the given ids.
+
+Per section, the given ids run on the data set without clutter (the building's stream as every
+other command hands it over); the associators run on every detection, the truth used only for
+the score (`bench.core.association`). RMSE and landmark RMSE against the truth (Victoria Park:
+the batch optimum on its ids). `run_association` returns an `AssociationResult`;
+`bench.reports.association` writes it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from bench.core.association import fed_through, with_clutter
+from bench.core.jobs import Built, run_all
+from bench.core.runner import Benchmark, evaluate
+from bench.data import load
+from bench.frontend.scenario import Scenario
+from estimators.robust import DEFAULT, Robust
+
+LIGHTS = (0.0, 1.0, 2.0)
+CLUTTER_SHARES = (0.1, 0.3, 0.5)  # synthetic clutter at light 1, as shares of the detections
+ASSOCIATORS = ("nn", "jcbb")
+ESTIMATORS = ("ekf", "ekf-fej", "ckf", "srckf", "isam2", "fixed-lag")  # batch re-solves at every frame
+VICTORIA = "victoria-park"
+GIVEN = "given"
+TARGET_LIGHT = 1.0  # the issue's targets: the building at light 1, JCBB, the EKF and iSAM2
+TARGET_ESTIMATORS = ("ekf", "isam2")
+TARGETS = {"precision": 0.995, "recall": 0.95, "duplicated share": 0.02, "RMSE ratio": 1.10, "median ms": 5.0}
+
+
+@dataclass(frozen=True)
+class AssociationRow:
+    """One estimator through one associator ("given": the ids) on one section's data set:
+    its association score (`Scoring.summary`, None for the given ids or a failed run), RMSE
+    and landmark RMSE (m), and the RMSE of the same estimator on the given ids there."""
+
+    section: str
+    estimator: str
+    associator: str
+    error: str | None
+    score: dict | None
+    rmse: float | None
+    landmark_rmse: float | None
+    given_rmse: float | None
+
+    @property
+    def ratio(self) -> float | None:
+        """RMSE over the given ids' RMSE."""
+        if self.rmse is None or not self.given_rmse:
+            return None
+        return self.rmse / self.given_rmse
+
+
+@dataclass(frozen=True)
+class AssociationResult:
+    """Every row, with the sections in order, the steps driven (None: the whole route) and the
+    stream hash of each section's data set fed to the associators."""
+
+    rows: tuple[AssociationRow, ...]
+    sections: tuple[str, ...]
+    steps: int | None
+    hashes: dict[str, str]
+
+    def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
+        """The issue's targets on the building at light 1 through JCBB: (estimator, target,
+        value, met) per target and estimator present (value None: not measured)."""
+        out = []
+        section = building_title(TARGET_LIGHT)
+        for row in self.rows:
+            if row.section != section or row.associator != "jcbb" or row.estimator not in TARGET_ESTIMATORS:
+                continue
+            s = row.score or {}
+            made = s.get("landmarks") or 0
+            values = {"precision": s.get("precision"), "recall": s.get("recall"),
+                      "duplicated share": s["duplicated"] / made if made else None,
+                      "RMSE ratio": row.ratio, "median ms": s.get("median_ms")}
+            for name, value in values.items():
+                met = None if value is None else (value >= TARGETS[name] if name in ("precision", "recall")
+                                                  else value <= TARGETS[name])
+                out.append((row.estimator, name, value, met))
+        return out
+
+    @property
+    def failures(self) -> list[tuple[str, str]]:
+        return [(f"{r.estimator}+{r.associator} on {r.section}", r.error) for r in self.rows if r.error]
+
+
+def building_title(light: float, share: float = 0.0) -> str:
+    return f"the building, light {light:g}" + (f", +{share:.0%} synthetic clutter" if share else "")
+
+
+def _rows(section: str, benchmark: Benchmark, names: Sequence[str], associators: Sequence[str],
+          given: dict[str, float | None]) -> list[AssociationRow]:
+    by_name = {r.name: r for r in benchmark.results}
+    out = []
+    for associator in associators:
+        for name in names:
+            r = by_name[name if associator == GIVEN else f"{name}+{associator}"]
+            m = evaluate(r, benchmark.reference) if r.ok and benchmark.reference is not None else None
+            error = r.error or (None if m is not None else benchmark.reference_note)
+            out.append(AssociationRow(section, name, associator, error, r.association,
+                                      None if m is None else m.rmse, None if m is None else m.landmark_rmse,
+                                      given.get(name)))
+    return out
+
+
+def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str] = ASSOCIATORS,
+                    lights: Sequence[float] = LIGHTS, shares: Sequence[float] = CLUTTER_SHARES,
+                    victoria: bool = True, base: Scenario | None = None, workers: int | None = None,
+                    timeout: float | None = None, robust: Robust = DEFAULT) -> AssociationResult:
+    """Every estimator of `names` on the given ids and through each of `associators`, on the
+    building at each of `lights`, at light 1 with each share of synthetic clutter, and on
+    Victoria Park (if `victoria`); `base` the scenario whose route and caches are used (its
+    light replaced)."""
+    base = base or Scenario()
+    plain: list[tuple[str, object]] = []  # (section, the data set the given ids run on)
+    cluttered: list[tuple[str, object]] = []  # (section, the data set the associators run on)
+    for light in lights:
+        scenario = Scenario(light=light, use_filter=base.use_filter, cache_dir=base.cache_dir, max_steps=base.max_steps)
+        plain.append((building_title(light), scenario.dataset(0)))
+        everything = scenario.dataset(0, clutter=True)
+        cluttered.append((building_title(light), everything))
+        if light == TARGET_LIGHT:
+            cluttered += [(building_title(light, share), with_clutter(everything, share)) for share in shares]
+    if victoria:
+        park = load(VICTORIA)
+        plain.append(("Victoria Park", park))
+        cluttered.append(("Victoria Park", park))
+    specs = [spec for associator in associators for spec in fed_through(names, associator, robust)]
+    given = run_all([Built(d) for _, d in plain], list(names), workers=workers, timeout=timeout, label="association",
+                    names=[s for s, _ in plain], robust=robust).benchmarks
+    fed = run_all([Built(d) for _, d in cluttered], specs, workers=workers, timeout=timeout, label="association",
+                  names=[s for s, _ in cluttered], robust=robust).benchmarks
+    given_rmse: dict[str, dict[str, float | None]] = {}
+    rows: list[AssociationRow] = []
+    for (section, _), benchmark in zip(plain, given):
+        section_rows = _rows(section, benchmark, names, [GIVEN], {})
+        given_rmse[section] = {r.estimator: r.rmse for r in section_rows}
+        rows += section_rows
+    for (section, _), benchmark in zip(cluttered, fed):
+        base_section = section.split(", +")[0]
+        rows += _rows(section, benchmark, names, associators, given_rmse.get(base_section, {}))
+    sections = tuple(dict.fromkeys([s for s, _ in plain] + [s for s, _ in cluttered]))
+    ordered = sorted(rows, key=lambda r: (sections.index(r.section), r.associator != GIVEN,
+                                          list(associators).index(r.associator) if r.associator in associators else -1))
+    hashes = {section: d.stream_hash() for section, d in cluttered}
+    return AssociationResult(tuple(ordered), sections, base.max_steps, hashes)

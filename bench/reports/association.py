@@ -1,0 +1,64 @@
+"""results/association.md from an `AssociationResult`: per section, every estimator on the given
+ids and through each associator, and the issue's targets against what was measured.
+Presentation only: the numbers come from `bench.experiments.association`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from bench.core.machine import machine_line
+from bench.experiments.association import GIVEN, TARGET_LIGHT, TARGETS, AssociationResult, building_title
+from bench.reports.files import write_report
+from bench.reports.run import ASSOCIATION_COLUMNS, _cell
+
+NAME = "association.md"
+
+
+def _section(result: AssociationResult, section: str) -> list[str]:
+    head = ["estimator", "associator", *(h for _, h, _ in ASSOCIATION_COLUMNS), "RMSE m", "RMSE / given ids",
+            "landmark RMSE m"]
+    lines = [f"## {section}", "", f"data set fed to the associators: `{result.hashes.get(section, 'n/a')}`", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in result.rows:
+        if r.section != section:
+            continue
+        if r.error:
+            lines.append(f"| {r.estimator} | {r.associator} | FAILED: {_cell(r.error, '')} |" + " |" * (len(head) - 3))
+            continue
+        score = r.score or {}
+        cells = [_cell(score.get(k), f) if r.associator != GIVEN else "" for k, _, f in ASSOCIATION_COLUMNS]
+        ratio = "" if r.associator == GIVEN else _cell(r.ratio, ".2f")
+        lines.append("| " + " | ".join([r.estimator, r.associator, *cells, _cell(r.rmse, ".4f"), ratio,
+                                        _cell(r.landmark_rmse, ".4f")]) + " |")
+    return lines + [""]
+
+
+def _targets(result: AssociationResult) -> list[str]:
+    found = result.targets()
+    lines = [f"## Targets ({building_title(TARGET_LIGHT)}, JCBB)", ""]
+    if not found:
+        return lines + ["not measured (run with the EKF or iSAM2, JCBB and light 1)", ""]
+    lines += ["| estimator | target | wanted | measured | met |", "|---|---|---|---|---|"]
+    for estimator, name, value, met in found:
+        wanted = (">= " if name in ("precision", "recall") else "<= ") + format(TARGETS[name], "g")
+        lines.append(f"| {estimator} | {name} | {wanted} | {_cell(value, '.4g')} | "
+                     f"{'n/a' if met is None else ('yes' if met else 'no')} |")
+    return lines + [""]
+
+
+def markdown(result: AssociationResult, command: str) -> str:
+    steps = "the whole route" if result.steps is None else f"the route's first {result.steps} steps"
+    lines = ["# Unknown data association", "",
+             "Every estimator fed through each associator instead of the given ids (issue 14): on the building's "
+             f"stream with its clutter ({steps}; odometry of Monte Carlo seed 0), with synthetic clutter added at "
+             "light 1, and on Victoria Park, its ids the truth. The given ids' rows run on the data set without "
+             "clutter; RMSE against the truth (Victoria Park: the batch optimum on its ids). Score columns as "
+             "`vslam-bench run --association` shows them (README, \"Data association\").", "",
+             f"- machine: {machine_line()}", f"- command: `{command}`", "", *_targets(result)]
+    for section in result.sections:
+        lines += _section(result, section)
+    return "\n".join(lines)
+
+
+def write_association(result: AssociationResult, out: Path, command: str) -> list[Path]:
+    return [write_report(out / NAME, markdown(result, command))]
