@@ -152,10 +152,10 @@ class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
     each frame's detections with `associate` (a name `associators.registry` knows, built-in or
     plug-in, or a function of (Predicted, Detected)); a detection left unpaired within `new_gate`
-    of a predicted landmark (None: no such zone) starts no landmark. The landmarks predicted are those whose
-    place (where the stage last saw them: asking a smoother for its landmarks would settle it)
-    lies within the sensor's reach so far (the farthest range, the widest bearing of a
-    detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`."""
+    of a predicted landmark (None: no such zone) starts no landmark. The landmarks predicted are
+    those whose place (where the stage last saw them: asking a smoother for its landmarks would
+    settle it) lies within the sensor's reach so far (the farthest range, the widest bearing of
+    a detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH,
@@ -204,8 +204,8 @@ class Associating:
                 continue
             if near_one[i]:
                 continue
-            gate = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
-            confirmed = self._sighting(world[i], gate, truth[i])
+            radius = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
+            confirmed = self._sighting(world[i], radius, truth[i])
             if confirmed is not None:
                 self.where[confirmed] = world[i]
                 out.append(Observation(confirmed, xy[i], cov[i]))
@@ -235,12 +235,12 @@ class Associating:
         ok = (far <= min(self.reach, self.seen_range + RANGE_MARGIN)) & (wide <= self.seen_bearing + BEARING_MARGIN)
         return [i for i, k in zip(ids, ok) if k]
 
-    def _sighting(self, world: np.ndarray, gate: float, truth: int) -> int | None:
+    def _sighting(self, world: np.ndarray, radius: float, truth: int) -> int | None:
         """One sighting of a tentative landmark at `world` (another of the nearest one within
-        `gate` m, else a new one): a new id if it is confirmed now."""
+        `radius` m, else a new one): a new id if it is confirmed now."""
         dist = [np.hypot(*(t.xy - world)) for t in self.tentative]
         k = int(np.argmin(dist)) if dist else -1
-        if k < 0 or dist[k] > gate or self.tentative[k].last == self.frame:
+        if k < 0 or dist[k] > radius or self.tentative[k].last == self.frame:
             self.tentative.append(_Tentative(world, 1, self.frame, [truth]))
             k = len(self.tentative) - 1
         else:
@@ -351,7 +351,7 @@ def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:
         junk = [Observation(NONE, (ri * np.cos(bi), ri * np.sin(bi)), pool[j])
                 for ri, bi, j in zip(r, b, rng.integers(0, len(pool), k))]
         slots = np.zeros(len(observations) + k, bool)
-        slots[rng.choice(len(slots), k, replace=False)] = True  # where the clutter goes; the detections keep their order
+        slots[rng.choice(len(slots), k, replace=False)] = True  # the clutter's places; the detections keep their order
         real, fake = iter(observations), iter(junk)
         return tuple(next(fake) if is_junk else next(real) for is_junk in slots)
 

@@ -75,9 +75,9 @@ class AssociationResult:
             if row.section != section or row.associator != "jcbb" or row.estimator not in TARGET_ESTIMATORS:
                 continue
             s = row.score or {}
-            made = s.get("landmarks") or 0
+            true_ones = (s.get("landmarks") or 0) - (s.get("from_clutter") or 0)  # landmarks standing for a true one
             values = {"precision": s.get("precision"), "recall": s.get("recall"),
-                      "duplicated share": s["duplicated"] / made if made else None,
+                      "duplicated share": s["duplicated"] / true_ones if true_ones else None,
                       "RMSE ratio": row.ratio, "median ms": s.get("median_ms")}
             for name, value in values.items():
                 met = None if value is None else (value >= TARGETS[name] if name in ("precision", "recall")

@@ -90,7 +90,8 @@ class EstimatorTrack:
             object.__setattr__(self, "pose_covs", covs)
         if self.associations is not None:
             links = checked_array(self.associations, (None, 6), f"{self.name}: associations")
-            if len(links) and not (np.all(np.diff(links[:, 0]) >= 0) and 0 <= links[0, 0] and links[-1, 0] < max(len(poses), 1)):
+            steps = links[:, 0]
+            if len(links) and not (np.all(np.diff(steps) >= 0) and 0 <= steps[0] and steps[-1] < max(len(poses), 1)):
                 raise ValueError(f"{self.name}: associations must come in step order, within 0..{len(poses) - 1}")
             object.__setattr__(self, "associations", links)
         for step in self.landmark_snapshots or {}:
@@ -315,12 +316,12 @@ def _send_associations(rec: rr.RecordingStream, entity: str, links: np.ndarray) 
     RIGHT_PAIR's colour, the wrong ones in WRONG_PAIR's; one call per COLUMN_ROWS steps."""
     steps, starts, counts = np.unique(links[:, 0].astype(np.int64), return_index=True, return_counts=True)
     strips = on_floor(links[:, 1:5].reshape(-1, 2)).reshape(-1, 2, 3)
-    colours = np.where(links[:, 5:6] > 0, np.array(RIGHT_PAIR, np.uint8), np.array(WRONG_PAIR, np.uint8)).astype(np.uint8)
+    colours = np.where(links[:, 5:6] > 0, np.array(RIGHT_PAIR), np.array(WRONG_PAIR)).astype(np.uint8)
     for a in range(0, len(steps), COLUMN_ROWS):
         part = slice(a, a + COLUMN_ROWS)
         rows = slice(starts[a], starts[a] + counts[part].sum())
-        rec.send_columns(entity, _steps(steps[part]), rr.LineStrips3D.columns(
-            strips=strips[rows], colors=colours[rows], radii=np.full(rows.stop - rows.start, _LINE)).partition(counts[part]))
+        lines = rr.LineStrips3D.columns(strips=strips[rows], colors=colours[rows], radii=np.full(rows.stop - rows.start, _LINE))
+        rec.send_columns(entity, _steps(steps[part]), lines.partition(counts[part]))
 
 
 def _encoded(image: np.ndarray, ext: str, params: list[int]) -> rr.EncodedImage:

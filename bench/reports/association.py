@@ -49,11 +49,12 @@ def _targets(result: AssociationResult) -> list[str]:
 def markdown(result: AssociationResult, command: str) -> str:
     steps = "the whole route" if result.steps is None else f"the route's first {result.steps} steps"
     lines = ["# Unknown data association", "",
-             "Every estimator fed through each associator instead of the given ids (issue 14): on the building's "
-             f"stream with its clutter ({steps}; odometry of Monte Carlo seed 0), with synthetic clutter added at "
-             "light 1, and on Victoria Park, its ids the truth. The given ids' rows run on the data set without "
-             "clutter; RMSE against the truth (Victoria Park: the batch optimum on its ids). Score columns as "
-             "`vslam-bench run --association` shows them (README, \"Data association\").", "",
+             "Every estimator fed through each associator instead of the given ids (issue 14), section by section "
+             f"below: the building's stream with its clutter ({steps}; odometry of Monte Carlo seed 0), with "
+             "synthetic clutter added at light 1, and Victoria Park, its ids the truth, where the command ran them. "
+             "The given ids' rows run on the data set without clutter; RMSE against the truth (Victoria Park: the "
+             "batch optimum on its ids). Score columns as `vslam-bench run --association` shows them (README, "
+             "\"Data association\"); the duplicated share is of the landmarks standing for a true one.", "",
              f"- machine: {machine_line()}", f"- command: `{command}`", "", *_targets(result)]
     for section in result.sections:
         lines += _section(result, section)
