@@ -61,6 +61,8 @@ def test_the_building_runs_through_jcbb_on_every_detection_and_on_the_given_ids_
     score = through["ekf+jcbb"]["association"]
     assert score["paired"] > 0 and score["precision"] > 0.5 and score["frames"] == 26
     assert len(list((tmp_path / "cache" / "streams").glob("*.npz"))) == 2  # two lights, two streams
+    said = [line for line in capsys.readouterr().err.splitlines() if line.startswith("observation stream")]
+    assert len(said) == 2 and all("26 frames" in line for line in said)
 
 
 def test_the_recording_of_a_run_through_jcbb_draws_its_pairs(dlr_file, tmp_path):

@@ -70,7 +70,8 @@ def dataset_of(args: argparse.Namespace):
     if args.dataset != BUILDING:
         dataset = load(args.dataset)
     else:
-        dataset = scenario_of(args).dataset(0, clutter=args.association != GIVEN)
+        scenario = scenario_of(args)  # its stream said on stderr (hash, counts, built or cached)
+        dataset = scenario.dataset(0, scenario.stream(), clutter=args.association != GIVEN)
     return with_clutter(dataset, args.clutter) if args.clutter else dataset
 
 
