@@ -39,6 +39,7 @@ def test_a_dlr_file_through_jcbb_is_scored_against_its_ids(dlr_file, tmp_path, c
         assert metrics[f"{name}+jcbb"]["rmse"] <= 1.1 * given[name]["rmse"] + 0.01
         assert metrics[f"{name}+jcbb"]["landmark_rmse"] <= 1.1 * given[name]["landmark_rmse"] + 0.02
         assert f"| {name}+jcbb | 1.0000 | 1.0000 |" in table
+        assert metrics[f"{name}+jcbb"]["robust"] == given[name]["robust"] != "as built"  # the inner one's policy
     assert "Association (each run fed through the association stage" in table
 
 

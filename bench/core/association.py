@@ -369,7 +369,12 @@ def _fed(factory: Callable[[], object], associate: str) -> Associated:
     return Associated(factory(), associate)
 
 
-def fed_through(names: Sequence[str], associate: str, robust) -> list[tuple[str, Callable[[], Associated]]]:
-    """(NAME+ASSOCIATOR, factory) for each registry estimator of `names` (built under the outlier
-    policy `robust`) fed through the association stage with `associate`: specs the runner takes."""
-    return [(f"{name}+{associate}", functools.partial(_fed, named_spec(name, robust)[1], associate)) for name in names]
+def fed_through(names: Sequence[str], associate: str, robust) -> list[tuple[str, Callable[[], Associated], str]]:
+    """(NAME+ASSOCIATOR, factory, policy) for each registry estimator of `names` (built under the
+    outlier policy `robust`, which its row shows) fed through the association stage with
+    `associate`: specs the runner takes."""
+    specs = []
+    for name in names:
+        _, factory, policy = named_spec(name, robust)
+        specs.append((f"{name}+{associate}", functools.partial(_fed, factory, associate), policy))
+    return specs

@@ -35,7 +35,8 @@ from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResul
                                named_spec, needs_batch, run_one)
 from estimators.robust import DEFAULT, Robust
 
-EstimatorSpec = str | tuple[str, Factory]  # a registry name, or (name, factory)
+EstimatorSpec = str | tuple[str, Factory] | tuple[str, Factory, str]  # a registry name, (name, factory), or
+# (name, factory, policy): see `named_spec`
 
 
 def spec_name(spec: EstimatorSpec) -> str:

@@ -175,13 +175,16 @@ def covariance_every(estimator: Estimator) -> int:
     return every
 
 
-def named_spec(spec: str | tuple[str, Factory], robust: Robust = DEFAULT) -> tuple[str, Factory, str]:
-    """A registry name (built under the outlier policy `robust`) or a (name, factory) pair (built
-    as the factory does), as (name, factory, the policy its row shows: `policy_of`)."""
+def named_spec(spec: str | tuple[str, Factory] | tuple[str, Factory, str], robust: Robust = DEFAULT
+               ) -> tuple[str, Factory, str]:
+    """A registry name (built under the outlier policy `robust`), a (name, factory) pair (built
+    as the factory does) or a (name, factory, policy) triple (a factory whose policy is known:
+    a registry estimator wrapped, as the association stage does), as (name, factory, the policy
+    its row shows: `policy_of`, "as built" for a pair)."""
     if isinstance(spec, str):
         return spec, lambda: estimators.registry.create_under(spec, robust), policy_of(spec, robust)
-    name, factory = spec
-    return name, factory, "as built"
+    name, factory, *policy = spec
+    return name, factory, policy[0] if policy else "as built"
 
 
 def policy_of(name: str, robust: Robust) -> str:
