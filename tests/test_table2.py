@@ -207,3 +207,28 @@ def test_the_simulated_run_exports_to_g2o_and_reads_back(scenario, tmp_path: Pat
     assert code == 0
     assert_same_stream(load(f"g2o:{out}"), scenario.dataset(3))
     assert f"g2o:{out}" in capsys.readouterr().out
+
+
+def test_table2_through_an_associator_feeds_every_row_through_the_stage_on_the_clutter(scenario, tmp_path: Path,
+                                                                                     capsys):
+    """`table2 --association jcbb`: every row ESTIMATOR+jcbb, fed every detection of the stream
+    (its clutter included), its score averaged over the seeds beside the usual columns; the
+    given table's rows carry none, and say so in the JSON."""
+    given = run_table2(["ekf"], seeds=2, scenario=scenario, real=False, workers=1)
+    through = run_table2(["ekf"], seeds=2, scenario=scenario, real=False, workers=1, association="jcbb")
+    (row,) = through.table.simulated.rows
+    assert row.name == "ekf+jcbb" and row.ok and row.robust == given.table.simulated.rows[0].robust
+    per_seed = [b.results[0].association["precision"] for _, b in through.seeds]
+    assert row.association["precision"] == pytest.approx(np.mean(per_seed)) and row.association["paired"] > 0
+    fed = sum(len(s.observations) for s in scenario.dataset(0, clutter=True).steps)
+    assert any(o.landmark == -1 for s in scenario.dataset(0, clutter=True).steps for o in s.observations)
+    assert fed > sum(len(s.observations) for s in scenario.dataset(0).steps)  # the clutter went in
+    assert given.table.simulated.rows[0].association is None and given.table.association == "given"
+    assert main(["table2", "--association", "jcbb", "--estimator", "ekf", "--seeds", "2", "--steps", str(STEPS),
+                 "--no-real", "--no-rerun", "--out", str(tmp_path), "--cache", str(tmp_path / "cache"),
+                 "--workers", "1"]) == 0
+    text = (tmp_path / "table2.md").read_text()
+    assert "Association: every estimator fed through `jcbb`" in text and "| ekf+jcbb | " in text
+    assert "each averaged over the seeds" in text
+    data = json.loads((tmp_path / "table2.json").read_text())
+    assert data["association"] == "jcbb" and data["simulated"]["rows"][0]["association"]["precision"] > 0

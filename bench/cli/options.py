@@ -12,7 +12,10 @@ from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 
+import associators
+
 from bench.core.alignment import ALIGNMENTS, DEFAULT_ALIGNMENT
+from bench.core.association import GIVEN
 from bench.core.engine import SCHEDULER_VARIABLE
 from bench.core.errors import ConfigError
 from bench.core.metrics import Evaluation
@@ -151,6 +154,21 @@ def robust_option(parser: argparse.ArgumentParser, several: bool = False) -> Non
               f"weight on each observation's whitened residual, {kinds}; K its threshold in sigmas; the same "
               f"for every estimator that takes one (default {DEFAULT}, chosen by measurement: README)"),
     )
+
+
+def association_option(parser: argparse.ArgumentParser, where: str = "each such row") -> None:
+    """--association: given (the data set's ids) or an associator every estimator is fed through
+    instead (`bench.core.association`), into args.association."""
+    parser.add_argument("--association", type=association_name, default=GIVEN,
+                        help="given (default: the data set's ids) or an associator the estimators are fed through "
+                             f"instead, the ids kept to score it ({', '.join(associators.available())} or a plug-in); "
+                             f"{where} is named ESTIMATOR+ASSOCIATOR and its run is not cached")
+
+
+def association_name(value: str) -> str:
+    if value != GIVEN and value not in associators.available():
+        raise argparse.ArgumentTypeError(f"unknown associator {value!r}; known: {', '.join([GIVEN, *associators.available()])}")
+    return value
 
 
 def share(text: str) -> float:

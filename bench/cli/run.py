@@ -7,13 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-import associators
-
 from bench.cli.building import light_options, scenario_of, stream_options
 from bench.cli.exits import failures
-from bench.cli.options import (estimator_names, estimator_option, evaluation_of, evaluation_options, out_of,
-                               robust_option, share, timeout_option)
-from bench.core.association import fed_through, with_clutter
+from bench.cli.options import (association_option, estimator_names, estimator_option, evaluation_of,
+                               evaluation_options, out_of, robust_option, share, timeout_option)
+from bench.core.association import GIVEN, fed_through, with_clutter
 from bench.core.errors import ConfigError
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
@@ -22,7 +20,6 @@ from bench.data import load
 from bench.reports.run import markdown, write_outputs
 from bench.sim.building import DATASET_NAME
 
-GIVEN = "given"
 BUILDING = DATASET_NAME  # the front-end is loaded only for it (`scenario_of`)
 
 
@@ -43,16 +40,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", choices=MODES, default="auto", help="progress bar on stderr")
     timeout_option(parser)
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
-    parser.add_argument("--association", type=association_name, default=GIVEN,
-                        help="given (default: the data set's ids) or an associator the estimators are fed through "
-                             f"instead, the ids kept to score it ({', '.join(associators.available())} or a plug-in); "
-                             "each such row is named ESTIMATOR+ASSOCIATOR and its run is not cached")
-
-
-def association_name(value: str) -> str:
-    if value != GIVEN and value not in associators.available():
-        raise argparse.ArgumentTypeError(f"unknown associator {value!r}; known: {', '.join([GIVEN, *associators.available()])}")
-    return value
+    association_option(parser)
 
 
 def associated(names: list[str], association: str, robust) -> list:

@@ -7,7 +7,8 @@ import sys
 
 from bench.cli.building import light_options, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import FAILED, damaged, failures
-from bench.cli.options import estimator_names, evaluation_of, evaluation_options, out_of, robust_option, workers_of
+from bench.cli.options import (association_option, estimator_names, evaluation_of, evaluation_options, out_of,
+                               robust_option, workers_of)
 from bench.experiments.table2 import DEFAULT_SEEDS, run_table2
 from bench.recordings.table2 import record_table2
 from bench.reports.table2 import markdown, write_table2
@@ -22,6 +23,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="skip the real data sets' sections (Victoria Park, city-trees-1k, victoria-park-1k; "
                              "--no-victoria is its older name)")
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording")
+    association_option(parser, "each row")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     out = out_of(args)
     result = run_table2(names, args.seeds, scenario_of(args), real=not args.no_real,
                         workers=args.workers, cache=run_cache_of(args), timeout=args.timeout, robust=args.robust,
-                        evaluation=evaluation_of(args))
+                        evaluation=evaluation_of(args), association=args.association)
     damaged(result.table.cache_notes)
     written = write_table2(result, out, args.command)
     if result.seeds and not args.no_rerun:

@@ -31,6 +31,7 @@ from bench.core.runner import named_spec
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many, observe_many
 
+GIVEN = "given"  # no associator: the data set's own ids, its clutter removed by them
 CONFIRM = 3  # sightings that make a tentative landmark a landmark
 TENTATIVE_SIGMAS = 3.0  # a detection within this many of its standard deviations (its largest), plus
 TENTATIVE_SLACK = 0.05  # m for the pose's drift between sightings, of a tentative landmark is another sighting of it
@@ -369,12 +370,12 @@ def _fed(factory: Callable[[], object], associate: str) -> Associated:
     return Associated(factory(), associate)
 
 
-def fed_through(names: Sequence[str], associate: str, robust) -> list[tuple[str, Callable[[], Associated], str]]:
-    """(NAME+ASSOCIATOR, factory, policy) for each registry estimator of `names` (built under the
-    outlier policy `robust`, which its row shows) fed through the association stage with
-    `associate`: specs the runner takes."""
+def fed_through(names: Sequence, associate: str, robust) -> list[tuple[str, Callable[[], Associated], str]]:
+    """(NAME+ASSOCIATOR, factory, policy) for each estimator of `names` (registry names, built
+    under the outlier policy `robust`, which its row shows, or (name, factory) pairs) fed
+    through the association stage with `associate`: specs the runner takes."""
     specs = []
-    for name in names:
-        _, factory, policy = named_spec(name, robust)
+    for spec in names:
+        name, factory, policy = named_spec(spec, robust)
         specs.append((f"{name}+{associate}", functools.partial(_fed, factory, associate), policy))
     return specs

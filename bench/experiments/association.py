@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from bench.core.association import fed_through, with_clutter
+from bench.core.association import GIVEN, fed_through, with_clutter
 from bench.core.jobs import Built, run_all
 from bench.core.runner import Benchmark, evaluate
 from bench.data import load
@@ -27,7 +27,6 @@ CLUTTER_SHARES = (0.1, 0.3, 0.5)  # synthetic clutter at light 1, as shares of t
 ASSOCIATORS = ("nn", "jcbb")
 ESTIMATORS = ("ekf", "ekf-fej", "ckf", "srckf", "isam2", "fixed-lag")  # batch re-solves at every frame
 VICTORIA = "victoria-park"
-GIVEN = "given"
 TARGET_LIGHT = 1.0  # the targets: the building at light 1, JCBB, the EKF and iSAM2
 TARGET_ESTIMATORS = ("ekf", "isam2")
 TARGETS = {"precision": 0.995, "recall": 0.95, "duplicated share": 0.02, "RMSE ratio": 1.10, "median ms": 5.0}

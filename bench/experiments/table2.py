@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from bench.core.association import GIVEN, fed_through
 from bench.core.jobs import EstimatorSpec, run_all, spec_name
 from bench.data import SpecSource
 from bench.core.metrics import Evaluation, Metrics, nees_bounds, nis_bounds, nis_per_dof, reported_nees
@@ -99,6 +100,7 @@ class Row:
     nis_bounds: tuple[float, float] | None = None
     rmse_ci: tuple[float, float] | None = None  # the mean's bootstrap 95 % interval (`seed_statistics`)
     rpe: tuple[RpeSummary, ...] = ()  # one per RPE distance asked for (`bench.core.metrics.Evaluation`)
+    association: dict[str, float | None] | None = None  # through an associator: its score averaged over the seeds
 
     @property
     def ok(self) -> bool:
@@ -153,6 +155,7 @@ class Table2:
     cache_notes: tuple[str, ...] = ()  # run-cache entries that could not be read (and were re-run)
     comparisons: tuple[Paired, ...] = ()  # the simulated section's filters, paired by seed
     evaluation: Evaluation = Evaluation()  # the alignment and RPE distances every row is measured under
+    association: str = GIVEN  # the associator every row was fed through, or the given ids
 
 
 def _mean(values: list[float]) -> float | None:
@@ -285,7 +288,15 @@ def summarise(name: str, benchmarks: Sequence[tuple[int, Benchmark]], evaluation
         nis=None if nis is None else nis[0],
         nis_bounds=None if nis is None else nis_bounds(nis[1]),
         rpe=rpe_summaries(metrics, evaluation.rpe_distances),
+        association=mean_score([r.association for r in results if r.ok and r.association is not None]),
     )
+
+
+def mean_score(scores: Sequence[dict]) -> dict[str, float | None] | None:
+    """Association scores (`Scoring.summary`) averaged key by key over the seeds (None: none)."""
+    if not scores:
+        return None
+    return {k: float(np.mean(v)) if (v := [s[k] for s in scores if s.get(k) is not None]) else None for k in scores[0]}
 
 
 def section(title: str, reference: str, seeds: Sequence[int], specs: Sequence[EstimatorSpec],
@@ -327,16 +338,19 @@ class Table2Result:
 def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario: Scenario | None = None,
                real: bool = True, workers: int | None = None, cache: RunCache | None = None,
                timeout: float | None = None, robust: Robust = DEFAULT,
-               evaluation: Evaluation = Evaluation()) -> Table2Result:
+               evaluation: Evaluation = Evaluation(), association: str = GIVEN) -> Table2Result:
     """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
     `robust`, every row measured under `evaluation`; the real data sets (REAL) unless `real` is
-    False. Every run of every section is one job of one pool (the real data sets' first: Victoria
+    False; with an `association` other than GIVEN every estimator is fed through that associator
+    (`bench.core.association.fed_through`; the building's clutter included, the runs not cached). Every run of every section is one job of one pool (the real data sets' first: Victoria
     Park's iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()
     seed_list = list(range(seeds))
+    if association != GIVEN:  # every row fed through the stage, the building's clutter with it
+        names = fed_through(names, association, robust)
     specs = list(REAL) if real else []
-    sources = [SpecSource(spec) for spec in specs] + scenario.sources(stream, seed_list)
+    sources = [SpecSource(spec) for spec in specs] + scenario.sources(stream, seed_list, clutter=association != GIVEN)
     labels = specs + [f"seed {s}" for s in seed_list]
     outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label="table2", names=labels,
                       robust=robust)
@@ -346,5 +360,6 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
     sections = {spec: section(REAL[spec], bench.reference_text, [0], names, [bench], evaluation)
                 for spec, bench in real_benches.items()}
     table = Table2(sim, sections, stream.config_hash[:16], stream.totals(), scenario.light, scenario.use_filter,
-                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows), evaluation)
+                   str(robust), outcome.computed, outcome.cached, outcome.cache_notes, compare(sim.rows), evaluation,
+                   association)
     return Table2Result(table, scenario, tuple(zip(seed_list, sim_benches)), real_benches)

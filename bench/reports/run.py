@@ -17,7 +17,7 @@ from __future__ import annotations
 import csv
 import io
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -119,16 +119,21 @@ ASSOCIATION_COLUMNS = (("precision", "precision", ".4f"), ("recall", "recall", "
 
 def association_md(benchmark: Benchmark) -> list[str]:
     """The association scores of the runs fed through the association stage (none: no lines)."""
-    scored = [r for r in benchmark.results if r.association is not None]
+    return association_lines([(r.name, r.association) for r in benchmark.results if r.association is not None])
+
+
+def association_lines(scored: Sequence[tuple[str, Mapping]], over: str = "") -> list[str]:
+    """A table of (row name, `Scoring.summary`) pairs (none: no lines); `over` says what they
+    are averaged over, if anything."""
     if not scored:
         return []
     lines = ["", "Association (each run fed through the association stage, scored against the ids the data set "
              "gives: precision and recall of its pairs, landmarks it made, of them from clutter, duplicated and "
              "merged; the associator's time per frame with detections, and the frames its search ran out of "
-             "budget):", "", "| estimator | " + " | ".join(h for _, h, _ in ASSOCIATION_COLUMNS) + " |",
+             f"budget{over}):", "", "| estimator | " + " | ".join(h for _, h, _ in ASSOCIATION_COLUMNS) + " |",
              "|---|" + "---|" * len(ASSOCIATION_COLUMNS)]
-    lines += ["| " + " | ".join([r.name] + [_cell(r.association.get(k), f) for k, _, f in ASSOCIATION_COLUMNS]) + " |"
-              for r in scored]
+    lines += ["| " + " | ".join([name] + [_cell(score.get(k), f) for k, _, f in ASSOCIATION_COLUMNS]) + " |"
+              for name, score in scored]
     return lines
 
 
@@ -142,6 +147,8 @@ def _cell(value, fmt: str) -> str:
         return "n/a"
     if isinstance(value, str):
         return " ".join(value.split()).replace("|", "\\|")
+    if fmt == "d" and isinstance(value, float):  # a count averaged over seeds
+        return format(int(value), "d") if value.is_integer() else format(value, ".1f")
     return format(value, fmt)
 
 

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.core.association import GIVEN
 from bench.core.machine import machine_line
 from bench.core.metrics import Evaluation
 from bench.core.style import mpl_colour
 from bench.reports.figures import figures, legend_outside
 from bench.reports.files import save_figure
-from bench.reports.run import alignment_line, rpe_line, write_outputs
+from bench.reports.run import alignment_line, association_lines, rpe_line, write_outputs
 from bench.experiments.seed_statistics import Paired
 from bench.experiments.table2 import NeesCurve, Row, RpeSummary, Section, Table2, Table2Result
 
@@ -88,6 +89,8 @@ def section_md(section: Section) -> list[str]:
     lines.append("| " + " | ".join(headings) + " |")
     lines.append("|" + "---|" * len(headings))
     lines += ["| " + " | ".join(c.replace("|", "\\|") for c in _cells(r)) + " |" for r in section.rows]
+    lines += association_lines([(r.name, r.association) for r in section.rows if r.association is not None],
+                               ", each averaged over the seeds")
     lines.append("")
     if section.against_paper:
         n = section.against_paper[0].seeds
@@ -128,6 +131,9 @@ def markdown(table: Table2, command: str) -> str:
         "one condition. Ours are.", "",
         f"Outlier policy: `{table.robust}` (`estimators.robust`), the same weight on each observation's "
         "whitened residual for every estimator that takes a policy; each row says what it ran under.", "",
+        *([] if table.association == GIVEN else [
+            f"Association: every estimator fed through `{table.association}` instead of the data sets' ids, the "
+            "building's clutter detections included (`bench.core.association`; these runs are not cached).", ""]),
         *evaluation_lines(table.evaluation),
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
