@@ -232,3 +232,16 @@ def test_table2_through_an_associator_feeds_every_row_through_the_stage_on_the_c
     assert "each averaged over the seeds" in text
     data = json.loads((tmp_path / "table2.json").read_text())
     assert data["association"] == "jcbb" and data["simulated"]["rows"][0]["association"]["precision"] > 0
+
+
+def test_a_sweep_through_an_associator_scores_every_cell(scenario, tmp_path: Path, capsys):
+    out = tmp_path / "sweep"
+    assert main(["sweep", "--association", "nn", "--lights", "1", "--seeds", "1", "--steps", "20", "--estimator",
+                 "ekf", "--workers", "1", "--out", str(out), "--cache", str(scenario.cache_dir)]) == 0
+    data = json.loads((out / "light_ablation.json").read_text())
+    assert data["association"] == "nn" and len(data["cells"]) == 2
+    for cell in data["cells"]:
+        (row,) = cell["rows"]
+        assert row["name"] == "ekf+nn" and row["association"]["paired"] > 0 and row["rmse_mean"] is not None
+    text = (out / "light_ablation.md").read_text()
+    assert "Association: every row fed through `nn`" in text and "| ekf+nn (huber:3, light 1, filter off) |" in text

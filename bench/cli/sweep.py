@@ -9,7 +9,9 @@ from pathlib import Path
 
 from bench.cli.building import light, run_cache_of, scenario_of, simulation_options
 from bench.cli.exits import damaged, failures
-from bench.cli.options import estimator_names, evaluation_of, evaluation_options, out_of, robust_option
+from bench.cli.options import (association_option, estimator_names, evaluation_of, evaluation_options, out_of,
+                               robust_option)
+from bench.core.association import GIVEN, fed_through
 from bench.core.errors import ConfigError
 from bench.experiments.grid import read_grid
 from bench.experiments.sweep import DEFAULT_LIGHTS, run_sweep
@@ -26,6 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     simulation_options(parser, None, f"Monte Carlo seeds per cell (default {DEFAULT_SEEDS})")
     robust_option(parser, several=True)
     evaluation_options(parser)
+    association_option(parser, "each row")
     parser.add_argument("--grid", type=Path, metavar="GRID.toml",
                         help="run every combination of the axes this TOML file names (datasets, estimators and "
                              "their configurations, seeds, lights, filter, robust; README) instead of the axis "
@@ -45,15 +48,18 @@ def run(args: argparse.Namespace) -> int:
         names = list(grid.estimators)
         sweep = run_sweep(names, grid.building_lights, grid.seeds, scenario_of(args), args.workers, run_cache_of(args),
                           timeout=args.timeout, policies=grid.policies, filters=grid.filters, datasets=grid.files,
-                          evaluation=evaluation_of(args))
+                          evaluation=evaluation_of(args), association=args.association)
         stem, title = args.grid.stem, f"Grid {args.grid.name}"
     else:
         names = estimator_names(args)
         sweep = run_sweep(names, args.lights or DEFAULT_LIGHTS, args.seeds or DEFAULT_SEEDS, scenario_of(args),
                           args.workers, run_cache_of(args), timeout=args.timeout,
-                          policies=list(dict.fromkeys(args.robust)), evaluation=evaluation_of(args))
+                          policies=list(dict.fromkeys(args.robust)), evaluation=evaluation_of(args),
+                          association=args.association)
         stem, title = STEM, TITLE
     damaged(sweep.cache_notes)
+    if args.association != GIVEN:  # the rows as the stage names them
+        names = [name for name, _, _ in fed_through(names, args.association, DEFAULT)]
     written = write_sweep(sweep, names, out, args.command, stem, title)
     print(markdown(sweep, names, args.command, title, stem), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)

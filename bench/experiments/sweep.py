@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
+from bench.core.association import GIVEN, fed_through
 from bench.core.jobs import EstimatorSpec, run_all
 from bench.core.metrics import Evaluation
 from bench.core.relative_error import RelativeError
@@ -107,38 +108,43 @@ class Sweep:
     records: tuple[RunRecord, ...] = ()
     datasets: tuple[tuple[str, str, Section], ...] = ()
     evaluation: Evaluation = Evaluation()  # the alignment and RPE distances every row is measured under
+    association: str = GIVEN  # the associator every row was fed through, or the given ids
 
 
 def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2, base: Scenario | None = None,
               workers: int | None = None, cache: RunCache | None = None, timeout: float | None = None,
               policies: Sequence[Robust] = (DEFAULT,), filters: Sequence[bool] = (True, False),
-              datasets: Sequence[str] = (), evaluation: Evaluation = Evaluation()) -> Sweep:
+              datasets: Sequence[str] = (), evaluation: Evaluation = Evaluation(), association: str = GIVEN) -> Sweep:
     """Every (light, filter, policy) cell's rows, and each data set of `datasets` (loader specs,
     `bench.data.load`) under each policy, measured under `evaluation`; each policy's runs share
     one pool (and all the run cache), each run limited to `timeout` seconds (None: no limit).
-    With no light, only the data sets run."""
+    With no light, only the data sets run. With an `association` other than GIVEN every row is
+    fed through that associator (`bench.core.association.fed_through`; the building's clutter
+    included; not cached)."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in filters]
     streams = [sc.stream() for sc in scenarios]
     seed_list = list(range(seeds))
-    sources = [src for sc, st in zip(scenarios, streams) for src in sc.sources(st, seed_list)]
+    sources = [src for sc, st in zip(scenarios, streams) for src in sc.sources(st, seed_list, association != GIVEN)]
     sources += [SpecSource(d) for d in datasets]
     labels = [f"light {sc.light:g} filter {'on' if sc.use_filter else 'off'} seed {s}"
               for sc in scenarios for s in seed_list] + list(datasets)
     cells, computed, cached, notes, records, files = [], 0, 0, [], [], []
     for robust in policies:
-        outcome = run_all(sources, names, cache=cache, workers=workers, timeout=timeout, label=f"sweep {robust}",
+        specs = names if association == GIVEN else fed_through(names, association, robust)
+        outcome = run_all(sources, specs, cache=cache, workers=workers, timeout=timeout, label=f"sweep {robust}",
                           names=labels, robust=robust)
         computed, cached = computed + outcome.computed, cached + outcome.cached
         notes = list(outcome.cache_notes)  # the cache's list, over every policy so far
         for k, (sc, stream) in enumerate(zip(scenarios, streams)):
             benchmarks = outcome.benchmarks[k * seeds : (k + 1) * seeds]
-            sec = section(simulated_title(sc, seeds), "ground truth", seed_list, names, benchmarks, evaluation)
+            sec = section(simulated_title(sc, seeds), "ground truth", seed_list, specs, benchmarks, evaluation)
             cells.append(Cell(sc.light, sc.use_filter, str(robust), stream.config_hash[:16], stream.totals(), sec.rows,
                               sec.against_paper))
             for seed, bench in zip(seed_list, benchmarks):
                 records += records_of(bench, BUILDING, str(robust), sc.light, sc.use_filter, seed, evaluation)
         for d, bench in zip(datasets, outcome.benchmarks[len(scenarios) * seeds:]):
-            files.append((d, str(robust), section(d, bench.reference_text, [0], names, [bench], evaluation)))
+            files.append((d, str(robust), section(d, bench.reference_text, [0], specs, [bench], evaluation)))
             records += records_of(bench, d, str(robust), evaluation=evaluation)
-    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files), evaluation)
+    return Sweep(tuple(cells), seeds, computed, cached, tuple(notes), tuple(records), tuple(files), evaluation,
+                 association)

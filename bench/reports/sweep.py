@@ -10,12 +10,14 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+from bench.core.association import GIVEN
 from bench.core.jobs import EstimatorSpec, spec_name
 from bench.core.machine import machine_line
 from bench.experiments.sweep import Cell, Sweep
 from bench.experiments.table2 import PAPER_ESTIMATOR
 from bench.reports.figures import legend_outside, plot_estimators
 from bench.reports.files import save_figure
+from bench.reports.run import association_lines
 from bench.reports.table2 import evaluation_lines, rpe_cells, runs_text, section_md
 
 TITLE = "Light ablation: RMSE against light intensity, filter on and off"
@@ -30,8 +32,14 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str, title: str 
              *evaluation_lines(sweep.evaluation),
              f"Every run is a row of `{stem}_runs.csv` and `{stem}_runs.jsonl` beside this file (a column per "
              "axis, then its metrics: ready for pandas).", ""]
+    if sweep.association != GIVEN:
+        lines += [f"Association: every row fed through `{sweep.association}` instead of the ids, the building's "
+                  "clutter detections included (`bench.core.association`; these runs are not cached).", ""]
     if sweep.cells:
         lines += _cells_md(sweep, names)
+        lines += association_lines([(f"{r.name} ({c.robust}, light {c.light:g}, filter {'on' if c.use_filter else 'off'})",
+                                     r.association) for c in sweep.cells for r in c.rows if r.association is not None],
+                                   ", each averaged over the cell's seeds") + [""]
     for dataset, policy, section in sweep.datasets:
         lines += [f"## {dataset}, policy `{policy}`", ""] + section_md(section)
     return "\n".join(lines) + "\n"
