@@ -37,9 +37,10 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str, title: str 
                   "clutter detections included (`bench.core.association`; these runs are not cached).", ""]
     if sweep.cells:
         lines += _cells_md(sweep, names)
-        lines += association_lines([(f"{r.name} ({c.robust}, light {c.light:g}, filter {'on' if c.use_filter else 'off'})",
-                                     r.association) for c in sweep.cells for r in c.rows if r.association is not None],
-                                   ", each averaged over the cell's seeds") + [""]
+        scored = association_lines([(f"{r.name} ({c.robust}, light {c.light:g}, filter {'on' if c.use_filter else 'off'})",
+                                      r.association) for c in sweep.cells for r in c.rows if r.association is not None],
+                                   ", each averaged over the cell's seeds")
+        lines += scored + [""] if scored else []
     for dataset, policy, section in sweep.datasets:
         lines += [f"## {dataset}, policy `{policy}`", ""] + section_md(section)
     return "\n".join(lines) + "\n"
