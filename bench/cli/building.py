@@ -9,19 +9,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bench.cli.options import estimator_option, positive_int, timeout_option, workers_option, writable
+from bench.cli.options import estimator_option, number, positive_int, timeout_option, workers_option, writable
 from bench.core.run_cache import RunCache
 from bench.sim.building import DEFAULT_LIGHT
 
 
 def light(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"light must be a number >= 0, got {text!r}") from None
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"light must be >= 0, got {text}")
-    return value
+    return number(text, lambda v: v >= 0, "light must be a number >= 0", "light must be >= 0")
 
 
 def light_options(parser: argparse.ArgumentParser) -> None:

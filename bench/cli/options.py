@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 
@@ -54,14 +54,21 @@ def positive_int(text: str) -> int:
     return value
 
 
-def seconds(text: str) -> float:
+def number(text: str, fits: Callable[[float], bool], not_a_number: str, out_of_range: str) -> float:
+    """`text` as a float that `fits`, else the argparse error "<not_a_number>, got 'text'" or
+    "<out_of_range>, got text"."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text}")
+        raise argparse.ArgumentTypeError(f"{not_a_number}, got {text!r}") from None
+    if not fits(value):
+        raise argparse.ArgumentTypeError(f"{out_of_range}, got {text}")
     return value
+
+
+def seconds(text: str) -> float:
+    return number(text, lambda v: 0 < v < float("inf"), "must be a number of seconds > 0",
+                  "must be a number of seconds > 0")
 
 
 def distances(text: str) -> tuple[float, ...]:
@@ -173,13 +180,8 @@ def association_name(value: str) -> str:
 
 def share(text: str) -> float:
     """A share (of the detections, for synthetic clutter): a finite number >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"clutter share must be a number >= 0, got {text!r}") from None
-    if not 0 <= value < float("inf"):
-        raise argparse.ArgumentTypeError(f"clutter share must be a finite number >= 0, got {text}")
-    return value
+    return number(text, lambda v: 0 <= v < float("inf"), "clutter share must be a number >= 0",
+                  "clutter share must be a finite number >= 0")
 
 
 def timeout_option(parser: argparse.ArgumentParser) -> None:
