@@ -5,8 +5,8 @@ them; a detection that no landmark explains, and that lies near none (`NEW_GATE`
 ambiguous), starts a tentative landmark, which becomes map only once seen `confirm` times near
 the same place within `expire` frames of each other, so that clutter seen once never does (the
 sighting that confirms it is fed to the estimator, the earlier ones are not: on the building
-that costs the filters dearly, see the README). The truth (a detection's ground-truth id, -1 for clutter) is used for
-scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
+that costs the filters dearly, see the README). The truth (a detection's ground-truth id, -1
+for clutter) is used for scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
 through the stage (`vslam-bench run --association`).
 
 Landmarks made here get ids of their own, counted from 0, unrelated to the truth's.
@@ -18,15 +18,15 @@ import functools
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from associators import Association, Detected, Predicted
-from associators.gates import gate
+from associators.gates import gate, individual
 from associators.problem import NONE
 from associators.registry import get
-from bench.core.dataset import Dataset, StepsBuilder
+from bench.core.dataset import Dataset
 from bench.core.runner import named_spec
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many, observe_many
@@ -50,9 +50,12 @@ BEARING_MARGIN = 0.2  # rad
 @dataclass
 class _Tentative:
     xy: np.ndarray  # world frame, the mean of its sightings
-    seen: int
     last: int  # frame
-    truths: list[int]  # the ground-truth ids of its sightings (scoring only)
+    truths: list[int]  # the ground-truth ids of its sightings, one per sighting (scoring only)
+
+    @property
+    def seen(self) -> int:
+        return len(self.truths)
 
 
 @dataclass
@@ -80,10 +83,28 @@ class Scoring:
             counts.setdefault(lid, Counter())[t] += 1
         return counts
 
+    @staticmethod
+    def _identities(counts: dict[int, Counter], made: dict) -> dict[int, int]:
+        return {lid: min(c, key=lambda t: (-c[t], t)) for lid, c in counts.items() if lid in made}
+
     def identities(self) -> dict[int, int]:
         """Landmark -> the true id (-1 clutter) it stands for: its detections' most common (the
         lower id on a tie)."""
-        return {lid: min(c, key=lambda t: (-c[t], t)) for lid, c in self._counts().items() if lid in self.made}
+        return self._identities(self._counts(), self.made)
+
+    def _correct(self, who: dict[int, int]) -> int:
+        return sum(1 for lid, t in self.pairs if t != NONE and who.get(lid, NONE) == t)
+
+    def _findable(self, who: dict[int, int]) -> int:
+        first: dict[int, int] = {}
+        for lid, t in who.items():
+            if t != NONE:
+                first[t] = min(first.get(t, self.made[lid][0]), self.made[lid][0])
+        return sum(1 for frame, t in self.sightings if t in first and frame > first[t])
+
+    def _merged(self, counts: dict[int, Counter], who: dict[int, int]) -> int:
+        return sum(1 for lid, c in counts.items()
+                   if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid])))
 
     @property
     def paired(self) -> int:
@@ -91,44 +112,35 @@ class Scoring:
 
     @property
     def correct(self) -> int:
-        who = self.identities()
-        return sum(1 for lid, t in self.pairs if t != NONE and who.get(lid, NONE) == t)
+        return self._correct(self.identities())
 
     @property
     def findable(self) -> int:
-        first: dict[int, int] = {}
-        for lid, t in self.identities().items():
-            if t != NONE:
-                first[t] = min(first.get(t, self.made[lid][0]), self.made[lid][0])
-        return sum(1 for frame, t in self.sightings if t in first and frame > first[t])
+        return self._findable(self.identities())
 
     @property
     def precision(self) -> float | None:
-        return self.correct / self.paired if self.paired else None
+        return self.summary()["precision"]
 
     @property
     def recall(self) -> float | None:
-        findable = self.findable
-        return self.correct / findable if findable else None
+        return self.summary()["recall"]
 
     @property
     def from_clutter(self) -> int:
         """Landmarks made from clutter."""
-        return sum(1 for t in self.identities().values() if t == NONE)
+        return self.summary()["from_clutter"]
 
     @property
     def duplicated(self) -> int:
         """Landmarks beyond the first standing for the same true landmark."""
-        identities = [t for t in self.identities().values() if t != NONE]
-        return len(identities) - len(set(identities))
+        return self.summary()["duplicated"]
 
     @property
     def merged(self) -> int:
         """Landmarks paired with a true landmark besides their identity `merge_count` times or
         more (a stray pair or two is a loss of precision, not two landmarks in one)."""
-        who = self.identities()
-        return sum(1 for lid, c in self._counts().items()
-                   if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid])))
+        return self.summary()["merged"]
 
     def links(self) -> np.ndarray:
         """Every pair as a line to draw (K, 6): frame, the detection's x, y, the landmark's
@@ -140,12 +152,17 @@ class Scoring:
 
     def summary(self) -> dict[str, float | int | None]:
         """The score as plain numbers (a run's `association`, its reports): with the associator's
-        median and 99th-percentile milliseconds per frame and the frames it ran out of budget."""
+        median and 99th-percentile milliseconds per frame and the frames it ran out of budget.
+        The identities are worked out once for all of them."""
+        counts = self._counts()
+        who = self._identities(counts, self.made)
+        correct, findable, paired = self._correct(who), self._findable(who), self.paired
+        standing = [t for t in who.values() if t != NONE]
         ms = 1e3 * np.asarray(self.seconds)
-        return {"precision": self.precision, "recall": self.recall, "paired": self.paired,
-                "landmarks": len(self.made), "from_clutter": self.from_clutter, "duplicated": self.duplicated,
-                "merged": self.merged, "frames": len(ms),
-                "median_ms": float(np.median(ms)) if len(ms) else None,
+        return {"precision": correct / paired if paired else None, "recall": correct / findable if findable else None,
+                "paired": paired, "landmarks": len(self.made), "from_clutter": len(who) - len(standing),
+                "duplicated": len(standing) - len(set(standing)), "merged": self._merged(counts, who),
+                "frames": len(ms), "median_ms": float(np.median(ms)) if len(ms) else None,
                 "p99_ms": float(np.quantile(ms, 0.99)) if len(ms) else None, "exhausted": self.exhausted}
 
 
@@ -189,8 +206,9 @@ class Associating:
             self.seen_bearing = max(self.seen_bearing, float(np.max(np.abs(np.arctan2(xy[:, 1], xy[:, 0])))))
         near = self._in_view(pose)
         z, s = self.estimator.predicted(near)
+        predicted, detected = Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov)
         start = time.perf_counter()
-        found = self.associate(Predicted(np.array(near, dtype=np.int64), z, s), Detected(xy, cov))
+        found = self.associate(predicted, detected)
         if len(xy):
             self.score.seconds.append(time.perf_counter() - start)
         self.score.exhausted += int(found.exhausted)
@@ -198,7 +216,7 @@ class Associating:
         self._score(found.ids, truth)
         world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
         self._draw(found.ids, near, z, world, pose)
-        near_one = self._near_a_landmark(z, s, xy, cov)
+        near_one = self._near_a_landmark(predicted, detected)
         for i, lid in enumerate(found.ids):
             if lid != NONE:
                 self.where[lid] = world[i]
@@ -214,16 +232,12 @@ class Associating:
         self.frame += 1
         return out
 
-    def _near_a_landmark(self, z: np.ndarray, s: np.ndarray, xy: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    def _near_a_landmark(self, predicted: Predicted, detected: Detected) -> np.ndarray:
         """Per detection, whether it lies inside some predicted landmark's wide gate: left unpaired
         there it is ambiguous, neither that landmark nor a new one."""
-        if self.new_gate is None or not len(z) or not len(xy):
-            return np.zeros(len(xy), bool)
-        blocks = np.stack([s[2 * j:2 * j + 2, 2 * j:2 * j + 2] for j in range(len(z))])
-        d = xy[:, None, :] - z[None, :, :]
-        total = blocks[None, :, :, :] + cov[:, None, :, :]
-        d2 = np.einsum("nmi,nmi->nm", d, np.linalg.solve(total, d[..., None])[..., 0])
-        return np.min(d2, axis=1) <= self.new_gate
+        if self.new_gate is None or not len(predicted.ids) or not len(detected.z):
+            return np.zeros(len(detected.z), bool)
+        return np.min(individual(predicted, detected), axis=1) <= self.new_gate
 
     def _in_view(self, pose: np.ndarray) -> list[int]:
         """The landmarks whose last place lies within the sensor's reach so far from `pose`."""
@@ -242,11 +256,11 @@ class Associating:
         dist = [np.hypot(*(t.xy - world)) for t in self.tentative]
         k = int(np.argmin(dist)) if dist else -1
         if k < 0 or dist[k] > radius or self.tentative[k].last == self.frame:
-            self.tentative.append(_Tentative(world, 1, self.frame, [truth]))
+            self.tentative.append(_Tentative(world, self.frame, [truth]))
             k = len(self.tentative) - 1
         else:
             t = self.tentative[k]
-            t.xy, t.seen, t.last = (t.xy * t.seen + world) / (t.seen + 1), t.seen + 1, self.frame
+            t.xy, t.last = (t.xy * t.seen + world) / (t.seen + 1), self.frame
             t.truths.append(truth)
         if self.tentative[k].seen < self.confirm:
             return None
@@ -275,8 +289,8 @@ class Associated:
     """An estimator fed through the association stage, as an estimator: update() takes the
     observations as a data set gives them (their ids the truth, for the score only) and hands
     the estimator the stage's; landmarks() names each landmark after the true one it stands for
-    (`Scoring.identities`; the first made of each: those of clutter, and later duplicates, are left out,
-    and counted by the score), so a run's metrics compare its map with the truth as a run on
+    (`Scoring.identities`; the first made of each: those of clutter, and later duplicates, are
+    left out, and counted by the score), so a run's metrics compare its map with the truth as a run on
     the given ids does. Everything else is the estimator's own (`inner`)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
@@ -330,8 +344,7 @@ def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:
     bearing), each with the covariance of one of that step's detections (of the data set's,
     where it has none), put among them at random places (theirs kept in order). Seeded by
     `seed`: the same data set and share give the same clutter. A data set for an association
-    stage only (its -1 ids are clutter to the score); its meta, side information per
-    observation, is left out."""
+    stage only (its -1 ids are clutter to the score; `Dataset.with_observations`)."""
     if not (np.isfinite(share) and share >= 0):
         raise ValueError(f"clutter share must be >= 0, got {share}")
     everything = [*dataset.initial_observations, *(o for s in dataset.steps for o in s.observations)]
@@ -356,14 +369,7 @@ def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:
         real, fake = iter(observations), iter(junk)
         return tuple(next(fake) if is_junk else next(real) for is_junk in slots)
 
-    built = StepsBuilder()
-    initial = cluttered(dataset.initial_observations)
-    for step in dataset.steps:
-        built.step(step.odometry)
-        for o in cluttered(step.observations):
-            built.observe(o)
-    return replace(dataset, name=f"{dataset.name} +{share:.0%} clutter", steps=built.build(),
-                   initial_observations=initial, meta={})
+    return dataset.with_observations(cluttered, name=f"{dataset.name} +{share:.0%} clutter")
 
 
 def _fed(factory: Callable[[], object], associate: str) -> Associated:

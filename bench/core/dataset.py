@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import hashlib
 from array import array
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, TypeVar, overload
 
@@ -278,21 +278,27 @@ class Dataset:
             ids.update(o.landmark for o in s.observations)
         return ids
 
+    def with_observations(self, change: Callable[[Sequence[Observation]], Sequence[Observation]],
+                          name: str | None = None) -> Dataset:
+        """This data set with each step's observations (and the initial ones) replaced by
+        `change` of them, in step order, odometry and truth kept (renamed `name` if given). Its
+        meta, side information per observation, is left out: it would no longer match."""
+        built = StepsBuilder()
+        initial = tuple(change(self.initial_observations))
+        for step in self.steps:
+            built.step(step.odometry)
+            for o in change(step.observations):
+                built.observe(o)
+        return replace(self, name=self.name if name is None else name, steps=built.build(),
+                       initial_observations=initial, meta={})
+
     def identified(self) -> Dataset:
         """This data set without its clutter (observations of ids < 0, as a stream that keeps it
         has them): what the given ids hand an estimator, and what its batch reference is solved
         on; itself when it has none."""
-        if all(o.landmark >= 0 for o in self.initial_observations) and all(
-                o.landmark >= 0 for s in self.steps for o in s.observations):
+        if min(self.landmark_ids(), default=0) >= 0:
             return self
-        built = StepsBuilder()
-        for step in self.steps:
-            built.step(step.odometry)
-            for o in step.observations:
-                if o.landmark >= 0:
-                    built.observe(o)
-        return replace(self, steps=built.build(),
-                       initial_observations=tuple(o for o in self.initial_observations if o.landmark >= 0), meta={})
+        return self.with_observations(lambda observations: [o for o in observations if o.landmark >= 0])
 
     def stream_hash(self) -> str:
         """A short SHA-256 of every number an estimator sees: equal hashes, equal inputs."""

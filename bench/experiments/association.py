@@ -13,9 +13,10 @@ the batch optimum on its ids). `run_association` returns an `AssociationResult`;
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from bench.core.association import GIVEN, fed_through, with_clutter
+from bench.core.dataset import Dataset
 from bench.core.jobs import Built, run_all
 from bench.core.runner import Benchmark, evaluate
 from bench.data import load
@@ -117,35 +118,36 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     Victoria Park (if `victoria`); `base` the scenario whose route and caches are used (its
     light replaced)."""
     base = base or Scenario()
-    plain: list[tuple[str, object]] = []  # (section, the data set the given ids run on)
-    cluttered: list[tuple[str, object]] = []  # (section, the data set the associators run on)
+    plain: list[tuple[str, Dataset]] = []  # (section, the data set the given ids run on)
+    # (section, the given ids' section beside it, the data set the associators run on)
+    cluttered: list[tuple[str, str, Dataset]] = []
     for light in lights:
-        scenario = Scenario(light=light, use_filter=base.use_filter, cache_dir=base.cache_dir, max_steps=base.max_steps)
-        plain.append((building_title(light), scenario.dataset(0)))
+        scenario = replace(base, light=light)
+        title = building_title(light)
+        plain.append((title, scenario.dataset(0)))
         everything = scenario.dataset(0, clutter=True)
-        cluttered.append((building_title(light), everything))
+        cluttered.append((title, title, everything))
         if light == TARGET_LIGHT:
-            cluttered += [(building_title(light, share), with_clutter(everything, share)) for share in shares]
+            cluttered += [(building_title(light, share), title, with_clutter(everything, share)) for share in shares]
     if victoria:
         park = load(VICTORIA)
         plain.append(("Victoria Park", park))
-        cluttered.append(("Victoria Park", park))
+        cluttered.append(("Victoria Park", "Victoria Park", park))
     specs = [spec for associator in associators for spec in fed_through(names, associator, robust)]
     given = run_all([Built(d) for _, d in plain], list(names), workers=workers, timeout=timeout, label="association",
                     names=[s for s, _ in plain], robust=robust).benchmarks
-    fed = run_all([Built(d) for _, d in cluttered], specs, workers=workers, timeout=timeout, label="association",
-                  names=[s for s, _ in cluttered], robust=robust).benchmarks
+    fed = run_all([Built(d) for *_, d in cluttered], specs, workers=workers, timeout=timeout, label="association",
+                  names=[s for s, *_ in cluttered], robust=robust).benchmarks
     given_rmse: dict[str, dict[str, float | None]] = {}
     rows: list[AssociationRow] = []
     for (section, _), benchmark in zip(plain, given):
         section_rows = _rows(section, benchmark, names, [GIVEN], {})
         given_rmse[section] = {r.estimator: r.rmse for r in section_rows}
         rows += section_rows
-    for (section, _), benchmark in zip(cluttered, fed):
-        base_section = section.split(", +")[0]
-        rows += _rows(section, benchmark, names, associators, given_rmse.get(base_section, {}))
-    sections = tuple(dict.fromkeys([s for s, _ in plain] + [s for s, _ in cluttered]))
+    for (section, plain_section, _), benchmark in zip(cluttered, fed):
+        rows += _rows(section, benchmark, names, associators, given_rmse[plain_section])
+    sections = tuple(dict.fromkeys([s for s, _ in plain] + [s for s, *_ in cluttered]))
     ordered = sorted(rows, key=lambda r: (sections.index(r.section), r.associator != GIVEN,
                                           list(associators).index(r.associator) if r.associator in associators else -1))
-    hashes = {section: d.stream_hash() for section, d in cluttered}
+    hashes = {section: benchmark.stream_hash for (section, *_), benchmark in zip(cluttered, fed)}
     return AssociationResult(tuple(ordered), sections, base.max_steps, hashes)
