@@ -40,6 +40,20 @@ def available() -> list[str]:
     return list(BUILTINS) + sorted(_plugins())
 
 
+def _unknown(name: str) -> UnknownAssociatorError:
+    return UnknownAssociatorError(f"unknown associator {name!r}; known: {', '.join(available())}")
+
+
+def target(name: str) -> str:
+    """Where `name` is defined, as "module:attribute" (a built-in's or a plug-in's entry point)."""
+    if name in BUILTINS:
+        return BUILTINS[name]
+    plugin = _plugins().get(name)
+    if plugin is None:
+        raise _unknown(name)
+    return plugin.value
+
+
 def get(name: str) -> Associator:
     """The associator registered under `name`."""
     if name in BUILTINS:
@@ -47,5 +61,5 @@ def get(name: str) -> Associator:
         return getattr(importlib.import_module(module), attr)
     plugin = _plugins().get(name)
     if plugin is None:
-        raise UnknownAssociatorError(f"unknown associator {name!r}; known: {', '.join(available())}")
+        raise _unknown(name)
     return plugin.load()

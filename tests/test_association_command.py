@@ -26,3 +26,24 @@ def test_the_association_command_writes_every_section_and_judges_the_targets(tmp
     assert float(target["precision"]) == float(f"{score['precision']:.4g}")  # the same run, the same score
     jcbb = [cells for a, cells in rows if a == "jcbb"]
     assert float(jcbb[0].split("|")[0]) == round(score["precision"], 4)
+
+
+def test_the_association_command_again_reads_its_runs_from_the_run_cache(tmp_path, capsys):
+    cache = tmp_path / "cache"
+    args = ["association", "--estimator", "ekf", "--associator", "nn", "--lights", "1", "--shares", "--no-victoria",
+            "--steps", "20", "--cache", str(cache), "--workers", "1"]
+    assert main([*args, "--out", str(tmp_path / "first")]) == 0
+    assert "read from the run cache" not in capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "again")]) == 0
+    # the given ids' run, then the one fed through nn: each pool says what it read
+    assert capsys.readouterr().err.count("association: 1 of 1 runs read from the run cache") == 2
+    first, again = ((tmp_path / d / "association.md").read_text() for d in ("first", "again"))
+    assert "Runs: 2, 2 computed by this command." in first
+    assert "Runs: 2, 0 computed by this command, 2 read from the run cache" in again
+
+    def table(text: str) -> list[str]:
+        return [line for line in text.splitlines() if line.startswith("| ekf |")]
+
+    assert table(first) == table(again) and len(table(first)) == 2  # the same numbers, timings included
+    assert main([*args, "--out", str(tmp_path / "forced"), "--recompute"]) == 0
+    assert "Runs: 2, 2 computed by this command." in (tmp_path / "forced" / "association.md").read_text()

@@ -9,6 +9,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,9 +34,11 @@ NAME = "ekf"
 STREAM = "a" * 16
 
 
-def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True, every: int = 1) -> RunResult:
+def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True, every: int = 1,
+               associated: bool = False) -> RunResult:
     """A successful run as the runner returns it (no estimator needed): pose() recorded every
-    `every` steps (or not at all), with final covariances and NIS where recorded."""
+    `every` steps (or not at all), with final covariances and NIS where recorded; `associated`:
+    a run fed through the association stage, with its score and pairs."""
     rng = np.random.default_rng(n_steps)
     landmarks = {i: (rng.normal(size=2), np.eye(2) * (i + 1)) for i in (3, 7, 11)}
     steps = np.arange(0, n_steps + 1, every)
@@ -43,8 +46,11 @@ def run_result(n_steps: int = 6, seconds: float = 1.5, recorded: bool = True, ev
     covs = np.tile(np.eye(3), (len(steps), 1, 1)) if recorded else None
     final = np.tile(2 * np.eye(3), (n_steps + 1, 1, 1)) if recorded else None
     nis = np.column_stack([rng.uniform(0, 5, n_steps + 1), np.full(n_steps + 1, 4.0)]) if recorded else None
+    score = {"precision": 0.75, "recall": None, "paired": np.int64(8), "median_ms": np.float64(1.25)}
+    links = np.column_stack([np.arange(4), rng.normal(size=(4, 4)), [1, 0, 1, 1]])
     return RunResult(NAME, None, rng.normal(size=(n_steps + 1, 3)), landmarks, means, covs, seconds, n_steps,
-                     str(DEFAULT), None if every == 1 else steps, final, nis)
+                     str(DEFAULT), None if every == 1 else steps, final, nis,
+                     score if associated else None, links if associated else None)
 
 
 def assert_same(a: RunResult, b: RunResult) -> None:
@@ -93,6 +99,26 @@ def test_a_run_cache_entry_describes_itself_and_reads_back_identical(tmp_path):
     key, _ = stored(cache, "c" * 16, every_third)
     assert_same(cache.get(key, NAME), every_third)
     np.testing.assert_array_equal(cache.get(key, NAME).pose_steps, [0, 3, 6])
+    associated = run_result(associated=True)  # its numpy numbers come back as the numbers they are
+    key, _ = stored(cache, "d" * 16, associated)
+    back = cache.get(key, NAME)
+    assert_same(back, associated)
+    assert back.association == {"precision": 0.75, "recall": None, "paired": 8, "median_ms": 1.25}
+    assert type(back.association["paired"]) is int and back.association_links.shape == (4, 6)
+    assert not cache.unreadable
+
+
+def test_a_score_an_entry_cannot_hold_is_not_kept_and_a_forged_one_is_refused(tmp_path):
+    cache = RunCache(tmp_path)
+    odd = replace(run_result(associated=True), association={"precision": object()})
+    key = cache.key(NAME, STREAM, str(DEFAULT))
+    cache.put(key, odd)
+    assert cache.get(key, NAME) is None and not list(tmp_path.glob("*.npz")) and not cache.unreadable
+    for forged in ('["precision", 0.5]', '{"precision": "high"}', '{"precision": true}', "{not json"):
+        cache.unreadable.clear()
+        key, path = stored(cache, result=run_result(associated=True))
+        _rewritten(path, association=np.array(forged))
+        assert_refused(cache, key, path, "association")
 
 
 # -- damaged entries ----------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import pytest
 
 from bench.core import run_cache
 from bench.cli.main import main
+from bench.core.association import fed_through
 from bench.core.jobs import run_all
 from bench.data import SpecSource
 from bench.core.run_cache import RunCache, code_fingerprint
@@ -138,6 +139,43 @@ def test_the_fingerprint_finds_the_feeding_modules_by_module(tmp_path, monkeypat
     assert before != after
     monkeypatch.setattr(run_cache, "FEEDING_MODULES", ("no_such_module_here",))
     assert RunCache(tmp_path / "runs").key("ekf", "aaaa", "none") is None  # no source: not cached
+    code_fingerprint.cache_clear()
+
+
+def test_runs_fed_through_the_association_stage_are_cached_with_their_score(scenario, tmp_path):
+    cluttered = scenario.sources(scenario.stream(quiet=True), (0,), clutter=True)
+    cache_dir = tmp_path / "runs"
+    first = run_all(cluttered, fed_through(["ekf"], "nn", DEFAULT), cache=RunCache(cache_dir), workers=1)
+    again = run_all(cluttered, fed_through(["ekf"], "nn", DEFAULT), cache=RunCache(cache_dir), workers=1)
+    assert (first.computed, first.cached, again.computed, again.cached) == (1, 0, 0, 1)
+    (made,), (read,) = first.benchmarks[0].results, again.benchmarks[0].results
+    assert made.name == "ekf+nn" and made.association["paired"] > 0 and len(made.association_links) > 0
+    assert_same_run(made, read)
+    other = run_all(cluttered, fed_through(["ekf"], "jcbb", DEFAULT), cache=RunCache(cache_dir), workers=1)
+    assert (other.computed, other.cached) == (1, 0)  # another associator: another run
+    handed_in = fed_through([("ekf-factory", lambda: __import__("estimators").create("ekf"))], "nn", DEFAULT)
+    assert run_all(cluttered, handed_in, cache=RunCache(cache_dir), workers=1).computed == 1
+    assert len(list(cache_dir.glob("*.npz"))) == 2  # a factory handed in has no fingerprint: not kept
+    cache = RunCache(cache_dir)
+    assert len({cache.key("ekf", "aaaa", "none"), cache.key("ekf+nn", "aaaa", "none", "ekf", "nn"),
+                cache.key("ekf+jcbb", "aaaa", "none", "ekf", "jcbb")}) == 3
+    assert cache.key("ekf+no-such", "aaaa", "none", "ekf", "no-such") is None  # not an associator here
+
+
+@pytest.mark.parametrize("part", ["associator", "stage"])
+def test_the_fingerprint_follows_the_associator_and_the_stage(tmp_path, monkeypatch, part):
+    (tmp_path / "fp_assoc.py").write_text("GATE = 1\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    if part == "associator":
+        monkeypatch.setattr(run_cache, "associator_target", lambda name: "fp_assoc:associate")
+    else:
+        monkeypatch.setattr(run_cache, "ASSOCIATING_MODULES", ("fp_assoc",))
+    code_fingerprint.cache_clear()
+    plain, before = code_fingerprint("ekf"), code_fingerprint("ekf", "nn")
+    (tmp_path / "fp_assoc.py").write_text("GATE = 2\n")
+    code_fingerprint.cache_clear()
+    after = code_fingerprint("ekf", "nn")
+    assert code_fingerprint("ekf") == plain != before != after
     code_fingerprint.cache_clear()
 
 

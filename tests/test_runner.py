@@ -20,15 +20,16 @@ from estimators.models import compose, compose_jacobians, inverse_observe, obser
 
 def assert_same_run(a: RunResult, b: RunResult) -> None:
     """Two results of one run: the same name, policy, outcome, trajectory, map, recorded poses
-    (and their steps), final covariances and NIS, exactly."""
-    assert a.name == b.name and a.ok == b.ok and a.robust == b.robust
+    (and their steps), final covariances, NIS and association score and pairs, exactly."""
+    assert a.name == b.name and a.ok == b.ok and a.robust == b.robust and a.association == b.association
     np.testing.assert_array_equal(a.trajectory, b.trajectory)
     assert sorted(a.landmarks) == sorted(b.landmarks)
     for i in a.landmarks:
         np.testing.assert_array_equal(a.landmarks[i][0], b.landmarks[i][0])
         np.testing.assert_array_equal(a.landmarks[i][1], b.landmarks[i][1])
     for x, y in ((a.pose_means, b.pose_means), (a.pose_covariances, b.pose_covariances),
-                 (a.recorded_steps, b.recorded_steps), (a.final_covariances, b.final_covariances), (a.nis, b.nis)):
+                 (a.recorded_steps, b.recorded_steps), (a.final_covariances, b.final_covariances), (a.nis, b.nis),
+                 (a.association_links, b.association_links)):
         assert (x is None) == (y is None)
         if x is not None:
             np.testing.assert_array_equal(x, y)

@@ -9,10 +9,9 @@ from pathlib import Path
 
 import associators
 
-from bench.cli.building import light, scenario_of, stream_options
-from bench.cli.exits import failures
-from bench.cli.options import (estimator_names, estimator_option, out_of, robust_option, share, timeout_option,
-                               workers_option)
+from bench.cli.building import light, run_cache_of, run_options, scenario_of
+from bench.cli.exits import damaged, failures
+from bench.cli.options import estimator_names, estimator_option, out_of, robust_option, share
 from bench.experiments.association import ASSOCIATORS, CLUTTER_SHARES, ESTIMATORS, LIGHTS, run_association
 from bench.reports.association import write_association
 
@@ -29,9 +28,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-victoria", action="store_true", help="leave Victoria Park out")
     parser.add_argument("--no-filter", action="store_true", help="skip the light filter (ablation)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output directory (default results)")
-    stream_options(parser)
-    workers_option(parser, "worker processes of the Dask LocalCluster (default: CPU count)")
-    timeout_option(parser)
+    run_options(parser)
     robust_option(parser)
 
 
@@ -39,7 +36,9 @@ def run(args: argparse.Namespace) -> int:
     names = estimator_names(args, ESTIMATORS)
     out = out_of(args)
     result = run_association(names, args.associators or ASSOCIATORS, args.lights, args.shares, not args.no_victoria,
-                             scenario_of(args), workers=args.workers, timeout=args.timeout, robust=args.robust)
+                             scenario_of(args), workers=args.workers, timeout=args.timeout, robust=args.robust,
+                             cache=run_cache_of(args))
+    damaged(result.cache_notes)
     written = write_association(result, out, args.command)
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)
     return failures(result.failures)

@@ -169,7 +169,7 @@ def association_option(parser: argparse.ArgumentParser, where: str = "each such 
     parser.add_argument("--association", type=association_name, default=GIVEN,
                         help="given (default: the data set's ids) or an associator the estimators are fed through "
                              f"instead, the ids kept to score it ({', '.join(associators.available())} or a plug-in); "
-                             f"{where} is named ESTIMATOR+ASSOCIATOR and its run is not cached")
+                             f"{where} is named ESTIMATOR+ASSOCIATOR")
 
 
 def association_name(value: str) -> str:

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         stem, title = STEM, TITLE
     damaged(sweep.cache_notes)
     if args.association != GIVEN:  # the rows as the stage names them
-        names = [name for name, _, _ in fed_through(names, args.association, DEFAULT)]
+        names = [spec.name for spec in fed_through(names, args.association, DEFAULT)]
     written = write_sweep(sweep, names, out, args.command, stem, title)
     print(markdown(sweep, names, args.command, title, stem), end="")
     print(f"wrote {len(written)} files under {out}", file=sys.stderr)

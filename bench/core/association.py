@@ -19,6 +19,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -376,12 +377,26 @@ def _fed(factory: Callable[[], object], associate: str) -> Associated:
     return Associated(factory(), associate)
 
 
-def fed_through(names: Sequence, associate: str, robust) -> list[tuple[str, Callable[[], Associated], str]]:
-    """(NAME+ASSOCIATOR, factory, policy) for each estimator of `names` (registry names, built
-    under the outlier policy `robust`, which its row shows, or (name, factory) pairs) fed
-    through the association stage with `associate`: specs the runner takes."""
+class Fed(NamedTuple):
+    """A run spec of an estimator fed through the association stage, as the runner takes it
+    ((name, factory, policy): `named_spec`), with what the run cache keys it by: the registry
+    estimator (None for a factory handed in, which has no code fingerprint and is not cached)
+    and the associator's registry name."""
+
+    name: str
+    factory: Callable[[], Associated]
+    policy: str
+    estimator: str | None
+    associator: str
+
+
+def fed_through(names: Sequence, associate: str, robust) -> list[Fed]:
+    """A `Fed` spec NAME+ASSOCIATOR for each estimator of `names` (registry names, built under
+    the outlier policy `robust`, which its row shows, or (name, factory) pairs) fed through the
+    association stage with `associate`."""
     specs = []
     for spec in names:
         name, factory, policy = named_spec(spec, robust)
-        specs.append((f"{name}+{associate}", functools.partial(_fed, factory, associate), policy))
+        specs.append(Fed(f"{name}+{associate}", functools.partial(_fed, factory, associate), policy,
+                         spec if isinstance(spec, str) else None, associate))
     return specs

@@ -29,14 +29,15 @@ from typing import Protocol
 
 from bench.core.dataset import Dataset
 from bench.core import engine
+from bench.core.association import Fed
 from bench.core.run_cache import RunCache
 from bench.core.errors import Interrupted
 from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
                                named_spec, needs_batch, run_one)
 from estimators.robust import DEFAULT, Robust
 
-EstimatorSpec = str | tuple[str, Factory] | tuple[str, Factory, str]  # a registry name, (name, factory), or
-# (name, factory, policy): see `named_spec`
+EstimatorSpec = str | tuple[str, Factory] | tuple[str, Factory, str] | Fed  # a registry name, (name, factory),
+# (name, factory, policy) or one fed through the association stage: see `named_spec`
 
 
 def spec_name(spec: EstimatorSpec) -> str:
@@ -85,6 +86,17 @@ def _crashed(spec: EstimatorSpec, robust: Robust, reason: str) -> RunResult:
     return RunResult(name, reason, None, None, None, None, 0.0, 0, policy)
 
 
+def _cache_key(cache: RunCache, spec: EstimatorSpec, stream: str, robust: Robust) -> str | None:
+    """The run cache's key of `spec`'s run on the stream hashed `stream`: a registry name, or
+    one fed through the association stage (`Fed`); None for a factory handed in."""
+    policy = named_spec(spec, robust)[2]
+    if isinstance(spec, str):
+        return cache.key(spec, stream, policy)
+    if isinstance(spec, Fed) and spec.estimator is not None:
+        return cache.key(spec.name, stream, policy, spec.estimator, spec.associator)
+    return None
+
+
 def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache: RunCache | None = None,
             workers: int | None = None, timeout: float | None = None, label: str = "runs",
             names: Sequence[str] | None = None, progress: str = "never", robust: Robust = DEFAULT) -> Outcome:
@@ -113,7 +125,7 @@ def run_all(sources: Sequence[Source], specs: Sequence[EstimatorSpec], *, cache:
             stream = data.stream_hash()  # once per data set: it reads every number of it
             for spec in [*specs, *([REFERENCE_ESTIMATOR] if needs_batch(data, spec_names) else [])]:
                 name = spec_name(spec)
-                key = cache.key(name, stream, named_spec(spec, robust)[2]) if isinstance(spec, str) else None
+                key = _cache_key(cache, spec, stream, robust)
                 hit = cache.get(key, name)
                 if hit is not None:
                     results[(i, name)] = hit

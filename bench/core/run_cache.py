@@ -4,12 +4,16 @@ already made instead of repeating minutes of identical arithmetic; `--recompute`
 
 Key: SHA-256 of the stream hash, the estimator's registry name, the outlier policy it ran under
 (`bench.core.runner.policy_of`: "ignored" for one that ignores policies, so one run serves them
-all) and its code fingerprint: every
-source file of the package that defines it (a plug-in's own package), of `estimators/` and of
-the runner and the feeding loop (`FEEDING_MODULES`, found by module), and the versions of Python, numpy and gtsam and the machine type. Any edit to that
-code, another stream, another version: another key. Only registry names are cached (a factory
-handed in from Python has no fingerprint) and only successful runs (a failure is run again, so
-a transient error cannot stick).
+all) and its code fingerprint: every source file of the package that defines it (a plug-in's
+own package), of `estimators/` and of the runner and the feeding loop (`FEEDING_MODULES`, found
+by module), and the versions of Python, numpy and gtsam and the machine type. A registry
+estimator fed through the association stage with a registry associator
+(`bench.core.association.Fed`, name ESTIMATOR+ASSOCIATOR) adds the associator's package, the
+`associators/` library and the stage (`ASSOCIATING_MODULES`) to its fingerprint, and its entry
+holds the run's association score and pairs. Any edit to that code, another stream, another
+version: another key. Only registry names are cached (a factory handed in from Python has no
+fingerprint) and only successful runs (a failure is run again, so a transient error cannot
+stick).
 
 Entries are .npz files read without pickle that describe themselves: the key, the stream hash,
 the code fingerprint, the estimator's name, its policy and a SHA-256 of every array. A read verifies all of
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import platform
 import sys
 from dataclasses import dataclass
@@ -36,14 +41,17 @@ import numpy as np
 
 from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
 from bench.core.runner import RunResult, output_problem
+from associators.registry import target as associator_target
 from estimators.registry import target
 
 DEFAULT_RUN_CACHE = Path(".cache") / "runs"
-FORMAT = "runs-4"  # bump when the entry layout changes
+FORMAT = "runs-5"  # bump when the entry layout changes
 SOURCE_SUFFIXES = (".py", ".so", ".pyd")
 # The harness's modules that feed a data set to an estimator and record what it returns: the
 # runner and the data set's feeding loop (found by module, wherever the files lie).
 FEEDING_MODULES = ("bench.core.runner", "bench.core.dataset")
+# ... and for an estimator fed through the association stage, the stage itself
+ASSOCIATING_MODULES = ("bench.core.association",)
 
 
 def _package_files(module: str) -> list[Path]:
@@ -73,16 +81,22 @@ def _version(distribution: str) -> str:
 
 
 @lru_cache(maxsize=None)
-def code_fingerprint(name: str) -> str:
-    """The fingerprint of the code that runs registry estimator `name` (see the module docstring)."""
+def code_fingerprint(name: str, associator: str | None = None) -> str:
+    """The fingerprint of the code that runs registry estimator `name`, fed through the
+    association stage with registry associator `associator` if one is given (see the module
+    docstring)."""
     h = hashlib.sha256(FORMAT.encode())
-    module = target(name).partition(":")[0]
-    files = dict.fromkeys(_package_files(module) + _package_files("estimators")
-                          + [p for m in FEEDING_MODULES for p in _module_file(m)])
-    for path in files:
+    targets = [target(name)]
+    files = _package_files(targets[0].partition(":")[0]) + _package_files("estimators")
+    files += [p for m in FEEDING_MODULES for p in _module_file(m)]
+    if associator is not None:
+        targets.append(associator_target(associator))
+        files += _package_files(targets[1].partition(":")[0]) + _package_files("associators")
+        files += [p for m in ASSOCIATING_MODULES for p in _module_file(m)]
+    for path in dict.fromkeys(files):
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    for item in (target(name), sys.version, platform.machine(), np.__version__, _version("gtsam")):
+    for item in (*targets, sys.version, platform.machine(), np.__version__, _version("gtsam")):
         h.update(item.encode())
     return h.hexdigest()
 
@@ -117,13 +131,16 @@ class RunCache:
         self.unreadable: list[str] = []
         self._asked: dict[str, Identity] = {}
 
-    def key(self, name: str, stream_hash: str, robust: str) -> str | None:
+    def key(self, name: str, stream_hash: str, robust: str, estimator: str | None = None,
+            associator: str | None = None) -> str | None:
         """The entry's key for `name`'s run on `stream_hash` under the policy spelled `robust`,
-        or None where the run cannot be cached."""
+        or None where the run cannot be cached; `name` is registry estimator `estimator` fed
+        through the association stage with registry associator `associator` when those are
+        given (`bench.core.association.Fed`)."""
         if self.directory is None:
             return None
         try:
-            identity = Identity(name, stream_hash, robust, code_fingerprint(name))
+            identity = Identity(name, stream_hash, robust, code_fingerprint(estimator or name, associator))
         except (ImportError, KeyError, OSError):  # not a registry name, or no readable source
             return None
         self._asked[identity.key] = identity
@@ -146,6 +163,10 @@ class RunCache:
         if key is None or not result.ok:
             return
         identity = self._asked[key]
+        try:
+            score = json.dumps(result.association or {}, default=_plain_number)  # in its order
+        except (TypeError, ValueError):  # a score an entry cannot hold: the run is not kept
+            return
         ids = sorted(result.landmarks)
         recorded = result.pose_means is not None
         write_entry(self._path(key), {
@@ -167,7 +188,17 @@ class RunCache:
             "pose_covariances": result.pose_covariances if recorded else np.zeros((0, 3, 3)),
             **_optional("final_covariances", result.final_covariances, (0, 3, 3)),
             **_optional("nis", result.nis, (0, 2)),
+            **_optional("association_links", result.association_links, (0, 6)),
+            "has_association": np.array(result.association is not None),
+            "association": np.array(score),
         })
+
+
+def _plain_number(value):
+    """A numpy number as the Python number JSON writes (json.dumps' `default`)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not a number")
 
 
 def _optional(field: str, value: np.ndarray | None, empty: tuple[int, ...]) -> dict[str, np.ndarray]:
@@ -177,6 +208,22 @@ def _optional(field: str, value: np.ndarray | None, empty: tuple[int, ...]) -> d
 
 def _read_optional(z: Arrays, field: str, shape: tuple[int, ...]) -> np.ndarray | None:
     return shaped(z, field, shape) if bool(shaped(z, f"has_{field}", ())) else None
+
+
+def _association_of(z: Arrays) -> dict[str, float | int | None] | None:
+    """The stored association score (`Scoring.summary`), or None for a run not fed through the
+    association stage (else ValueError saying what is wrong)."""
+    if not bool(shaped(z, "has_association", ())):
+        return None
+    try:
+        score = json.loads(str(shaped(z, "association", ())))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"association is not JSON ({exc})") from None
+    if not isinstance(score, dict) or not all(
+            isinstance(k, str) and (v is None or (isinstance(v, (int, float)) and not isinstance(v, bool)))
+            for k, v in score.items()):
+        raise ValueError("association is not a score (names to numbers)")
+    return score
 
 
 def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
@@ -203,7 +250,8 @@ def _run_of(z: Arrays, identity: Identity, name: str) -> RunResult:
                        pose_covariances if recorded else None, float(shaped(z, "seconds", ())), n_steps,
                        identity.robust, None if every_step or not recorded else steps,
                        _read_optional(z, "final_covariances", (n_steps + 1, 3, 3)),
-                       _read_optional(z, "nis", (n_steps + 1, 2)))
+                       _read_optional(z, "nis", (n_steps + 1, 2)), _association_of(z),
+                       _read_optional(z, "association_links", (-1, 6)))
     problem = output_problem(result)
     if problem is not None:
         raise ValueError(f"the stored run fails the runner's check: {problem}")

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from bench.core.association import GIVEN, fed_through, with_clutter
 from bench.core.dataset import Dataset
 from bench.core.jobs import Built, run_all
+from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, evaluate
 from bench.data import load
 from bench.frontend.scenario import Scenario
@@ -58,13 +59,17 @@ class AssociationRow:
 
 @dataclass(frozen=True)
 class AssociationResult:
-    """Every row, with the sections in order, the steps driven (None: the whole route) and the
-    stream hash of each section's data set fed to the associators."""
+    """Every row, with the sections in order, the steps driven (None: the whole route), the
+    stream hash of each section's data set fed to the associators, and how many runs were
+    computed now or read from the run cache (and the entries that could not be read)."""
 
     rows: tuple[AssociationRow, ...]
     sections: tuple[str, ...]
     steps: int | None
     hashes: dict[str, str]
+    computed: int = 0
+    cached: int = 0
+    cache_notes: tuple[str, ...] = ()
 
     def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
         """The issue's targets on the building at light 1 through JCBB: (estimator, target,
@@ -112,11 +117,13 @@ def _rows(section: str, benchmark: Benchmark, names: Sequence[str], associators:
 def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str] = ASSOCIATORS,
                     lights: Sequence[float] = LIGHTS, shares: Sequence[float] = CLUTTER_SHARES,
                     victoria: bool = True, base: Scenario | None = None, workers: int | None = None,
-                    timeout: float | None = None, robust: Robust = DEFAULT) -> AssociationResult:
+                    timeout: float | None = None, robust: Robust = DEFAULT, cache: RunCache | None = None
+                    ) -> AssociationResult:
     """Every estimator of `names` on the given ids and through each of `associators`, on the
     building at each of `lights`, at light 1 with each share of synthetic clutter, and on
     Victoria Park (if `victoria`); `base` the scenario whose route and caches are used (its
-    light replaced)."""
+    light replaced); runs made earlier by the same code on the same data set come from `cache`
+    (`bench.core.run_cache`; None: none)."""
     base = base or Scenario()
     plain: list[tuple[str, Dataset]] = []  # (section, the data set the given ids run on)
     # (section, the given ids' section beside it, the data set the associators run on)
@@ -134,10 +141,11 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
         plain.append(("Victoria Park", park))
         cluttered.append(("Victoria Park", "Victoria Park", park))
     specs = [spec for associator in associators for spec in fed_through(names, associator, robust)]
-    given = run_all([Built(d) for _, d in plain], list(names), workers=workers, timeout=timeout, label="association",
-                    names=[s for s, _ in plain], robust=robust).benchmarks
-    fed = run_all([Built(d) for *_, d in cluttered], specs, workers=workers, timeout=timeout, label="association",
-                  names=[s for s, *_ in cluttered], robust=robust).benchmarks
+    plain_runs = run_all([Built(d) for _, d in plain], list(names), cache=cache, workers=workers, timeout=timeout,
+                         label="association", names=[s for s, _ in plain], robust=robust)
+    fed_runs = run_all([Built(d) for *_, d in cluttered], specs, cache=cache, workers=workers, timeout=timeout,
+                       label="association", names=[s for s, *_ in cluttered], robust=robust)
+    given, fed = plain_runs.benchmarks, fed_runs.benchmarks
     given_rmse: dict[str, dict[str, float | None]] = {}
     rows: list[AssociationRow] = []
     for (section, _), benchmark in zip(plain, given):
@@ -150,4 +158,6 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     ordered = sorted(rows, key=lambda r: (sections.index(r.section), r.associator != GIVEN,
                                           list(associators).index(r.associator) if r.associator in associators else -1))
     hashes = {section: benchmark.stream_hash for (section, *_), benchmark in zip(cluttered, fed)}
-    return AssociationResult(tuple(ordered), sections, base.max_steps, hashes)
+    return AssociationResult(tuple(ordered), sections, base.max_steps, hashes,
+                             plain_runs.computed + fed_runs.computed, plain_runs.cached + fed_runs.cached,
+                             fed_runs.cache_notes)  # the cache's own list: the first call's notes are in it

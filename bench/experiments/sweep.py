@@ -120,7 +120,7 @@ def run_sweep(names: list[EstimatorSpec], lights=DEFAULT_LIGHTS, seeds: int = 2,
     one pool (and all the run cache), each run limited to `timeout` seconds (None: no limit).
     With no light, only the data sets run. With an `association` other than GIVEN every row is
     fed through that associator (`bench.core.association.fed_through`; the building's clutter
-    included; not cached)."""
+    included)."""
     base = base or Scenario()
     scenarios = [replace(base, light=light, use_filter=f) for light in lights for f in filters]
     streams = [sc.stream() for sc in scenarios]

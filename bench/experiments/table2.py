@@ -342,7 +342,7 @@ def run_table2(names: list[EstimatorSpec], seeds: int = DEFAULT_SEEDS, scenario:
     """Table 2 and the benchmarks behind it, every registry estimator under the outlier policy
     `robust`, every row measured under `evaluation`; the real data sets (REAL) unless `real` is
     False; with an `association` other than GIVEN every estimator is fed through that associator
-    (`bench.core.association.fed_through`; the building's clutter included, the runs not cached). Every run of every section is one job of one pool (the real data sets' first: Victoria
+    (`bench.core.association.fed_through`; the building's clutter included). Every run of every section is one job of one pool (the real data sets' first: Victoria
     Park's iSAM2 runs are long), each limited to `timeout` seconds (None: no limit)."""
     scenario = scenario or Scenario()
     stream = scenario.stream()

@@ -10,6 +10,7 @@ from bench.core.machine import machine_line
 from bench.experiments.association import GIVEN, TARGET_LIGHT, TARGETS, AssociationResult, building_title
 from bench.reports.files import write_report
 from bench.reports.run import ASSOCIATION_COLUMNS, _cell
+from bench.reports.table2 import runs_text
 
 NAME = "association.md"
 
@@ -55,7 +56,8 @@ def markdown(result: AssociationResult, command: str) -> str:
              "The given ids' rows run on the data set without clutter; RMSE against the truth (Victoria Park: the "
              "batch optimum on its ids). Score columns as `vslam-bench run --association` shows them (README, "
              "\"Data association\"); the duplicated share is of the landmarks standing for a true one.", "",
-             f"- machine: {machine_line()}", f"- command: `{command}`", "", *_targets(result)]
+             f"- machine: {machine_line()}", f"- command: `{command}`", "",
+             runs_text(result.computed, result.cached, result.cache_notes), "", *_targets(result)]
     for section in result.sections:
         lines += _section(result, section)
     return "\n".join(lines)

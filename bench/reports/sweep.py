@@ -34,7 +34,7 @@ def markdown(sweep: Sweep, specs: list[EstimatorSpec], command: str, title: str 
              "axis, then its metrics: ready for pandas).", ""]
     if sweep.association != GIVEN:
         lines += [f"Association: every row fed through `{sweep.association}` instead of the ids, the building's "
-                  "clutter detections included (`bench.core.association`; these runs are not cached).", ""]
+                  "clutter detections included (`bench.core.association`).", ""]
     if sweep.cells:
         lines += _cells_md(sweep, names)
         scored = association_lines([(f"{r.name} ({c.robust}, light {c.light:g}, filter {'on' if c.use_filter else 'off'})",

@@ -133,7 +133,7 @@ def markdown(table: Table2, command: str) -> str:
         "whitened residual for every estimator that takes a policy; each row says what it ran under.", "",
         *([] if table.association == GIVEN else [
             f"Association: every estimator fed through `{table.association}` instead of the data sets' ids, the "
-            "building's clutter detections included (`bench.core.association`; these runs are not cached).", ""]),
+            "building's clutter detections included (`bench.core.association`).", ""]),
         *evaluation_lines(table.evaluation),
         runs_text(table.computed_runs, table.cached_runs, table.cache_notes), "",
     ]
