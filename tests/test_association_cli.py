@@ -62,8 +62,11 @@ def test_the_building_runs_through_jcbb_on_every_detection_and_on_the_given_ids_
     score = through["ekf+jcbb"]["association"]
     assert score["paired"] > 0 and score["precision"] > 0.5 and score["frames"] == 26
     assert len(list((tmp_path / "cache" / "streams").glob("*.npz"))) == 2  # two lights, two streams
-    said = [line for line in capsys.readouterr().err.splitlines() if line.startswith("observation stream")]
+    err = capsys.readouterr().err.splitlines()
+    said = [line for line in err if line.startswith("observation stream")]
     assert len(said) == 2 and all("26 frames" in line for line in said)
+    (scored,) = [line for line in err if line.startswith("circle score >= 0.9: ")]  # only the run through jcbb
+    assert scored.endswith("sightings set aside before the association stage")
 
 
 def test_the_recording_of_a_run_through_jcbb_draws_its_pairs(dlr_file, tmp_path):

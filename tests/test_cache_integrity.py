@@ -23,6 +23,7 @@ from bench.core.entries import read_entry, write_entry
 from bench.core.run_cache import FORMAT, RunCache, code_fingerprint
 from bench.core.runner import RunResult
 from bench.data.dlr import write_dlr
+from bench.frontend.pipeline import FEATURES
 from bench.frontend.scenario import Scenario, true_odometry
 from bench.frontend.stream import CODE_VERSION, build_stream
 from bench.frontend.stream_cache import load_stream, save_stream
@@ -320,6 +321,7 @@ ROUNDS = 150
 OBSERVATIONS = tuple(tuple(Observation(10 * t + j, np.array([1.0 + j, -0.5 * t]), np.eye(2) * 0.01) for j in range(4))
                      for t in range(40))
 COUNTS = np.array([[4, 4, 0, 0]] * 40, dtype=np.int64)
+FEATURES_OF_OBSERVATIONS = np.zeros((4 * 40, len(FEATURES)))
 
 
 def _run_writer(directory: Path, seconds: float, rounds: int = ROUNDS) -> int:
@@ -342,7 +344,7 @@ def _stream_writer(directory: Path, seconds: float, rounds: int = ROUNDS) -> int
     counts = COUNTS.copy()
     counts[:, 2] = int(seconds)  # the writers' entries differ (in their clutter counts)
     for _ in range(rounds):
-        save_stream(directory / "stream.npz", OBSERVATIONS, counts, "c" * 64, CODE_VERSION)
+        save_stream(directory / "stream.npz", OBSERVATIONS, counts, FEATURES_OF_OBSERVATIONS, "c" * 64, CODE_VERSION)
     return 0
 
 

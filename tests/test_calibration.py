@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
-                                           calibrate, fit_noise, gate_ids, rates, repeatability, sample, split)
-from bench.frontend.pipeline import FEATURES, NoiseModel
+                                           calibrate, fit_logistic, fit_noise, gate_ids, rates, repeatability, sample,
+                                           sorting, split)
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
 
@@ -52,6 +53,24 @@ def test_a_model_fitted_on_some_frames_covers_the_errors_on_held_out_frames(samp
     wide = NoiseModel(major=tuple(w + np.log(3.0) * (i == 0) for i, w in enumerate(model.major)),
                       minor=tuple(w + np.log(3.0) * (i == 0) for i, w in enumerate(model.minor)))
     assert Calibration.of(held.mahalanobis(wide)).mean < 0.4  # sigmas three times too wide: caught
+
+
+def test_the_logistic_fit_recovers_the_weights_of_a_known_score():
+    rng = np.random.default_rng(4)
+    n = 40000
+    features = np.column_stack([np.ones(n), rng.normal(0.0, 1.0, (n, len(FEATURES) - 1))])
+    weights = np.round(rng.uniform(-1.0, 1.0, len(FEATURES)), 1)
+    truth = rng.uniform(size=n) < CircleScore(tuple(weights)).probability(features)
+    np.testing.assert_allclose(fit_logistic(features, truth), weights, atol=0.1)
+
+
+def test_the_front_ends_circle_score_keeps_circles_and_sets_clutter_aside_on_held_out_frames(samples):
+    held = split(samples[(1.0, 1)], "held-out")
+    at = {s.threshold: s for s in sorting(CircleScore(), [held])}[MIN_CIRCLE_SCORE]
+    assert at.circles > 500 and at.clutter > 50
+    assert at.circles_kept >= 0.85 and at.clutter_kept <= 0.05, at  # measured: 89 % and 1.6 %
+    blind = {s.threshold: s for s in sorting(CircleScore((0.0,) * len(FEATURES)), [held])}[0.5]
+    assert blind.circles_kept == blind.clutter_kept == 1.0  # a score of 0.5 for all tells nothing apart
 
 
 def test_the_streams_own_model_is_calibrated_and_unbiased_on_its_frames(samples):
@@ -133,7 +152,7 @@ def test_the_report_states_every_target(tmp_path):
     text = markdown(result, "vslam-bench calibrate --every 4")
     for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7",
                  "The detector's accuracy", "frontend-8", "Do the errors repeat under fresh image noise?",
-                 "the features and the oracle"):
+                 "the features and the oracle", "The circle score, fitted and held out", "score >= 0.9"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)
@@ -146,5 +165,7 @@ def test_the_report_says_whether_the_streams_model_is_the_fit():
     assert "DIFFERS" in markdown(result, "c")
     from dataclasses import replace
 
-    same = replace(result, fitted=result.used)
+    same = replace(result, fitted=result.used, score_fitted=result.score_used)
     assert same.matches and same.largest_difference == 0 and "is the same" in markdown(same, "c")
+    assert not replace(result, fitted=result.used).matches  # the circle score's fit differs yet
+    assert "CIRCLE_WEIGHTS); the fit now DIFFERS" in markdown(result, "c")

@@ -240,14 +240,28 @@ def test_the_stream_keeps_its_clutter_as_sightings_of_id_minus_one_and_the_given
         assert tuple(o for o in seen if o.landmark >= 0) == given and len(given) == matched
         assert all(o.landmark == -1 for o in seen if o.landmark < 0) and len(seen) - matched <= clutter
     assert sum(o.landmark < 0 for seen in stream.sightings for o in seen) > 0
-    assert build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True).sightings == stream.sightings
+    again = build_stream(WORLD, poses, odo, cfg, cache_dir=tmp_path, quiet=True)
+    assert again.cached and again.sightings == stream.sightings
+    assert stream.features.shape == (sum(map(len, stream.sightings)), len(pipeline.FEATURES))
+    np.testing.assert_array_equal(again.features, stream.features)  # the detector's features, kept by the cache
     deltas = np.array([o.delta for o in odo])
-    everything = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True)
+    everything = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True, min_score=None)
     given = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor")
     assert everything.initial_observations == stream.sightings[0]
     assert [s.observations for s in everything.steps] == list(stream.sightings[1:])
     assert -1 in everything.landmark_ids() and -1 not in given.landmark_ids()
     assert everything.name != given.name and "+clutter" in everything.name
+    # an association stage is handed what the circle score passes; the meta counts what it set aside
+    score = pipeline.CircleScore()
+    passed = iter((score.probability(stream.features) >= 0.5).tolist())
+    wanted = [tuple(o for o in seen if next(passed)) for seen in stream.sightings]
+    scored = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True, min_score=0.5)
+    assert scored.initial_observations == wanted[0] and [s.observations for s in scored.steps] == wanted[1:]
+    aside = scored.meta["circle score"]
+    everyone = [o.landmark >= 0 for seen in stream.sightings for o in seen]
+    kept = [o.landmark >= 0 for seen in wanted for o in seen]
+    assert (aside["circles set aside"], aside["clutter set aside"]) == (
+        sum(everyone) - sum(kept), everyone.count(False) - kept.count(False)) and len(kept) < len(everyone)
 
 
 def test_a_frames_clutter_sightings_are_its_unidentified_detections_on_the_floor():

@@ -220,9 +220,11 @@ def test_table2_through_an_associator_feeds_every_row_through_the_stage_on_the_c
     assert row.name == "ekf+jcbb" and row.ok and row.robust == given.table.simulated.rows[0].robust
     per_seed = [b.results[0].association["precision"] for _, b in through.seeds]
     assert row.association["precision"] == pytest.approx(np.mean(per_seed)) and row.association["paired"] > 0
-    fed = sum(len(s.observations) for s in scenario.dataset(0, clutter=True).steps)
-    assert any(o.landmark == -1 for s in scenario.dataset(0, clutter=True).steps for o in s.observations)
-    assert fed > sum(len(s.observations) for s in scenario.dataset(0).steps)  # the clutter went in
+    fed = scenario.dataset(0, clutter=True)
+    assert any(o.landmark == -1 for s in fed.steps for o in s.observations)  # the clutter went in
+    aside = fed.meta["circle score"]  # but what the front-end's circle score passes, no more
+    assert len(fed.initial_observations) + sum(len(s.observations) for s in fed.steps) == sum(
+        map(len, scenario.stream(quiet=True).sightings)) - aside["circles set aside"] - aside["clutter set aside"]
     assert given.table.simulated.rows[0].association is None and given.table.association == "given"
     assert main(["table2", "--association", "jcbb", "--estimator", "ekf", "--seeds", "2", "--steps", str(STEPS),
                  "--no-real", "--no-rerun", "--out", str(tmp_path), "--cache", str(tmp_path / "cache"),

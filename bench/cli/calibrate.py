@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from bench.cli.options import out_of, positive_int, report_option, workers_of, workers_option
-from bench.experiments.calibration import calibrate
+from bench.experiments.calibration import FIT_TOLERANCE, calibrate
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
 
@@ -26,6 +26,8 @@ def run(args: argparse.Namespace) -> int:
     written = write_calibration(result, out, args.command)
     print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
     if not result.matches:
-        print("vslam-bench: the noise model fitted now differs from the stream's; see "
-              f"{out}", file=sys.stderr)
+        which = [name for name, d in (("noise model", result.largest_difference),
+                                      ("circle score", result.score_difference)) if d > FIT_TOLERANCE]
+        print(f"vslam-bench: the {' and the '.join(which)} fitted now differ{'s' if len(which) == 1 else ''} from "
+              f"the front-end's; see {out}", file=sys.stderr)
     return 0

@@ -60,6 +60,10 @@ def dataset_of(args: argparse.Namespace):
     else:
         scenario = scenario_of(args)  # its stream said on stderr (hash, counts, built or cached)
         dataset = scenario.dataset(0, scenario.stream(), clutter=args.association != GIVEN)
+        if (aside := dataset.meta.get("circle score")) is not None:
+            print(f"circle score >= {aside['min_score']:g}: {aside['circles set aside']} circles' and "
+                  f"{aside['clutter set aside']} clutter's sightings set aside before the association stage",
+                  file=sys.stderr)
     return with_clutter(dataset, args.clutter) if args.clutter else dataset
 
 

@@ -13,7 +13,7 @@ the batch optimum on its ids). `run_association` returns an `AssociationResult`;
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from bench.core.association import GIVEN, fed_through, with_clutter
 from bench.core.dataset import Dataset
@@ -61,7 +61,9 @@ class AssociationRow:
 class AssociationResult:
     """Every row, with the sections in order, the steps driven (None: the whole route), the
     stream hash of each section's data set fed to the associators, and how many runs were
-    computed now or read from the run cache (and the entries that could not be read)."""
+    computed now or read from the run cache (and the entries that could not be read); per
+    section of the building, what the front-end's circle score set aside before the stage
+    (`Dataset.meta["circle score"]`)."""
 
     rows: tuple[AssociationRow, ...]
     sections: tuple[str, ...]
@@ -70,6 +72,7 @@ class AssociationResult:
     computed: int = 0
     cached: int = 0
     cache_notes: tuple[str, ...] = ()
+    set_aside: dict[str, dict] = field(default_factory=dict)
 
     def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
         """The issue's targets on the building at light 1 through JCBB: (estimator, target,
@@ -128,14 +131,18 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     plain: list[tuple[str, Dataset]] = []  # (section, the data set the given ids run on)
     # (section, the given ids' section beside it, the data set the associators run on)
     cluttered: list[tuple[str, str, Dataset]] = []
+    set_aside: dict[str, dict] = {}
     for light in lights:
         scenario = replace(base, light=light)
         title = building_title(light)
         plain.append((title, scenario.dataset(0)))
         everything = scenario.dataset(0, clutter=True)
         cluttered.append((title, title, everything))
+        set_aside[title] = everything.meta["circle score"]
         if light == TARGET_LIGHT:
-            cluttered += [(building_title(light, share), title, with_clutter(everything, share)) for share in shares]
+            for share in shares:
+                cluttered.append((building_title(light, share), title, with_clutter(everything, share)))
+                set_aside[building_title(light, share)] = everything.meta["circle score"]
     if victoria:
         park = load(VICTORIA)
         plain.append(("Victoria Park", park))
@@ -160,4 +167,4 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     hashes = {section: benchmark.stream_hash for (section, *_), benchmark in zip(cluttered, fed)}
     return AssociationResult(tuple(ordered), sections, base.max_steps, hashes,
                              plain_runs.computed + fed_runs.computed, plain_runs.cached + fed_runs.cached,
-                             fed_runs.cache_notes)  # the cache's own list: the first call's notes are in it
+                             fed_runs.cache_notes, set_aside)  # the cache's list: the first call's notes are in it

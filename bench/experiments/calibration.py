@@ -26,14 +26,14 @@ has an id only when it is the image of that circle (`bench.frontend.pipeline.ass
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import optimize, stats
 
 from bench.core import engine
-from bench.frontend.pipeline import (FEATURES, NoiseModel, StreamConfig, detection_features, floor_covariance,
-                                     process_frame)
+from bench.frontend.pipeline import (FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, StreamConfig,
+                                     detection_features, floor_covariance, process_frame)
 from bench.frontend.scenario import Scenario
 from bench.frontend.stream import render_frame, stream_exposures
 from bench.sim.render import World
@@ -81,7 +81,8 @@ class Samples:
     centres in the robot frame, cov (N, 2, 2) the stated covariance. Per detection (D):
     det_frame, det_range (m, its floor centre's; NaN off the floor), det_true (the image of a
     circle), det_gate_id and det_id (frontend-7's and today's ground truth, -1 clutter). Per
-    circle in view (V): vis_frame, vis_range (m, true), vis_found."""
+    circle in view (V): vis_frame, vis_range (m, true), vis_found; det_features (D, F) what the
+    detector knows of each detection (NaN off the floor: no sighting, no score)."""
 
     light: float
     seed: int
@@ -98,6 +99,7 @@ class Samples:
     det_true: np.ndarray
     det_gate_id: np.ndarray
     det_id: np.ndarray
+    det_features: np.ndarray
     vis_frame: np.ndarray
     vis_range: np.ndarray
     vis_found: np.ndarray
@@ -146,6 +148,7 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
     index = {int(i): k for k, i in enumerate(world.ids)}
     out: dict[str, list] = {k: [] for k in ("frame", "features", "angle", "pixel_error", "floor", "truth", "cov",
                                             "det_frame", "det_range", "det_true", "det_gate_id", "det_id",
+                                            "det_features",
                                             "vis_frame", "vis_range", "vis_found")}
     for t in frames:
         pose = truth_poses[t]
@@ -157,6 +160,9 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
         out["det_true"].append(ids >= 0)
         out["det_gate_id"].append(gate_ids(xy, pose, world))
         out["det_id"].append(ids)
+        features = np.full((len(dets), len(FEATURES)), np.nan)
+        features[np.all(np.isfinite(xy), axis=1)] = result.features  # the sightings, in the detector's order
+        out["det_features"].append(features)
         local = observe_many(np.broadcast_to(pose, (len(frame.landmark_ids), 3)),
                              world.landmarks[[index[int(i)] for i in frame.landmark_ids]]).reshape(-1, 2)
         out["vis_frame"].append(np.full(len(local), t))
@@ -195,7 +201,8 @@ def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence
     for key in keys:
         mine = [p for job, p in zip(jobs, parts) if (job[1], job[2]) == key]
         arrays = {k: np.concatenate([p[k] for p in mine]) for k in mine[0]}
-        arrays["features"] = arrays["features"].reshape(-1, len(FEATURES))
+        for k in ("features", "det_features"):
+            arrays[k] = arrays[k].reshape(-1, len(FEATURES))
         for k in ("pixel_error", "floor", "truth"):
             arrays[k] = arrays[k].reshape(-1, 2)
         arrays["cov"] = arrays["cov"].reshape(-1, 2, 2)
@@ -234,6 +241,68 @@ def fit_noise(samples: Sequence[Samples]) -> NoiseModel:
     errors = (np.concatenate(e) for e in zip(*(_axis_errors(s) for s in samples)))
     weights = [tuple(round(float(w), 3) for w in fit_log_sigma(features, e)) for e in errors]  # as reported
     return NoiseModel(major=weights[0], minor=weights[1])
+
+
+SCORE_PENALTY = 1e-3  # the logistic fit's ridge on the weights (but the constant), per detection
+SCORE_THRESHOLDS = (0.5, MIN_CIRCLE_SCORE)  # the circle scores whose sorting `calibrate` reports
+
+
+def _sightings(samples: Sequence[Samples]) -> tuple[np.ndarray, np.ndarray]:
+    """The features (N, F) of every detection with a floor point of `samples`, and whether each
+    is the image of a circle."""
+    features = np.concatenate([s.det_features for s in samples])
+    truth = np.concatenate([s.det_true for s in samples])
+    ok = np.all(np.isfinite(features), axis=1)
+    return features[ok], truth[ok]
+
+
+def fit_circle_score(samples: Sequence[Samples]) -> CircleScore:
+    """The `CircleScore` of the detections of `samples` (pooled, `fit_logistic`), its weights
+    rounded as the front-end holds them."""
+    return CircleScore(tuple(round(float(v), 3) for v in fit_logistic(*_sightings(samples))))
+
+
+def fit_logistic(features: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """The weights of the logistic regression of `truth` (N,) bool on `features` (N, F; the
+    first the constant 1), by maximum likelihood with a small ridge (SCORE_PENALTY) so that
+    they stay finite where a feature separates the two perfectly."""
+    y = np.asarray(truth, float)
+    ridge = np.full(features.shape[1], SCORE_PENALTY)
+    ridge[0] = 0.0
+
+    def loss(w: np.ndarray) -> tuple[float, np.ndarray]:
+        logit = features @ w
+        nll = np.logaddexp(0.0, logit) - y * logit  # -log likelihood per detection
+        p = 0.5 * (1.0 + np.tanh(0.5 * logit))
+        return float(np.mean(nll) + ridge @ w**2), features.T @ (p - y) / len(y) + 2.0 * ridge * w
+
+    return optimize.minimize(loss, np.zeros(features.shape[1]), jac=True, method="L-BFGS-B").x
+
+
+@dataclass(frozen=True)
+class Sorting:
+    """What a circle score keeps at `threshold` of some detections: the circles' and the
+    clutter's counts, and the share of each it keeps (circles lost cost recall; clutter kept
+    can become map)."""
+
+    threshold: float
+    circles: int
+    clutter: int
+    circles_kept: float | None
+    clutter_kept: float | None
+
+
+def sorting(score: CircleScore, samples: Sequence[Samples], thresholds: Sequence[float] = SCORE_THRESHOLDS
+            ) -> tuple[Sorting, ...]:
+    features, truth = _sightings(samples)
+    p = score.probability(features)
+    out = []
+    for threshold in thresholds:
+        kept = p >= threshold
+        out.append(Sorting(float(threshold), int(truth.sum()), int((~truth).sum()),
+                           float(kept[truth].mean()) if truth.any() else None,
+                           float(kept[~truth].mean()) if (~truth).any() else None))
+    return tuple(out)
 
 
 BLOCK = 200  # frames: the route is cut into blocks of this many, alternately for training and testing
@@ -471,6 +540,11 @@ class CalibrationResult:
     qq: dict[str, np.ndarray]  # sorted squared Mahalanobis errors: "main stream", "held out"
     n_frames: int
     repeats: Repeatability
+    score_fitted: CircleScore = CircleScore()
+    score_used: CircleScore = CircleScore()
+    score_train: tuple[Sorting, ...] = ()  # the fitted score on its training frames
+    score_held_out: dict[float, tuple[Sorting, ...]] = field(default_factory=dict)  # the stream's, per light
+    score_streams: dict[float, tuple[Sorting, ...]] = field(default_factory=dict)  # the stream's, per light
 
     @property
     def largest_difference(self) -> float:
@@ -479,10 +553,15 @@ class CalibrationResult:
         return max(abs(a - b) for a, b in pairs)
 
     @property
+    def score_difference(self) -> float:
+        """The largest difference between a circle-score weight fitted now and the front-end's."""
+        return max(abs(a - b) for a, b in zip(self.score_fitted.weights, self.score_used.weights))
+
+    @property
     def matches(self) -> bool:
-        """Whether the stream's model is this fit (to its last rounded digit and the
-        optimiser's tolerance)."""
-        return self.largest_difference <= FIT_TOLERANCE
+        """Whether the stream's noise model and circle score are this fit (to their last rounded
+        digit and the optimiser's tolerance)."""
+        return max(self.largest_difference, self.score_difference) <= FIT_TOLERANCE
 
 
 def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1) -> CalibrationResult:
@@ -491,6 +570,7 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
     data = sample(scenario, LIGHTS, SEEDS, every, workers)
     train = [split(data[(light, 0)], "train") for light in LIGHTS]
     fitted = fit_noise(train)
+    score = fit_circle_score(train)
     used = StreamConfig().noise
     held = {light: split(data[(light, 1)], "held-out") for light in LIGHTS}
     main = data[(MAIN_LIGHT, 0)]
@@ -513,4 +593,9 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
             "held out": np.sort(np.concatenate([s.mahalanobis() for s in held.values()]))},
         n_frames=main.n_frames,
         repeats=repeatability(data),
+        score_fitted=score,
+        score_used=CircleScore(),
+        score_train=sorting(score, train),
+        score_held_out={light: sorting(CircleScore(), [s]) for light, s in held.items()},
+        score_streams={light: sorting(CircleScore(), [s]) for light, s in streams.items()},
     )

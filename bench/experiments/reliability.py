@@ -53,6 +53,7 @@ from bench.core.runner import RunResult
 from bench.data.dlr import write_dlr
 from bench.data.tum import read_tum
 from bench.experiments.perf_memory import long_run
+from bench.frontend.pipeline import FEATURES
 from bench.frontend.scenario import Scenario
 from bench.frontend.stream import CODE_VERSION
 from bench.frontend.stream_cache import load_stream, save_stream
@@ -623,6 +624,7 @@ def _fabricated_run(n_steps: int = 3000, seconds: float = 1.0) -> RunResult:
 
 STREAM_OBSERVATIONS = tuple(tuple(Observation(10 * t + j, np.array([1.0 + j, -0.5 * t]), np.eye(2) * 0.01)
                                   for j in range(4)) for t in range(40))
+STREAM_FEATURES = np.zeros((4 * 40, len(FEATURES)))  # a score's input, not read here
 STREAM_KEY = "c" * 64
 
 
@@ -644,7 +646,7 @@ def _stream_cache_role(directory: Path, writer: float | None) -> int:
     path = directory / "stream.npz"
     if writer is not None:
         for _ in range(ROUNDS):
-            save_stream(path, STREAM_OBSERVATIONS, counts, STREAM_KEY, CODE_VERSION)
+            save_stream(path, STREAM_OBSERVATIONS, counts, STREAM_FEATURES, STREAM_KEY, CODE_VERSION)
         return 0
     notes: list[str] = []
     failed = sum(load_stream(path, STREAM_KEY, len(counts), CODE_VERSION, notes) is None for _ in range(2 * ROUNDS))

@@ -55,6 +55,16 @@ NOISE_MINOR = (-2.326, 0.417, 1.370, -0.690, -0.047, 0.965, -0.321, -0.432, 0.32
                7.605, 0.484, 0.999, -0.177, 0.189)
 
 
+# The front-end's verdict on each detection: the probability that it is the image of a circle,
+# a logistic function of FEATURES fitted by `vslam-bench calibrate` to the building's circles and
+# clutter (results/calibration.md: training and held-out frames, what each threshold keeps).
+CIRCLE_WEIGHTS = (-5.512, 0.494, 0.302, -1.195, 0.379, -0.335, -1.037, 0.841, -0.128, -1.186, -0.527, -0.448,
+                  -2.487, -1.156, -0.298, 0.082)
+# Sightings handed to an association stage are those the score rates at least this likely a
+# circle (the given ids, which the truth identifies, never see it); see results/calibration.md.
+MIN_CIRCLE_SCORE = 0.9
+
+
 @lru_cache(maxsize=4)
 def floor_roi(camera: Camera) -> np.ndarray:
     """Where detections may lie: the floor ahead of the robot's body within sensor range."""
@@ -75,6 +85,7 @@ class FrameResult:
     observations: tuple[Observation, ...]
     missed: int
     sightings: tuple[Observation, ...] = ()  # every detection with a floor point, landmark its true id or -1
+    features: np.ndarray = field(default_factory=lambda: np.zeros((0, len(FEATURES))))  # the sightings' FEATURES
 
 
 
@@ -171,6 +182,24 @@ def detection_features(detections: Sequence[Detection], floor_xy: np.ndarray, ca
         [0.0 if f.refined else 1.0 for f in fits],
         np.log(np.maximum([f.se[0] for f in fits], 1e-4)), np.log(np.maximum([f.se[1] for f in fits], 1e-4)),
     ])
+
+
+@dataclass(frozen=True)
+class CircleScore:
+    """How likely a detection is the image of a circle (0..1): the logistic function of
+    weights . detection_features (FEATURES); what lets an association stage tell clutter that
+    stays put (texture, glare edges seen from frame to frame) from the circles."""
+
+    weights: tuple[float, ...] = CIRCLE_WEIGHTS
+
+    def __post_init__(self) -> None:
+        if len(self.weights) != len(FEATURES) or not np.all(np.isfinite(self.weights)):
+            raise ConfigError(f"CircleScore.weights: expected {len(FEATURES)} finite weights, got {self.weights!r}")
+
+    def probability(self, features: np.ndarray) -> np.ndarray:
+        """(N,) the probability of each detection with `features` (N, F) being a circle."""
+        logit = np.asarray(features, float).reshape(-1, len(FEATURES)) @ np.asarray(self.weights)
+        return 0.5 * (1.0 + np.tanh(0.5 * logit))  # the logistic function, without overflow
 
 
 @dataclass(frozen=True)
@@ -284,11 +313,15 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     matched = np.flatnonzero((ids >= 0) & np.all(np.isfinite(xy), axis=1))
     ids[np.setdiff1d(np.flatnonzero(ids >= 0), matched)] = -1  # no floor point: nothing to observe
     clutter = np.flatnonzero((ids < 0) & np.all(np.isfinite(xy), axis=1))
-    made: dict[int, Observation] = {}
+    made: dict[int, tuple[Observation, np.ndarray]] = {}
     for rows in (matched, clutter):  # each group's covariances computed apart: the identified ones are
-        covs = observation_covariance([detections[i] for i in rows], xy[rows], camera, config.noise,
-                                      config.circle_radius)  # those of a stream made without the clutter
-        made.update((int(i), Observation(int(ids[i]), xy[i], c)) for i, c in zip(rows, covs))
-    observations = tuple(made[int(i)] for i in matched)
+        chosen = [detections[i] for i in rows]  # those of a stream made without the clutter
+        features = detection_features(chosen, xy[rows], camera, config.circle_radius)
+        covs = floor_covariance(features, np.array([d.angle for d in chosen], float), xy[rows], camera,
+                                config.noise) if len(rows) else np.zeros((0, 2, 2))
+        made.update((int(i), (Observation(int(ids[i]), xy[i], c), f)) for i, c, f in zip(rows, covs, features))
+    observations = tuple(made[int(i)][0] for i in matched)
     missed = len(set(np.asarray(visible_ids).tolist()) - set(ids[matched].tolist()))
-    return FrameResult(detections, xy, ids, observations, missed, tuple(made[i] for i in sorted(made)))
+    order = sorted(made)
+    return FrameResult(detections, xy, ids, observations, missed, tuple(made[i][0] for i in order),
+                       np.array([made[i][1] for i in order], float).reshape(-1, len(FEATURES)))

@@ -103,7 +103,8 @@ class Scenario:
 
     def dataset(self, seed: int, stream: Stream | None = None, clutter: bool = False) -> Dataset:
         """The data set of Monte Carlo seed `seed`: the shared stream, this seed's odometry;
-        with `clutter`, every sighting (`to_dataset`), for an association stage."""
+        with `clutter`, the sightings the front-end's circle score passes, clutter included
+        (`to_dataset`), for an association stage."""
         stream = self.stream(quiet=True) if stream is None else stream
         truth = self.route.truth
         deltas, cov = noisy_deltas(truth, np.random.default_rng(seed))
@@ -113,8 +114,8 @@ class Scenario:
 @dataclass(frozen=True, eq=False)
 class SeedSource:
     """Monte Carlo seed `seed` of `scenario` on its observation stream `stream` (a
-    `bench.core.jobs.Source`: the stream travels to each worker once); with `clutter`, every
-sighting."""
+    `bench.core.jobs.Source`: the stream travels to each worker once); with `clutter`, the
+    sightings the circle score passes (`Scenario.dataset`)."""
 
     scenario: Scenario
     stream: Stream

@@ -23,7 +23,7 @@ import numpy as np
 from bench.core.dataset import Dataset, StepArrays, observation_columns
 from bench.core.errors import DataError
 from bench.core import engine
-from bench.frontend.pipeline import StreamConfig, process_frame
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, StreamConfig, process_frame
 from bench.frontend.stream_cache import load_stream, save_stream
 from bench.sim.render import World, render
 from estimators import Observation, Odometry
@@ -39,13 +39,15 @@ class Stream:
     """Per pose (T + 1) the sightings made there: an observation of every detection with a
     floor point, in the detector's order, its landmark the true id or -1 for clutter; per pose
     the counts (detections, matched, clutter, missed); the configuration hash; whether it came
-    from the cache. `observations` are the identified sightings, what the given ids hand an
-    estimator (the ground-truth gate)."""
+    from the cache; `features` (S, F), what the detector knew of each sighting (`FEATURES`, the
+    sightings one after the other), from which `CircleScore` rates it. `observations` are the
+    identified sightings, what the given ids hand an estimator (the ground-truth gate)."""
 
     sightings: tuple[tuple[Observation, ...], ...]
     counts: np.ndarray
     config_hash: str
     cached: bool = False
+    features: np.ndarray | None = None  # None: a stream made without them (no score)
 
     @cached_property
     def observations(self) -> tuple[tuple[Observation, ...], ...]:
@@ -58,10 +60,26 @@ class Stream:
         landmarks, xy, covs (made once: every Monte Carlo seed's data set shares them)."""
         return _rows(self.observations[1:])
 
+    def scored(self, score: CircleScore, min_score: float | None
+               ) -> tuple[tuple[tuple[Observation, ...], ...], tuple[np.ndarray, ...]]:
+        """Per pose the sightings `score` rates at least `min_score` likely a circle (None:
+        every sighting), clutter included: what an association stage is handed; with their
+        `rows` after the first pose (each made once: every Monte Carlo seed's data set shares them)."""
+        key = (score, min_score)
+        if key not in self._scored:
+            if min_score is None:
+                kept = self.sightings
+            elif self.features is None:
+                raise ValueError("the stream holds no detector features to score its sightings")
+            else:
+                keep = iter((score.probability(self.features) >= min_score).tolist())
+                kept = tuple(tuple(o for o in seen if next(keep)) for seen in self.sightings)
+            self._scored[key] = (kept, _rows(kept[1:]))
+        return self._scored[key]
+
     @cached_property
-    def sighting_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """`rows` of every sighting, clutter included."""
-        return _rows(self.sightings[1:])
+    def _scored(self) -> dict:
+        return {}
 
     def totals(self) -> dict[str, int]:
         names = ("detections", "matched", "clutter", "missed")
@@ -130,11 +148,12 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
     for note in damaged:
         print(f"observation stream cache: {note}", file=sys.stderr)
     if stored is not None:
-        stream = Stream(*stored, digest, cached=True)
+        sightings, counts, features = stored
+        stream = Stream(sightings, counts, digest, cached=True, features=features)
     else:
         stream = _compute(world, poses, config, digest, workers or os.cpu_count() or 1)
         if path is not None:
-            save_stream(path, stream.sightings, stream.counts, digest, CODE_VERSION)
+            save_stream(path, stream.sightings, stream.counts, stream.features, digest, CODE_VERSION)
     if not quiet:
         t = stream.totals()
         print(f"observation stream {digest[:16]} ({'cached' if stream.cached else 'built'}): "
@@ -161,9 +180,9 @@ def render_frame(world: World, pose: np.ndarray, t: int, config: StreamConfig, e
 
 
 def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start: int,
-                   exposure: np.ndarray) -> tuple[list[tuple[Observation, ...]], np.ndarray]:
+                   exposure: np.ndarray) -> tuple[list[tuple[Observation, ...]], np.ndarray, list[np.ndarray]]:
     """Frames start, start + 1, ... of the route (one per pose given) through the front-end."""
-    observations = []
+    observations, features = [], []
     counts = np.zeros((len(poses), 4), dtype=np.int64)
     for i, pose in enumerate(poses):
         frame = render_frame(world, pose, start + i, config, exposure[i])
@@ -172,7 +191,8 @@ def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start:
         n_obs = len(result.observations)
         counts[i] = (n_det, n_obs, n_det - n_obs, result.missed)
         observations.append(result.sightings)
-    return observations, counts
+        features.append(result.features)
+    return observations, counts, features
 
 
 def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str, workers: int) -> Stream:
@@ -184,26 +204,39 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str,
     else:
         with engine.lease(len(chunks)) as runner:
             parts = list(runner.map(_compute_chunk, *zip(*chunks)))
-    observations = [obs for part_obs, _ in parts for obs in part_obs]
-    return Stream(tuple(observations), np.concatenate([c for _, c in parts]), digest)
+    observations = [obs for part_obs, _, _ in parts for obs in part_obs]
+    features = np.concatenate([f for _, _, part in parts for f in part]).reshape(-1, len(FEATURES))
+    return Stream(tuple(observations), np.concatenate([c for _, c, _ in parts]), digest, features=features)
 
 
 def to_dataset(stream: Stream, poses: np.ndarray, deltas: np.ndarray, odometry_cov: np.ndarray, world: World,
-               name: str = "simulated", clutter: bool = False) -> Dataset:
+               name: str = "simulated", clutter: bool = False, min_score: float | None = MIN_CIRCLE_SCORE,
+               score: CircleScore = CircleScore()) -> Dataset:
     """The stream as a Dataset for the runner: observations at pose 0 are the initial ones,
     step t pairs odometry delta t (`deltas` (T, 3); `odometry_cov` (3, 3) or one per step) with
     the observations at pose t + 1. Its steps are `StepArrays` (a data set sent to many workers:
     the building's pickle in 4 ms, not 470 as messages, and unpickle in 5 ms, not 210).
-    With `clutter`, every sighting, clutter included with the landmark id -1: the input of an
-    association stage (`bench.core.association`), never of an estimator fed the ids."""
+    With `clutter`, the sightings `score` rates at least `min_score` likely a circle (None:
+    every one), clutter included with the landmark id -1: the input of an association stage
+    (`bench.core.association`), never of an estimator fed the ids; its meta["circle score"]
+    says how many circles' and clutter's sightings the score set aside."""
     poses = _check_route(poses, deltas)
-    rows = stream.sighting_rows if clutter else stream.rows
+    seen, rows = stream.scored(score, min_score) if clutter else (stream.observations, stream.rows)
     steps = StepArrays(deltas, np.broadcast_to(odometry_cov, (len(deltas), 3, 3)), *rows)
+    meta = {}
+    if clutter:
+        def count(per_pose, circles: bool) -> int:
+            return sum((o.landmark >= 0) == circles for obs in per_pose for o in obs)
+
+        meta["circle score"] = {"min_score": min_score,
+                                "circles set aside": count(stream.sightings, True) - count(seen, True),
+                                "clutter set aside": count(stream.sightings, False) - count(seen, False)}
     return Dataset(
         name=f"{name}{CLUTTER_SUFFIX if clutter else ''} [{stream.config_hash[:16]}]",
         steps=steps,
         truth=poses,
         landmarks_truth={int(i): p for i, p in zip(world.ids, world.landmarks)},
         prior_pose=poses[0].copy(),
-        initial_observations=(stream.sightings if clutter else stream.observations)[0],
+        initial_observations=seen[0],
+        meta=meta,
     )

@@ -17,14 +17,17 @@ import numpy as np
 
 from bench.core.dataset import checked_observations, observation_columns
 from bench.core.entries import Arrays, expect, read_entry, shaped, write_entry
+from bench.frontend.pipeline import FEATURES
 from estimators import Observation
 
 PerPose = tuple[tuple[Observation, ...], ...]
-FORMAT = "stream-3"  # bump when the entry layout changes
+FORMAT = "stream-4"  # bump when the entry layout changes
 
 
-def save_stream(path: Path, sightings: PerPose, counts: np.ndarray, config_hash: str, code_version: str) -> None:
-    """Write a stream (its sightings per pose, clutter's with the id -1; its counts per pose) to
+def save_stream(path: Path, sightings: PerPose, counts: np.ndarray, features: np.ndarray, config_hash: str,
+                code_version: str) -> None:
+    """Write a stream (its sightings per pose, clutter's with the id -1; its counts per pose; the
+    detector's features of each sighting, (S, F)) to
     `path`, with what it is the stream of (its configuration hash, the front-end's code version)."""
     step = [t for t, obs in enumerate(sightings) for _ in obs]
     landmark, xy, cov = observation_columns([o for obs in sightings for o in obs])
@@ -38,18 +41,20 @@ def save_stream(path: Path, sightings: PerPose, counts: np.ndarray, config_hash:
         "xy": xy,
         "cov": cov,
         "counts": np.asarray(counts, dtype=np.int64),
+        "features": np.asarray(features, dtype=float),
     })
 
 
 def load_stream(path: Path, digest: str, n_poses: int, code_version: str, notes: list[str]
-                ) -> tuple[PerPose, np.ndarray] | None:
-    """The sightings and counts per pose stored at `path`, checked to be the stream of
+                ) -> tuple[PerPose, np.ndarray, np.ndarray] | None:
+    """The sightings and counts per pose and the sightings' features stored at `path`, checked to be the stream of
     configuration `digest` and `code_version` with n_poses frames; None if there is none, or
     if it is damaged or another's (then said in `notes` and removed: build it again)."""
     return read_entry(path, lambda arrays: _stream_of(arrays, path.stem, digest, n_poses, code_version), notes)
 
 
-def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str) -> tuple[PerPose, np.ndarray]:
+def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str
+               ) -> tuple[PerPose, np.ndarray, np.ndarray]:
     """The stream in a verified entry, checked to be the one asked for (else ValueError)."""
     for field, wanted in (("format", FORMAT), ("key", key), ("config_hash", digest), ("code_version", code_version)):
         expect(z, field, wanted)
@@ -67,4 +72,7 @@ def _stream_of(z: Arrays, key: str, digest: str, n_poses: int, code_version: str
         raise ValueError("the identified sightings per pose differ from the matched counts")
     if any(len(seen) > n for seen, n in zip(per_step, counts[:, 0].tolist())):
         raise ValueError("a pose has more sightings than detections")
-    return tuple(tuple(o) for o in per_step), counts
+    features = shaped(z, "features", (n, len(FEATURES)))
+    if not np.all(np.isfinite(features)):
+        raise ValueError("a sighting's features are not finite")
+    return tuple(tuple(o) for o in per_step), counts, features

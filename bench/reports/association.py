@@ -18,7 +18,12 @@ NAME = "association.md"
 def _section(result: AssociationResult, section: str) -> list[str]:
     head = ["estimator", "associator", *(h for _, h, _ in ASSOCIATION_COLUMNS), "RMSE m", "RMSE / given ids",
             "landmark RMSE m"]
+    aside = result.set_aside.get(section)
+    scored = [] if aside is None or aside["min_score"] is None else [
+        f"the front-end's circle score (>= {aside['min_score']:g}) set aside {aside['circles set aside']} of the "
+        f"circles' sightings and {aside['clutter set aside']} of the clutter's before the stage", ""]
     lines = [f"## {section}", "", f"data set fed to the associators: `{result.hashes.get(section, 'n/a')}`", "",
+             *scored,
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result.rows:
         if r.section != section:
@@ -51,7 +56,8 @@ def markdown(result: AssociationResult, command: str) -> str:
     steps = "the whole route" if result.steps is None else f"the route's first {result.steps} steps"
     lines = ["# Unknown data association", "",
              "Every estimator fed through each associator instead of the given ids (issue 14), section by section "
-             f"below: the building's stream with its clutter ({steps}; odometry of Monte Carlo seed 0), with "
+             f"below: the building's stream with its clutter ({steps}; odometry of Monte Carlo seed 0; the "
+             "sightings the front-end's circle score passes, results/calibration.md), with "
              "synthetic clutter added at light 1, and Victoria Park, its ids the truth, where the command ran them. "
              "The given ids' rows run on the data set without clutter; RMSE against the truth (Victoria Park: the "
              "batch optimum on its ids). Score columns as `vslam-bench run --association` shows them (README, "

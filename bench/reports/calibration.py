@@ -10,10 +10,10 @@ import numpy as np
 from scipy import stats
 
 from bench.core.machine import machine_line
-from bench.experiments.calibration import (BLOCK, CHI2_999, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
+from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult, PixelErrors, Repeatability)
-from bench.frontend.pipeline import FEATURES
+                                           CalibrationResult, PixelErrors, Repeatability, Sorting)
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE
 from bench.reports.files import save_figure, write_report
 
 # The targets the stream is held to (the observations issue): mean and median squared
@@ -62,6 +62,41 @@ def _weights(name: str, weights: tuple[float, ...]) -> str:
 
 def _pixel_row(label: str, e: PixelErrors) -> str:
     return f"| {label} | {e.count} | {e.median_major:.3f} | {e.median_minor:.3f} | {e.p99:.2f} | {e.p999:.2f} |"
+
+
+def _baked(what: str, constants: str, difference: float) -> str:
+    """Whether the weights baked into the front-end are this command's fit."""
+    return (f"{what} is the one this command fitted when it was baked into `bench.frontend.pipeline` ({constants})"
+            + (f"; the fit now is the same (no weight differs by more than {difference:.3f})."
+               if difference <= FIT_TOLERANCE else
+               f"; the fit now DIFFERS (by up to {difference:.3f}): bake the new weights."))
+
+
+def _sorting_row(label: str, sortings: tuple[Sorting, ...]) -> str:
+    first = sortings[0]
+    cells = [f"{_pct(s.circles_kept)} / {_pct(s.clutter_kept)}" for s in sortings]
+    return f"| {label} | {first.circles} | {first.clutter} | " + " | ".join(cells) + " |"
+
+
+def _score_section(result: CalibrationResult) -> list[str]:
+    thresholds = [s.threshold for s in result.score_train]
+    lines = ["## The circle score, fitted and held out", "",
+             "Per detection with a floor point, the probability that it is the image of a circle: the logistic "
+             "function of weights . features (the noise model's), fitted by maximum likelihood to the training "
+             "frames' circles and clutter and checked on the held-out frames (the splits above). An association "
+             "stage is handed only the sightings the front-end's score rates at least "
+             f"{MIN_CIRCLE_SCORE:g} (`bench.frontend.stream.to_dataset`); the given ids never see it.", "",
+             "| weights | " + " | ".join(FEATURES) + " |", "|---|" + "---|" * len(FEATURES),
+             _weights("fitted now", result.score_fitted.weights), _weights("the front-end's", result.score_used.weights),
+             "",
+             _baked("The front-end's score", "CIRCLE_WEIGHTS", result.score_difference), "",
+             "What each threshold keeps: the share of the circles' detections / of the clutter's (the training "
+             "frames scored by the score fitted now, the others by the front-end's).", "",
+             "| frames | circles | clutter | " + " | ".join(f"score >= {t:g}" for t in thresholds) + " |",
+             "|---|---|---|" + "---|" * len(thresholds), _sorting_row("training (all lights)", result.score_train)]
+    lines += [_sorting_row(f"held out, light {light:g}", s) for light, s in result.score_held_out.items()]
+    lines += [_sorting_row(f"the stream, light {light:g}", s) for light, s in result.score_streams.items()]
+    return lines + [""]
 
 
 def _repeats_section(r: Repeatability) -> list[str]:
@@ -139,16 +174,12 @@ def markdown(result: CalibrationResult, command: str) -> str:
               _weights("major (fitted now)", result.fitted.major), _weights("minor (fitted now)", result.fitted.minor),
               _weights("major (the stream's)", result.used.major), _weights("minor (the stream's)", result.used.minor),
               "",
-              "The stream's model is the one this command fitted when it was baked into "
-              "`bench.frontend.pipeline` (NOISE_MAJOR, NOISE_MINOR)"
-              + (f"; the fit now is the same (no weight differs by more than {result.largest_difference:.3f})."
-                 if result.matches else
-                 f"; the fit now DIFFERS (by up to {result.largest_difference:.3f}): bake the new weights."), "",
+              _baked("The stream's model", "NOISE_MAJOR, NOISE_MINOR", result.largest_difference), "",
               "| frames | observations | mean | median | beyond 99.9 % |",
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
     lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
-    lines += ["", *_repeats_section(result.repeats)]
+    lines += ["", *_score_section(result), *_repeats_section(result.repeats)]
     lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
               "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
               "mean error along the line of sight as a fraction of the range.", "",
