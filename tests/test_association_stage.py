@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import estimators
-from bench.core.association import Associating, Scoring
+from bench.core.association import Associated, Associating, Scoring
 from estimators.messages import Observation, Odometry
 from estimators.models import compose, observe_many
 
@@ -130,6 +130,9 @@ class _Still:
         z = np.array([self.known[i] for i in ids]).reshape(-1, 2)
         return z, np.eye(2 * len(ids)) * 1e-4
 
+    def landmarks(self):
+        return {i: (xy, np.eye(2) * 1e-4) for i, xy in self.known.items()}
+
 
 def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
     est = _Still()
@@ -146,6 +149,32 @@ def test_clutter_seen_once_never_becomes_map_and_clutter_seen_again_does():
     assert stage.score.from_clutter == 1
     again = stage.observations([[2.0, -0.99]], cov, [-1])  # from now on it is paired, not made again
     assert [o.landmark for o in again] == [0] and stage.score.paired == 1
+
+
+def test_made_at_once_a_landmark_is_fed_from_its_first_sighting_and_is_map_only_once_confirmed():
+    est = _Still()
+    stage = Associating(est, "jcbb", confirm=3, expire=4, at_once=True)
+    cov = np.tile(np.eye(2) * 0.01**2, (1, 1, 1))
+    first = stage.observations([[1.0, 0.5]], cov, [-1])  # a fleck, seen once: fed at once, with a new id
+    est.update(first)
+    assert [o.landmark for o in first] == [0] and stage.score.unconfirmed == {0}
+    for _ in range(4):  # not seen again within `expire` frames: abandoned, never predicted again nor map
+        stage.observations(np.zeros((0, 2)), np.zeros((0, 2, 2)), [])
+    assert 0 not in stage.where and stage.score.summary()["landmarks"] == 0 and stage.score.from_clutter == 0
+    fed = []
+    for frame in range(3):  # a circle (true id 7), three frames running: map at its third sighting
+        out = stage.observations([[2.0, -1.0 + 0.01 * frame]], cov, [7])
+        est.update(out)
+        fed += out
+        assert stage.score.summary()["landmarks"] == (1 if frame == 2 else 0)
+    assert [o.landmark for o in fed] == [1, 1, 1]  # every sighting went to the estimator, the first one too
+    assert stage.score.unconfirmed == {0} and stage.score.paired == 2
+    wrapped = Associated(est, "jcbb", at_once=True)
+    wrapped.stage = stage
+    assert set(wrapped.landmarks()) == {7}  # the abandoned fleck is no landmark of the map
+    at_once = Associating(_Still(), "jcbb", confirm=1, at_once=True)
+    assert [o.landmark for o in at_once.observations([[1.0, 0.5]], cov, [-1])] == [0]
+    assert at_once.score.unconfirmed == set() and at_once.score.from_clutter == 1  # confirm=1: map at once
 
 
 def test_the_score_by_hand():
@@ -189,6 +218,35 @@ def test_a_run_through_the_stage_is_measured_against_the_truth_as_one_on_the_giv
     m_given, m_through = evaluate(given, reference), evaluate(through, reference)
     assert m_through.rmse <= 1.1 * m_given.rmse + 0.01
     assert m_through.landmark_rmse <= 1.1 * m_given.landmark_rmse + 0.01
+
+
+def test_the_runner_tells_the_stage_its_data_set_and_landmarks_are_made_at_once_where_the_score_set_clutter_aside():
+    from dataclasses import replace
+
+    from bench.core.association import Associated
+    from bench.core.runner import run_one
+    from test_runner import simulated
+
+    data = simulated(seed=2, n_steps=40)
+    scored = replace(data, meta={"circle score": {"min_score": 0.9, "circles set aside": 0, "clutter set aside": 0}})
+    made = []
+
+    def wrapped(**options):
+        made.append(Associated(estimators.create("ekf"), "jcbb", **options))
+        return made[-1]
+
+    for given, options, at_once in ((data, {}, False), (scored, {}, True), (scored, {"at_once": False}, False),
+                                    (replace(data, meta={"circle score": {"min_score": None}}), {}, False)):
+        result = run_one("ekf+jcbb", lambda: wrapped(**options), given, progress="never")
+        assert result.ok, result.error
+        assert made[-1].stage.at_once is at_once and made[-1].stage.frame == len(given.steps) + 1
+
+    class Failing:
+        def bind(self, dataset):
+            raise RuntimeError("no such stream")
+
+    failed = run_one("failing", Failing, data, progress="never")
+    assert not failed.ok and failed.error.startswith("bind(): ") and "no such stream" in failed.error
 
 
 def test_the_score_counts_the_associators_time_and_its_frames_out_of_budget():

@@ -2,10 +2,14 @@
 estimator's landmarks are predicted (`predicted`, cross terms included) and an associator
 (`associators.nearest_neighbour`, `associators.jcbb`, a plug-in) pairs the detections with
 them; a detection that no landmark explains, and that lies near none (`NEW_GATE`: there it is
-ambiguous), starts a tentative landmark, which becomes map only once seen `confirm` times near
-the same place within `expire` frames of each other, so that clutter seen once never does (the
-sighting that confirms it is fed to the estimator, the earlier ones are not: on the building
-that costs the filters dearly, see the README). The truth (a detection's ground-truth id, -1
+ambiguous), starts a landmark. By the tentative rule it becomes one only once seen `confirm`
+times near the same place within `expire` frames of each other, so that clutter seen once never
+does (the sighting that confirms it is fed to the estimator, the earlier ones are not: on the
+building that costs the filters dearly, see the README). Made at once (`at_once`: where the
+front-end's circle score has set the clutter aside) it is fed to the estimator from its first
+sighting, and is map only once seen `confirm` times, each within `expire` frames of the last;
+one not seen again in time is abandoned: never predicted again, never map (the estimator keeps
+it, unobserved). The truth (a detection's ground-truth id, -1
 for clutter) is used for scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
 through the stage (`vslam-bench run --association`).
 
@@ -76,6 +80,7 @@ class Scoring:
     seconds: list[float] = field(default_factory=list)  # the associator's time, per frame with detections
     exhausted: int = 0  # frames whose search stopped at its budget
     merge_count: int = CONFIRM  # a landmark is two merged when another true one is paired with it this often
+    unconfirmed: set[int] = field(default_factory=set)  # landmarks made at once, not (yet) map: not counted as map
 
     def _counts(self) -> dict[int, Counter]:
         """Per landmark made, how often each true id (-1 clutter) made it or was paired with it."""
@@ -158,11 +163,12 @@ class Scoring:
         counts = self._counts()
         who = self._identities(counts, self.made)
         correct, findable, paired = self._correct(who), self._findable(who), self.paired
-        standing = [t for t in who.values() if t != NONE]
+        mapped = {lid: t for lid, t in who.items() if lid not in self.unconfirmed}  # the map: what is counted
+        standing = [t for t in mapped.values() if t != NONE]
         ms = 1e3 * np.asarray(self.seconds)
         return {"precision": correct / paired if paired else None, "recall": correct / findable if findable else None,
-                "paired": paired, "landmarks": len(self.made), "from_clutter": len(who) - len(standing),
-                "duplicated": len(standing) - len(set(standing)), "merged": self._merged(counts, who),
+                "paired": paired, "landmarks": len(mapped), "from_clutter": len(mapped) - len(standing),
+                "duplicated": len(standing) - len(set(standing)), "merged": self._merged(counts, mapped),
                 "frames": len(ms), "median_ms": float(np.median(ms)) if len(ms) else None,
                 "p99_ms": float(np.quantile(ms, 0.99)) if len(ms) else None, "exhausted": self.exhausted}
 
@@ -174,11 +180,12 @@ class Associating:
     of a predicted landmark (None: no such zone) starts no landmark. The landmarks predicted are
     those whose place (where the stage last saw them: asking a smoother for its landmarks would
     settle it) lies within the sensor's reach so far (the farthest range, the widest bearing of
-    a detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`."""
+    a detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`. `at_once`: new
+    landmarks made from their first sighting (see the module docstring)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH,
-                 new_gate: float | None = NEW_GATE) -> None:
+                 new_gate: float | None = NEW_GATE, at_once: bool = False) -> None:
         if isinstance(associate, str):
             associate = get(associate)
         gate(2)  # the gates' quantiles loaded now (scipy), not inside the first frame's timing
@@ -186,8 +193,9 @@ class Associating:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
         self.confirm, self.expire, self.reach = confirm, expire, reach
-        self.new_gate = new_gate
+        self.new_gate, self.at_once = new_gate, at_once
         self.tentative: list[_Tentative] = []
+        self.sighted: dict[int, tuple[int, int]] = {}  # unconfirmed landmark made at once -> (sightings, last frame)
         self.frame = 0
         self.next_id = 0
         self.score = Scoring()
@@ -221,17 +229,44 @@ class Associating:
         for i, lid in enumerate(found.ids):
             if lid != NONE:
                 self.where[lid] = world[i]
+                self._seen_again(lid)
                 continue
             if near_one[i]:
                 continue
-            radius = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
-            confirmed = self._sighting(world[i], radius, truth[i])
-            if confirmed is not None:
-                self.where[confirmed] = world[i]
-                out.append(Observation(confirmed, xy[i], cov[i]))
+            if self.at_once:
+                made = self._make(truth[i])
+                self.sighted[made] = (1, self.frame)
+                self._seen_again(made, 0)
+            else:
+                radius = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
+                made = self._sighting(world[i], radius, truth[i])
+            if made is not None:
+                self.where[made] = world[i]
+                out.append(Observation(made, xy[i], cov[i]))
         self.tentative = [t for t in self.tentative if self.frame - t.last < self.expire]
+        for lid, (_, last) in list(self.sighted.items()):  # unconfirmed and not seen again in time: abandoned
+            if self.frame - last >= self.expire:
+                del self.sighted[lid], self.where[lid]  # never predicted again, never map
         self.frame += 1
         return out
+
+    def _make(self, truth: int, truths: list[int] | None = None) -> int:
+        """A new landmark's id, made now from sightings of `truths` (default: this one)."""
+        lid, self.next_id = self.next_id, self.next_id + 1
+        self.score.made[lid] = (self.frame, truths or [truth])
+        return lid
+
+    def _seen_again(self, lid: int, more: int = 1) -> None:
+        """Count a sighting of a landmark made at once; at `confirm` sightings it is map."""
+        if lid not in self.sighted:
+            return
+        seen = self.sighted[lid][0] + more
+        if seen >= self.confirm:
+            del self.sighted[lid]
+            self.score.unconfirmed.discard(lid)
+        else:
+            self.sighted[lid] = (seen, self.frame)
+            self.score.unconfirmed.add(lid)
 
     def _near_a_landmark(self, predicted: Predicted, detected: Detected) -> np.ndarray:
         """Per detection, whether it lies inside some predicted landmark's wide gate: left unpaired
@@ -265,10 +300,7 @@ class Associating:
             t.truths.append(truth)
         if self.tentative[k].seen < self.confirm:
             return None
-        made = self.tentative.pop(k)
-        lid, self.next_id = self.next_id, self.next_id + 1
-        self.score.made[lid] = (self.frame, made.truths)
-        return lid
+        return self._make(truth, self.tentative.pop(k).truths)
 
     def _draw(self, paired: Sequence[int], near: list[int], z: np.ndarray, world: np.ndarray, pose: np.ndarray) -> None:
         """Each pair's line, from the detection to where its landmark was predicted (`Scoring.drawn`)."""
@@ -297,8 +329,21 @@ class Associated:
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  **options) -> None:
         self.inner = estimator
-        self._make = lambda: Associating(estimator, associate, **options)
+        self.options = dict(options)
+        self._make = lambda: Associating(estimator, associate, **self.options)
         self.stage = self._make()
+
+    def bind(self, dataset) -> None:
+        """Told the data set it will be fed (the runner does, before the first step): unless
+        `at_once` was given, landmarks are made at once when the front-end's circle score has
+        set its clutter aside (`Dataset.meta["circle score"]`: what is left unexplained is a
+        circle), else by the tentative rule (a loader's detections, synthetic clutter added)."""
+        scored = (dataset.meta.get("circle score") or {}).get("min_score") is not None
+        self.options.setdefault("at_once", scored)
+        self.stage = self._make()
+        inner = getattr(self.inner, "bind", None)
+        if callable(inner):
+            inner(dataset)
 
     def __getattr__(self, name: str):  # what the runner may look for: nis, trajectory_covariances, ...
         return getattr(self.inner, name)
@@ -332,8 +377,9 @@ class Associated:
     def landmarks(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         mine = self.inner.landmarks()
         named: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        unconfirmed = self.stage.score.unconfirmed
         for lid, truth in sorted(self.stage.score.identities().items()):
-            if truth != NONE and truth not in named and lid in mine:
+            if truth != NONE and truth not in named and lid in mine and lid not in unconfirmed:
                 named[truth] = mine[lid]
         return named
 

@@ -237,6 +237,10 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
 
     try:
         estimator = factory()
+        bind = getattr(estimator, "bind", None)  # told what it will be fed (the association stage's wrapper)
+        if callable(bind):
+            stage = "bind()"
+            bind(dataset)
         stage = "step 0"
         every = covariance_every(estimator)
         counted = not getattr(estimator, "cheap_pose_covariance", False)

@@ -63,7 +63,7 @@ class AssociationResult:
     stream hash of each section's data set fed to the associators, and how many runs were
     computed now or read from the run cache (and the entries that could not be read); per
     section of the building, what the front-end's circle score set aside before the stage
-    (`Dataset.meta["circle score"]`)."""
+    (`Dataset.meta["circle score"]`), and whether its landmarks were made at once."""
 
     rows: tuple[AssociationRow, ...]
     sections: tuple[str, ...]
@@ -73,6 +73,7 @@ class AssociationResult:
     cached: int = 0
     cache_notes: tuple[str, ...] = ()
     set_aside: dict[str, dict] = field(default_factory=dict)
+    at_once: dict[str, bool] = field(default_factory=dict)  # per section: landmarks made at once (`Associated.bind`)
 
     def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
         """The issue's targets on the building at light 1 through JCBB: (estimator, target,
@@ -167,4 +168,5 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     hashes = {section: benchmark.stream_hash for (section, *_), benchmark in zip(cluttered, fed)}
     return AssociationResult(tuple(ordered), sections, base.max_steps, hashes,
                              plain_runs.computed + fed_runs.computed, plain_runs.cached + fed_runs.cached,
-                             fed_runs.cache_notes, set_aside)  # the cache's list: the first call's notes are in it
+                             fed_runs.cache_notes, set_aside,  # the cache's list: the first call's notes are in it
+                             {section: "circle score" in d.meta for section, _, d in cluttered})

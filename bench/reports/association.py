@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from bench.core.association import CONFIRM
 from bench.core.machine import machine_line
 from bench.experiments.association import GIVEN, TARGET_LIGHT, TARGETS, AssociationResult, building_title
 from bench.reports.files import write_report
@@ -22,8 +23,12 @@ def _section(result: AssociationResult, section: str) -> list[str]:
     scored = [] if aside is None or aside["min_score"] is None else [
         f"the front-end's circle score (>= {aside['min_score']:g}) set aside {aside['circles set aside']} of the "
         f"circles' sightings and {aside['clutter set aside']} of the clutter's before the stage", ""]
+    rule = [] if section not in result.at_once else [
+        f"new landmarks made at once, map once seen {CONFIRM} times (`Associated.bind`)" if result.at_once[section] else
+        f"new landmarks by the tentative rule, made at their sighting {CONFIRM}: no circle score set all of this data "
+        "set's clutter aside", ""]
     lines = [f"## {section}", "", f"data set fed to the associators: `{result.hashes.get(section, 'n/a')}`", "",
-             *scored,
+             *scored, *rule,
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result.rows:
         if r.section != section:
