@@ -211,8 +211,8 @@ def test_the_simulated_run_exports_to_g2o_and_reads_back(scenario, tmp_path: Pat
 
 def test_table2_through_an_associator_feeds_every_row_through_the_stage_on_the_clutter(scenario, tmp_path: Path,
                                                                                      capsys):
-    """`table2 --association jcbb`: every row ESTIMATOR+jcbb, fed every detection of the stream
-    (its clutter included), its score averaged over the seeds beside the usual columns; the
+    """`table2 --association jcbb`: every row ESTIMATOR+jcbb, fed the detections of the stream
+    the circle score passes (its clutter included), its score averaged over the seeds beside the usual columns; the
     given table's rows carry none, and say so in the JSON."""
     given = run_table2(["ekf"], seeds=2, scenario=scenario, real=False, workers=1)
     through = run_table2(["ekf"], seeds=2, scenario=scenario, real=False, workers=1, association="jcbb")

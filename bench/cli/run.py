@@ -27,7 +27,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", default="victoria-park",
                         help=f"data set spec (see `list`), or {BUILDING} for the simulated building's stream "
                              "(its light set by --light and --no-filter; odometry of Monte Carlo seed 0; with an "
-                             "associator, every detection, clutter included)")
+                             "associator, the detections the circle score passes, clutter included)")
     estimator_option(parser)
     robust_option(parser)
     evaluation_options(parser)

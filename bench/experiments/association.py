@@ -4,8 +4,8 @@ several lights, with synthetic clutter added at light 1, and on Victoria Park (i
 truth), beside the same estimator on the given ids.
 
 Per section, the given ids run on the data set without clutter (the building's stream as every
-other command hands it over); the associators run on every detection, the truth used only for
-the score (`bench.core.association`). RMSE and landmark RMSE against the truth (Victoria Park:
+other command hands it over); the associators run on the detections the front-end's circle
+score passes, clutter included, the truth used only for the score (`bench.core.association`). RMSE and landmark RMSE against the truth (Victoria Park:
 the batch optimum on its ids). `run_association` returns an `AssociationResult`;
 `bench.reports.association` writes it.
 """
