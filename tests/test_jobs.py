@@ -12,8 +12,8 @@ import pytest
 
 from bench.core import run_cache
 from bench.cli.main import main
-from bench.core.association import fed_through
-from bench.core.jobs import run_all
+from bench.core.association import fed_through, with_clutter
+from bench.core.jobs import Built, run_all
 from bench.data import SpecSource
 from bench.core.run_cache import RunCache, code_fingerprint
 from bench.core.runner import run_estimators
@@ -156,6 +156,15 @@ def test_runs_fed_through_the_association_stage_are_cached_with_their_score(scen
     handed_in = fed_through([("ekf-factory", lambda: __import__("estimators").create("ekf"))], "nn", DEFAULT)
     assert run_all(cluttered, handed_in, cache=RunCache(cache_dir), workers=1).computed == 1
     assert len(list(cache_dir.glob("*.npz"))) == 2  # a factory handed in has no fingerprint: not kept
+    # the same detections without the circle score's verdict (synthetic clutter of share 0: the
+    # tentative rule) are another data set to the cache, not a hit on the run made at once
+    (scored,) = [s.dataset() for s in cluttered]
+    unscored = with_clutter(scored, 0.0)
+    assert unscored.steps[0].observations == scored.steps[0].observations and unscored.meta == {}
+    assert unscored.stream_hash() != scored.stream_hash()
+    again_unscored = run_all([Built(unscored)], fed_through(["ekf"], "nn", DEFAULT), cache=RunCache(cache_dir),
+                             workers=1)
+    assert (again_unscored.computed, again_unscored.cached) == (1, 0)
     cache = RunCache(cache_dir)
     assert len({cache.key("ekf", "aaaa", "none"), cache.key("ekf+nn", "aaaa", "none", "ekf", "nn"),
                 cache.key("ekf+jcbb", "aaaa", "none", "ekf", "jcbb")}) == 3

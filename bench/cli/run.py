@@ -12,6 +12,7 @@ from bench.cli.exits import failures
 from bench.cli.options import (association_option, estimator_names, estimator_option, evaluation_of,
                                evaluation_options, out_of, robust_option, share, timeout_option)
 from bench.core.association import GIVEN, fed_through, with_clutter
+from bench.core.dataset import SCORE_META
 from bench.core.errors import ConfigError
 from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
@@ -60,7 +61,7 @@ def dataset_of(args: argparse.Namespace):
     else:
         scenario = scenario_of(args)  # its stream said on stderr (hash, counts, built or cached)
         dataset = scenario.dataset(0, scenario.stream(), clutter=args.association != GIVEN)
-        if (aside := dataset.meta.get("circle score")) is not None:
+        if (aside := dataset.meta.get(SCORE_META)) is not None:
             print(f"circle score >= {aside['min_score']:g}: {aside['circles set aside']} circles' and "
                   f"{aside['clutter set aside']} clutter's sightings set aside before the association stage",
                   file=sys.stderr)

@@ -31,7 +31,7 @@ from associators import Association, Detected, Predicted
 from associators.gates import gate, individual
 from associators.problem import NONE
 from associators.registry import get
-from bench.core.dataset import Dataset
+from bench.core.dataset import SCORE_META, Dataset
 from bench.core.runner import named_spec
 from estimators.messages import Observation
 from estimators.models import inverse_observe_many, observe_many
@@ -235,8 +235,8 @@ class Associating:
                 continue
             if self.at_once:
                 made = self._make(truth[i])
-                self.sighted[made] = (1, self.frame)
-                self._seen_again(made, 0)
+                self.sighted[made] = (0, self.frame)
+                self._seen_again(made)
             else:
                 radius = TENTATIVE_SIGMAS * float(np.sqrt(np.linalg.eigvalsh(cov[i])[-1])) + TENTATIVE_SLACK
                 made = self._sighting(world[i], radius, truth[i])
@@ -256,11 +256,11 @@ class Associating:
         self.score.made[lid] = (self.frame, truths or [truth])
         return lid
 
-    def _seen_again(self, lid: int, more: int = 1) -> None:
+    def _seen_again(self, lid: int) -> None:
         """Count a sighting of a landmark made at once; at `confirm` sightings it is map."""
         if lid not in self.sighted:
             return
-        seen = self.sighted[lid][0] + more
+        seen = self.sighted[lid][0] + 1
         if seen >= self.confirm:
             del self.sighted[lid]
             self.score.unconfirmed.discard(lid)
@@ -336,10 +336,9 @@ class Associated:
     def bind(self, dataset) -> None:
         """Told the data set it will be fed (the runner does, before the first step): unless
         `at_once` was given, landmarks are made at once when the front-end's circle score has
-        set its clutter aside (`Dataset.meta["circle score"]`: what is left unexplained is a
+        set its clutter aside (`made_at_once`: what is left unexplained is a
         circle), else by the tentative rule (a loader's detections, synthetic clutter added)."""
-        scored = (dataset.meta.get("circle score") or {}).get("min_score") is not None
-        self.options.setdefault("at_once", scored)
+        self.options.setdefault("at_once", made_at_once(dataset))
         self.stage = self._make()
         inner = getattr(self.inner, "bind", None)
         if callable(inner):
@@ -382,6 +381,13 @@ class Associated:
             if truth != NONE and truth not in named and lid in mine and lid not in unconfirmed:
                 named[truth] = mine[lid]
         return named
+
+
+def made_at_once(dataset: Dataset) -> bool:
+    """Whether the stage makes `dataset`'s landmarks at once: where a circle score set its
+    clutter aside (its meta's SCORE_META; a data set built with every detection, a loader's,
+    or one with synthetic clutter added has none), else by the tentative rule."""
+    return (dataset.meta.get(SCORE_META) or {}).get("min_score") is not None
 
 
 def with_clutter(dataset: Dataset, share: float, seed: int = 0) -> Dataset:

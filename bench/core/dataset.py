@@ -230,6 +230,12 @@ class StepsBuilder:
         return StepArrays(*arrays)
 
 
+# The meta key of a data set whose detections a front-end's circle score has sorted: what the score
+# set aside ({"min_score", "circles set aside", "clutter set aside"}); an association stage reads
+# it (`bench.core.association.made_at_once`), so `Dataset.stream_hash` hashes it with the numbers.
+SCORE_META = "circle score"
+
+
 @dataclass(frozen=True)
 class Dataset:
     """A whole run: the prior on the first pose, then `steps` (a tuple, or `StepArrays`).
@@ -237,7 +243,8 @@ class Dataset:
     truth: (T + 1, 3) true poses (x, y, theta) or None; landmarks_truth: id -> (2,) or None;
     initial_observations: made at the first pose, before any step.
     meta: what a loader keeps beyond the stream (e.g. DLR image names, observation quality,
-    counts of skipped lines); never seen by an estimator, not part of `stream_hash`.
+    counts of skipped lines); never seen by an estimator, not part of `stream_hash`, but for
+    SCORE_META, which the association stage acts on.
     """
 
     name: str
@@ -301,7 +308,8 @@ class Dataset:
         return self.with_observations(lambda observations: [o for o in observations if o.landmark >= 0])
 
     def stream_hash(self) -> str:
-        """A short SHA-256 of every number an estimator sees: equal hashes, equal inputs."""
+        """A short SHA-256 of every number an estimator sees (and of SCORE_META, which an
+        association stage acts on): equal hashes, equal inputs."""
         h = hashlib.sha256()
         h.update(np.asarray(self.prior_pose, float).tobytes())
         h.update(np.asarray(self.prior_cov, float).tobytes())
@@ -318,4 +326,6 @@ class Dataset:
             h.update(s.odometry.delta.tobytes())
             h.update(s.odometry.cov.tobytes())
             add_observations(s.observations)
+        if SCORE_META in self.meta:  # it decides how an association stage makes landmarks
+            h.update(repr(sorted(self.meta[SCORE_META].items())).encode())
         return h.hexdigest()[:16]

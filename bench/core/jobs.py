@@ -32,7 +32,7 @@ from bench.core import engine
 from bench.core.association import Fed
 from bench.core.run_cache import RunCache
 from bench.core.errors import Interrupted
-from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of,
+from bench.core.runner import (REFERENCE_ESTIMATOR, Benchmark, Factory, RunResult, benchmark_of, fed_to,
                                named_spec, needs_batch, run_one)
 from estimators.robust import DEFAULT, Robust
 
@@ -76,8 +76,7 @@ def run_job(data: Dataset, spec: EstimatorSpec, robust: Robust, progress: str) -
     """Run `spec` under the outlier policy `robust` on `data` (in a worker, or inline); the batch
     reference on its identified observations (`Dataset.identified`: the truth has no clutter)."""
     name, factory, policy = named_spec(spec, robust)
-    return run_one(name, factory, data.identified() if name == REFERENCE_ESTIMATOR else data, progress=progress,
-                   robust=policy)
+    return run_one(name, factory, fed_to(name, data), progress=progress, robust=policy)
 
 
 # -- the parent side -------------------------------------------------------------------------

@@ -294,6 +294,12 @@ def run_one(name: str, factory: Factory, dataset: Dataset, *, progress: str = "a
     return result if problem is None else failed(problem)
 
 
+def fed_to(name: str, dataset: Dataset) -> Dataset:
+    """What run `name` is fed of `dataset`: the batch reference its identified observations
+    (`Dataset.identified`: the truth has no clutter), any other run all of it."""
+    return dataset.identified() if name == REFERENCE_ESTIMATOR else dataset
+
+
 def output_problem(result: RunResult) -> str | None:
     """Why a successful run's output cannot be used (the trajectory's shape; a pose, landmark or
     recorded pose that is not finite), or None. Every run passes it, fresh (`run_one`) or read
@@ -354,7 +360,7 @@ def run_estimators(
     batch = None
     if reference is None and needs_batch(dataset, names):
         name, factory, policy = named_spec(REFERENCE_ESTIMATOR, robust)
-        batch = run_one(name, factory, dataset.identified(), progress=mode, robust=policy)  # the truth has no clutter
+        batch = run_one(name, factory, fed_to(name, dataset), progress=mode, robust=policy)
     return benchmark_of(dataset, results, robust, batch, reference)
 
 

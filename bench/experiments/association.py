@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-from bench.core.association import GIVEN, fed_through, with_clutter
-from bench.core.dataset import Dataset
+from bench.core.association import GIVEN, fed_through, made_at_once, with_clutter
+from bench.core.dataset import SCORE_META, Dataset
 from bench.core.jobs import Built, run_all
 from bench.core.run_cache import RunCache
 from bench.core.runner import Benchmark, evaluate
@@ -63,7 +63,7 @@ class AssociationResult:
     stream hash of each section's data set fed to the associators, and how many runs were
     computed now or read from the run cache (and the entries that could not be read); per
     section of the building, what the front-end's circle score set aside before the stage
-    (`Dataset.meta["circle score"]`), and whether its landmarks were made at once."""
+    (`Dataset.meta[SCORE_META]`), and whether its landmarks were made at once."""
 
     rows: tuple[AssociationRow, ...]
     sections: tuple[str, ...]
@@ -139,11 +139,11 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
         plain.append((title, scenario.dataset(0)))
         everything = scenario.dataset(0, clutter=True)
         cluttered.append((title, title, everything))
-        set_aside[title] = everything.meta["circle score"]
+        set_aside[title] = everything.meta[SCORE_META]
         if light == TARGET_LIGHT:
             for share in shares:
                 cluttered.append((building_title(light, share), title, with_clutter(everything, share)))
-                set_aside[building_title(light, share)] = everything.meta["circle score"]
+                set_aside[building_title(light, share)] = everything.meta[SCORE_META]
     if victoria:
         park = load(VICTORIA)
         plain.append(("Victoria Park", park))
@@ -169,4 +169,4 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     return AssociationResult(tuple(ordered), sections, base.max_steps, hashes,
                              plain_runs.computed + fed_runs.computed, plain_runs.cached + fed_runs.cached,
                              fed_runs.cache_notes, set_aside,  # the cache's list: the first call's notes are in it
-                             {section: "circle score" in d.meta for section, _, d in cluttered})
+                             {section: made_at_once(d) for section, _, d in cluttered})

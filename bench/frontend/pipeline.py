@@ -87,8 +87,6 @@ class FrameResult:
     sightings: tuple[Observation, ...] = ()  # every detection with a floor point, landmark its true id or -1
     features: np.ndarray = field(default_factory=lambda: np.zeros((0, len(FEATURES))))  # the sightings' FEATURES
 
-
-
 def centres(detections: Sequence[Detection]) -> np.ndarray:
     """The detected ellipse centres (N, 2) px."""
     return np.array([d.centre for d in detections], float).reshape(-1, 2)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.core.dataset import Dataset, StepArrays, observation_columns
+from bench.core.dataset import SCORE_META, Dataset, StepArrays, observation_columns
 from bench.core.errors import DataError
 from bench.core import engine
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, StreamConfig, process_frame
@@ -38,16 +38,16 @@ EXPOSURE_STREAM = 2**32 - 1  # the exposure draw's seed, beside the per-frame on
 class Stream:
     """Per pose (T + 1) the sightings made there: an observation of every detection with a
     floor point, in the detector's order, its landmark the true id or -1 for clutter; per pose
-    the counts (detections, matched, clutter, missed); the configuration hash; whether it came
-    from the cache; `features` (S, F), what the detector knew of each sighting (`FEATURES`, the
-    sightings one after the other), from which `CircleScore` rates it. `observations` are the
+    the counts (detections, matched, clutter, missed); the configuration hash; `features` (S, F),
+    what the detector knew of each sighting (`FEATURES`, the sightings one after the other), from
+    which `CircleScore` rates it; whether it came from the cache. `observations` are the
     identified sightings, what the given ids hand an estimator (the ground-truth gate)."""
 
     sightings: tuple[tuple[Observation, ...], ...]
     counts: np.ndarray
     config_hash: str
+    features: np.ndarray
     cached: bool = False
-    features: np.ndarray | None = None  # None: a stream made without them (no score)
 
     @cached_property
     def observations(self) -> tuple[tuple[Observation, ...], ...]:
@@ -61,20 +61,21 @@ class Stream:
         return _rows(self.observations[1:])
 
     def scored(self, score: CircleScore, min_score: float | None
-               ) -> tuple[tuple[tuple[Observation, ...], ...], tuple[np.ndarray, ...]]:
+               ) -> tuple[tuple[tuple[Observation, ...], ...], tuple[np.ndarray, ...], dict]:
         """Per pose the sightings `score` rates at least `min_score` likely a circle (None:
         every sighting), clutter included: what an association stage is handed; with their
-        `rows` after the first pose (each made once: every Monte Carlo seed's data set shares them)."""
+        `rows` after the first pose and what the score set aside (a data set's SCORE_META), each
+        made once: every Monte Carlo seed's data set shares them."""
         key = (score, min_score)
         if key not in self._scored:
-            if min_score is None:
-                kept = self.sightings
-            elif self.features is None:
-                raise ValueError("the stream holds no detector features to score its sightings")
-            else:
-                keep = iter((score.probability(self.features) >= min_score).tolist())
-                kept = tuple(tuple(o for o in seen if next(keep)) for seen in self.sightings)
-            self._scored[key] = (kept, _rows(kept[1:]))
+            keep = (np.ones(len(self.features), bool) if min_score is None
+                    else score.probability(self.features) >= min_score)
+            passed = iter(keep.tolist())
+            kept = tuple(tuple(o for o in seen if next(passed)) for seen in self.sightings)
+            circle = np.array([o.landmark >= 0 for seen in self.sightings for o in seen], bool)
+            aside = {"min_score": min_score, "circles set aside": int(np.sum(circle & ~keep)),
+                     "clutter set aside": int(np.sum(~circle & ~keep))}
+            self._scored[key] = (kept, _rows(kept[1:]), aside)
         return self._scored[key]
 
     @cached_property
@@ -149,7 +150,7 @@ def build_stream(world: World, poses: np.ndarray, odometry, config: StreamConfig
         print(f"observation stream cache: {note}", file=sys.stderr)
     if stored is not None:
         sightings, counts, features = stored
-        stream = Stream(sightings, counts, digest, cached=True, features=features)
+        stream = Stream(sightings, counts, digest, features, cached=True)
     else:
         stream = _compute(world, poses, config, digest, workers or os.cpu_count() or 1)
         if path is not None:
@@ -206,7 +207,7 @@ def _compute(world: World, poses: np.ndarray, config: StreamConfig, digest: str,
             parts = list(runner.map(_compute_chunk, *zip(*chunks)))
     observations = [obs for part_obs, _, _ in parts for obs in part_obs]
     features = np.concatenate([f for _, _, part in parts for f in part]).reshape(-1, len(FEATURES))
-    return Stream(tuple(observations), np.concatenate([c for _, c, _ in parts]), digest, features=features)
+    return Stream(tuple(observations), np.concatenate([c for _, c, _ in parts]), digest, features)
 
 
 def to_dataset(stream: Stream, poses: np.ndarray, deltas: np.ndarray, odometry_cov: np.ndarray, world: World,
@@ -218,19 +219,15 @@ def to_dataset(stream: Stream, poses: np.ndarray, deltas: np.ndarray, odometry_c
     the building's pickle in 4 ms, not 470 as messages, and unpickle in 5 ms, not 210).
     With `clutter`, the sightings `score` rates at least `min_score` likely a circle (None:
     every one), clutter included with the landmark id -1: the input of an association stage
-    (`bench.core.association`), never of an estimator fed the ids; its meta["circle score"]
+    (`bench.core.association`), never of an estimator fed the ids; its meta[SCORE_META]
     says how many circles' and clutter's sightings the score set aside."""
     poses = _check_route(poses, deltas)
-    seen, rows = stream.scored(score, min_score) if clutter else (stream.observations, stream.rows)
-    steps = StepArrays(deltas, np.broadcast_to(odometry_cov, (len(deltas), 3, 3)), *rows)
-    meta = {}
     if clutter:
-        def count(per_pose, circles: bool) -> int:
-            return sum((o.landmark >= 0) == circles for obs in per_pose for o in obs)
-
-        meta["circle score"] = {"min_score": min_score,
-                                "circles set aside": count(stream.sightings, True) - count(seen, True),
-                                "clutter set aside": count(stream.sightings, False) - count(seen, False)}
+        seen, rows, aside = stream.scored(score, min_score)
+        meta = {SCORE_META: dict(aside)}
+    else:
+        seen, rows, meta = stream.observations, stream.rows, {}
+    steps = StepArrays(deltas, np.broadcast_to(odometry_cov, (len(deltas), 3, 3)), *rows)
     return Dataset(
         name=f"{name}{CLUTTER_SUFFIX if clutter else ''} [{stream.config_hash[:16]}]",
         steps=steps,
