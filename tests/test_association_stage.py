@@ -295,19 +295,45 @@ def test_only_the_landmarks_within_the_reach_the_detections_have_shown_are_predi
     assert 6.0 > stage.seen_range + 1.0 and 2 not in est.asked[-1]  # never the one behind, nor the far one
 
 
-def test_a_detection_left_unpaired_inside_a_landmarks_wide_gate_makes_no_landmark():
+@pytest.mark.parametrize("options, made, paired", [
+    (dict(at_once=True), [0, 1], 1),  # not yet map: the second look pairs it
+    (dict(at_once=True, second_look=False), [1], 0),  # ambiguous: neither paired nor new
+    (dict(at_once=True, new_gate=None), [1, 2], 0),  # no wide gate: a new landmark
+    (dict(at_once=True, confirm=1), [1], 0),  # map from its first sighting: ambiguous
+    (dict(at_once=False, confirm=1), [1], 0),  # made by the tentative rule, map: ambiguous
+], ids=["not yet map", "no second look", "no wide gate", "map at once", "tentative rule"])
+def test_a_detection_inside_the_wide_gate_of_one_landmark_not_yet_map_is_paired_with_it_at_a_second_look(
+        options, made, paired):
     """A landmark at (2, 0) predicted to 1 cm; a detection 20 cm beside it fails the pairing gate
-    (a squared distance of 200) and, from one sighting on, starts a landmark, unless the
-    wide gate (new_gate) holds it: ambiguous, it is neither paired nor new. One 1 m away is new."""
+    (a squared distance of 200) but lies inside its wide gate (new_gate 1000). One 1 m away is
+    new in every case."""
     cov = np.eye(2)[None] * 0.01**2
-    for new_gate, made in ((None, [1, 2]), (1000.0, [1])):
-        est = _Still()
-        stage = Associating(est, "jcbb", confirm=1, new_gate=new_gate)
-        first = stage.observations(np.array([[2.0, 0.0]]), cov, [7])
-        est.update(first)
-        beside = stage.observations(np.array([[2.2, 0.0], [2.0, 1.0]]), np.tile(cov, (2, 1, 1)), [-1, 8])
-        assert [o.landmark for o in first] == [0] and [o.landmark for o in beside] == made
-        assert stage.score.paired == 0  # the one beside was paired with nothing either way
+    est = _Still()
+    stage = Associating(est, "jcbb", **{"confirm": 3, "new_gate": 1000.0, **options})
+    first = stage.observations(np.array([[2.0, 0.0]]), cov, [7])
+    est.update(first)
+    beside = stage.observations(np.array([[2.2, 0.0], [2.0, 1.0]]), np.tile(cov, (2, 1, 1)), [7, 8])
+    assert [o.landmark for o in first] == [0] and [o.landmark for o in beside] == made
+    assert stage.score.paired == paired and stage.score.precision == (1.0 if paired else None)
+
+
+@pytest.mark.parametrize("landmarks, detections", [
+    ([[2.0, 0.0], [2.0, 0.4]], [[2.0, 0.2]]),  # inside two landmarks' wide gates
+    ([[2.0, 0.0]], [[2.2, 0.0], [1.8, 0.0]]),  # two detections inside one landmark's
+    ([[2.0, 0.0]], [[2.0, 0.0], [2.2, 0.0]]),  # the landmark is paired already (with the first)
+], ids=["two landmarks", "two detections", "landmark taken"])
+def test_the_second_look_pairs_nothing_it_has_a_doubt_about(landmarks, detections):
+    """Landmarks made at once, not yet map, predicted to 1 cm; detections 20 cm from them (a
+    squared distance of 200, inside the wide gate of 1000): where the wide gate leaves a choice,
+    the detections left unpaired are neither paired nor new."""
+    cov = np.eye(2)[None] * 0.01**2
+    est = _Still()
+    stage = Associating(est, "jcbb", confirm=3, new_gate=1000.0, at_once=True)
+    est.update(stage.observations(np.array(landmarks), np.tile(cov, (len(landmarks), 1, 1)), list(range(len(landmarks)))))
+    fed = stage.observations(np.array(detections), np.tile(cov, (len(detections), 1, 1)), [-1] * len(detections))
+    exact = [o for o in fed if np.allclose(o.xy, landmarks[0])]
+    assert [o.landmark for o in fed] == [0] * len(exact)  # only the exact one, paired by JCBB itself
+    assert stage.next_id == len(landmarks)  # nothing new
 
 
 def test_synthetic_clutter_is_a_share_of_the_detections_within_their_reach_and_seeded():

@@ -9,8 +9,10 @@ building that costs the filters dearly, see the README). Made at once (`at_once`
 front-end's circle score has set the clutter aside) it is fed to the estimator from its first
 sighting, and is map only once seen `confirm` times, each within `expire` frames of the last;
 one not seen again in time is abandoned: never predicted again, never map (the estimator keeps
-it, unobserved). The truth (a detection's ground-truth id, -1
-for clutter) is used for scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
+it, unobserved). Until it is map, a detection inside its wide gate and no other landmark's is
+paired with it even where the associator's gate turned it down (the second look: one sighting
+placed it, perhaps badly). The truth (a detection's ground-truth id, -1 for clutter) is used
+for scoring only (`Scoring`). `Associated` wraps an estimator so that a benchmark run feeds it
 through the stage (`vslam-bench run --association`).
 
 Landmarks made here get ids of their own, counted from 0, unrelated to the truth's.
@@ -42,8 +44,9 @@ TENTATIVE_SIGMAS = 3.0  # a detection within this many of its standard deviation
 TENTATIVE_SLACK = 0.05  # m for the pose's drift between sightings, of a tentative landmark is another sighting of it
 EXPIRE = 10  # frames: a tentative landmark not seen again for this long is forgotten
 NEW_GATE = 50.0  # squared Mahalanobis distance: an unpaired detection this near a predicted landmark
-# (about 7 sigma) is ambiguous and starts nothing; on the building's first 200 frames it took the
-# duplicates of 16 in 90 landmarks to 0 (from the first sighting on) at 2.5 % of the recall
+# (about 7 sigma) is ambiguous and starts nothing (or, near one not yet map, is its: the second
+# look); on the building's first 200 frames it took the duplicates of 16 in 90 landmarks to 0
+# (from the first sighting on) at 2.5 % of the recall
 REACH = 15.0  # m: landmarks farther from the pose are never predicted
 # The sensor's reach as its detections show it: a landmark is predicted only if it lies within
 # the farthest range and the widest bearing any detection has had so far, with these margins
@@ -177,7 +180,9 @@ class Associating:
     """Feeds `estimator` (one with `pose()` and `predicted(ids)`) frame by frame, associating
     each frame's detections with `associate` (a name `associators.registry` knows, built-in or
     plug-in, or a function of (Predicted, Detected)); a detection left unpaired within `new_gate`
-    of a predicted landmark (None: no such zone) starts no landmark. The landmarks predicted are
+    of a predicted landmark (None: no such zone) starts no landmark, and with `second_look` is
+    paired with it where that leaves no doubt and the landmark, made at once, is not yet map
+    (`_second_look`). The landmarks predicted are
     those whose place (where the stage last saw them: asking a smoother for its landmarks would
     settle it) lies within the sensor's reach so far (the farthest range, the widest bearing of
     a detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`. `at_once`: new
@@ -185,7 +190,7 @@ class Associating:
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
                  confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH,
-                 new_gate: float | None = NEW_GATE, at_once: bool = False) -> None:
+                 new_gate: float | None = NEW_GATE, at_once: bool = False, second_look: bool = True) -> None:
         if isinstance(associate, str):
             associate = get(associate)
         gate(2)  # the gates' quantiles loaded now (scipy), not inside the first frame's timing
@@ -193,7 +198,7 @@ class Associating:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
         self.confirm, self.expire, self.reach = confirm, expire, reach
-        self.new_gate, self.at_once = new_gate, at_once
+        self.new_gate, self.at_once, self.second_look = new_gate, at_once, second_look
         self.tentative: list[_Tentative] = []
         self.sighted: dict[int, tuple[int, int]] = {}  # unconfirmed landmark made at once -> (sightings, last frame)
         self.frame = 0
@@ -221,17 +226,18 @@ class Associating:
         if len(xy):
             self.score.seconds.append(time.perf_counter() - start)
         self.score.exhausted += int(found.exhausted)
-        out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(found.ids) if lid != NONE]
-        self._score(found.ids, truth)
+        zone = self._zone(predicted, detected)
+        paired = self._second_look(found.ids, zone, predicted.ids) if self.second_look else found.ids
+        out = [Observation(lid, xy[i], cov[i]) for i, lid in enumerate(paired) if lid != NONE]
+        self._score(paired, truth)
         world = inverse_observe_many(np.broadcast_to(pose, (len(xy), 3)), xy) if len(xy) else np.zeros((0, 2))
-        self._draw(found.ids, near, z, world, pose)
-        near_one = self._near_a_landmark(predicted, detected)
-        for i, lid in enumerate(found.ids):
+        self._draw(paired, near, z, world, pose)
+        for i, lid in enumerate(paired):
             if lid != NONE:
                 self.where[lid] = world[i]
                 self._seen_again(lid)
                 continue
-            if near_one[i]:
+            if zone[i].any():
                 continue
             if self.at_once:
                 made = self._make(truth[i])
@@ -268,12 +274,32 @@ class Associating:
             self.sighted[lid] = (seen, self.frame)
             self.score.unconfirmed.add(lid)
 
-    def _near_a_landmark(self, predicted: Predicted, detected: Detected) -> np.ndarray:
-        """Per detection, whether it lies inside some predicted landmark's wide gate: left unpaired
-        there it is ambiguous, neither that landmark nor a new one."""
+    def _zone(self, predicted: Predicted, detected: Detected) -> np.ndarray:
+        """(n, m): whether each detection lies inside each predicted landmark's wide gate
+        (`new_gate`; None: none does)."""
         if self.new_gate is None or not len(predicted.ids) or not len(detected.z):
-            return np.zeros(len(detected.z), bool)
-        return np.min(individual(predicted, detected), axis=1) <= self.new_gate
+            return np.zeros((len(detected.z), len(predicted.ids)), bool)
+        return individual(predicted, detected) <= self.new_gate
+
+    def _second_look(self, ids: Sequence[int], zone: np.ndarray, landmarks: np.ndarray) -> tuple[int, ...]:
+        """`ids` with the pairs added that the wide gate leaves no doubt about: a detection left
+        unpaired whose wide gate holds one landmark only, one made at once and not yet map, left
+        unpaired too and inside no other unpaired detection's wide gate, is paired with it. Such
+        a landmark stands where one sighting put it; the stream's errors have a heavier tail
+        than its covariances say (results/calibration.md: 1.4 % beyond the 99.9 % point), and
+        where its first sighting was one of them, every later one misses the pairing gate and
+        the landmark is never corrected. The estimators' outlier policy weighs the pairs."""
+        ids = list(ids)
+        left = np.array([lid == NONE for lid in ids], bool)
+        if not left.any() or not zone.any():
+            return tuple(ids)
+        young = np.isin(landmarks, list(self.sighted)) & ~np.isin(landmarks, [lid for lid in ids if lid != NONE])
+        claims = zone[left].sum(axis=0)  # per landmark: the unpaired detections whose wide gate holds it
+        for i in np.flatnonzero(left):
+            (held,) = np.nonzero(zone[i])
+            if len(held) == 1 and young[held[0]] and claims[held[0]] == 1:
+                ids[i] = int(landmarks[held[0]])
+        return tuple(ids)
 
     def _in_view(self, pose: np.ndarray) -> list[int]:
         """The landmarks whose last place lies within the sensor's reach so far from `pose`."""
