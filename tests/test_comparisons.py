@@ -30,6 +30,21 @@ def test_a_pair_is_tested_seed_by_seed_and_five_seeds_cannot_reach_five_percent(
     assert third.p_holm == pytest.approx(3 * 2 / 2**5) and second.p_holm == 1.0
 
 
+def test_differences_of_floating_point_noise_are_ties_so_every_cpu_reports_the_same_test():
+    """ckf and srckf are one filter in two factorisations: their per-seed RMSE differ by 1e-12 m,
+    of one sign on one CPU and of another on the next. Within RESOLUTION a difference is a tie;
+    one real difference among the ties is still tested."""
+    from bench.experiments.seed_statistics import RESOLUTION, paired
+
+    base = (0.030, 0.031, 0.029, 0.032, 0.030)
+    for noise in ((2e-12, -1e-12, 3e-12, 0.0, 1e-13), (-2e-12, 1e-12, -3e-12, -1e-13, 0.0)):
+        test = paired("ckf", "srckf", base, [b + e for b, e in zip(base, noise)])
+        assert (test.p_value, test.effect, test.first_wins, test.median_difference) == (1.0, 0.0, 0, 0.0)
+    real = paired("ckf", "srckf", base, [b + e for b, e in zip(base, (1e-12, 1e-3, -1e-12, 1e-3, 1e-3))])
+    assert real.first_wins == 3 and real.effect == -1.0 and real.p_value == pytest.approx(0.25)  # 3 pairs, all won
+    assert RESOLUTION < 1e-6  # far below any difference a table shows (0.1 mm)
+
+
 def test_mixed_wins_give_a_larger_p_and_failed_rows_are_left_out():
     a = row("ekf", (0.030, 0.035, 0.029, 0.040, 0.030, 0.033))
     b = row("ckf", (0.031, 0.034, 0.030, 0.038, 0.031, 0.032))

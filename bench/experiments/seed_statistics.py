@@ -19,6 +19,8 @@ from scipy import stats
 BOOTSTRAP_RESAMPLES = 9999
 BOOTSTRAP_SEED = 0
 CONFIDENCE = 0.95
+RESOLUTION = 1e-9  # m: per-seed differences this small are floating-point noise, ties: ckf and srckf
+# (one filter, two factorisations) differ by 1e-12 m on one CPU and by 1e-13 m of the other sign on another
 
 
 def mean_interval(values: Sequence[float], confidence: float = CONFIDENCE) -> tuple[float, float] | None:
@@ -38,7 +40,8 @@ def mean_interval(values: Sequence[float], confidence: float = CONFIDENCE) -> tu
 class Paired:
     """Two rows' RMSE paired by seed: the median of first minus second (m; negative: the first
     is better), how many seeds the first won, the two-sided p-value of the Wilcoxon signed-rank
-    test of the differences (exact for these few seeds; 1.0 where every difference is zero),
+    test of the differences (exact for these few seeds; 1.0 where every difference is zero;
+    differences within RESOLUTION count as zero),
     its effect size (the matched-pairs rank-biserial correlation, -1 when the first wins on
     every seed, +1 when it loses on every one) and, within a family of tests, the p-value after
     Holm's correction (None outside one). With n seeds no p-value can fall below 2 / 2^n
@@ -57,12 +60,13 @@ class Paired:
 def paired(first: str, second: str, x: Sequence[float], y: Sequence[float]) -> Paired:
     """The `Paired` comparison of per-seed values x (of `first`) and y (of `second`)."""
     d = np.asarray(x, float) - np.asarray(y, float)
+    d[np.abs(d) <= RESOLUTION] = 0.0
     nonzero = d[d != 0]
     if nonzero.size == 0:
         return Paired(first, second, len(d), 0.0, 0, 1.0, 0.0)
     ranks = stats.rankdata(np.abs(nonzero))
     effect = float((ranks[nonzero > 0].sum() - ranks[nonzero < 0].sum()) / ranks.sum())
-    p = float(stats.wilcoxon(x, y, method="exact").pvalue)
+    p = float(stats.wilcoxon(d, method="exact").pvalue)
     return Paired(first, second, len(d), float(np.median(d)), int((d < 0).sum()), p, effect)
 
 
