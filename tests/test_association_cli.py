@@ -65,8 +65,9 @@ def test_the_building_runs_through_jcbb_on_every_detection_and_on_the_given_ids_
     err = capsys.readouterr().err.splitlines()
     said = [line for line in err if line.startswith("observation stream")]
     assert len(said) == 2 and all("26 frames" in line for line in said)
-    (scored,) = [line for line in err if line.startswith("circle score >= 0.9: ")]  # only the run through jcbb
-    assert scored.endswith("sightings set aside before the association stage")
+    (scored,) = [line for line in err if line.startswith("the front-end's circle score (>= 0.9, the unrefined "
+                                                         "detections beyond 7 m aside) set aside ")]  # only through jcbb
+    assert scored.endswith("of the clutter's before the association stage")
 
 
 def test_the_recording_of_a_run_through_jcbb_draws_its_pairs(dlr_file, tmp_path):

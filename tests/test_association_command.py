@@ -47,3 +47,21 @@ def test_the_association_command_again_reads_its_runs_from_the_run_cache(tmp_pat
     assert table(first) == table(again) and len(table(first)) == 2  # the same numbers, timings included
     assert main([*args, "--out", str(tmp_path / "forced"), "--recompute"]) == 0
     assert "Runs: 2, 2 computed by this command." in (tmp_path / "forced" / "association.md").read_text()
+
+
+def test_the_targets_judge_the_building_at_light_1_and_victoria_parks_one_to_one_map():
+    from bench.experiments.association import PARK, AssociationResult, AssociationRow, building_title
+    from bench.reports.association import markdown
+
+    score = {"precision": 0.996, "recall": 0.98, "landmarks": 100, "from_clutter": 2, "duplicated": 1,
+             "median_ms": 2.0, "one_to_one": 0.5}
+    rows = (AssociationRow(building_title(1.0), "ekf", "jcbb", None, score, 0.033, 0.02, 0.032),
+            AssociationRow(PARK, "ekf", "jcbb", None, {**score, "one_to_one": 0.94}, 3.0, 2.0, 1.0),
+            AssociationRow(PARK, "isam2", "jcbb", None, {**score, "one_to_one": 0.99}, 3.0, 2.0, 1.0),
+            AssociationRow(PARK, "ekf", "nn", None, {**score, "one_to_one": 0.99}, 3.0, 2.0, 1.0))
+    result = AssociationResult(rows, (building_title(1.0), PARK), None, {})
+    found = {(e, name): (value, met) for e, name, value, met in result.targets()}
+    assert found[("ekf", "one to one (Victoria Park)")] == (0.94, False)  # the EKF through JCBB only
+    assert len(found) == 6 and found[("ekf", "precision")] == (0.996, True)
+    assert found[("ekf", "RMSE ratio")][1] and found[("ekf", "duplicated share")] == (1 / 98, True)
+    assert "| ekf | one to one (Victoria Park) | >= 0.95 | 0.94 | no |" in markdown(result, "c")

@@ -190,8 +190,11 @@ def test_the_score_by_hand():
     assert s.findable == 10  # all but the sighting of 7 at frame 1 (before 0 and 1 were made) and of 11 (never made)
     assert (s.precision, s.recall) == (7 / 12, 7 / 10)
     assert (s.from_clutter, s.duplicated, s.merged) == (1, 1, 1)
+    assert s.one_to_one == 1 / 5  # 4 only: 0 and 1 share 7, 2 is clutter's, 3 is merged
     stray = [p for p in pairs if p != (3, 7)] + [(3, 7)]
-    assert Scoring(pairs=stray, sightings=sightings, made=made).merged == 0  # 7 once: a stray pair
+    alone = Scoring(pairs=stray, sightings=sightings, made=made)
+    assert alone.merged == 0 and alone.one_to_one == 2 / 5  # 7 once: a stray pair; 3 matches 9 one to one
+    assert Scoring().one_to_one is None  # no map
 
 
 def test_an_unknown_associator_is_named():

@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from bench.core.errors import ConfigError
 from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
-                                           calibrate, fit_logistic, fit_noise, gate_ids, rates, repeatability, sample,
-                                           sorting, split)
+                                           calibrate, doubt, fit_logistic, fit_noise, gate_ids, rates, repeatability,
+                                           sample, sorting, split)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
@@ -64,6 +65,20 @@ def test_the_logistic_fit_recovers_the_weights_of_a_known_score():
     np.testing.assert_allclose(fit_logistic(features, truth), weights, atol=0.1)
 
 
+def test_the_score_passes_no_unrefined_detection_beyond_its_range_whatever_it_rates_it():
+    features = np.zeros((4, len(FEATURES)))
+    features[:, 0] = 1.0
+    features[:, FEATURES.index("log range")] = np.log([6.5, 6.5, 7.5, 7.5])
+    features[:, FEATURES.index("not refined")] = [0.0, 1.0, 0.0, 1.0]
+    sure = (9.0,) + (0.0,) * (len(FEATURES) - 1)  # rates every detection 0.9999 likely a circle
+    assert CircleScore(sure).passes(features, MIN_CIRCLE_SCORE).tolist() == [True, True, True, False]
+    assert CircleScore(sure, unrefined_range=6.0).passes(features, MIN_CIRCLE_SCORE).tolist() == [True, False, True, False]
+    assert CircleScore(sure, unrefined_range=np.inf).passes(features, MIN_CIRCLE_SCORE).all()
+    assert not CircleScore((-9.0,) + (0.0,) * (len(FEATURES) - 1)).passes(features, MIN_CIRCLE_SCORE).any()
+    with pytest.raises(ConfigError, match="unrefined_range"):
+        CircleScore(unrefined_range=0.0)
+
+
 def test_the_front_ends_circle_score_keeps_circles_and_sets_clutter_aside_on_held_out_frames(samples):
     held = split(samples[(1.0, 1)], "held-out")
     at = {s.threshold: s for s in sorting(CircleScore(), [held])}[MIN_CIRCLE_SCORE]
@@ -71,6 +86,23 @@ def test_the_front_ends_circle_score_keeps_circles_and_sets_clutter_aside_on_hel
     assert at.circles_kept >= 0.85 and at.clutter_kept <= 0.05, at  # measured: 89 % and 1.6 %
     blind = {s.threshold: s for s in sorting(CircleScore((0.0,) * len(FEATURES)), [held])}[0.5]
     assert blind.circles_kept == blind.clutter_kept == 1.0  # a score of 0.5 for all tells nothing apart
+
+
+def test_the_score_is_asked_where_it_doubts_and_hands_over_what_it_passes(samples):
+    held = split(samples[(1.0, 1)], "held-out")
+    features, truth = held.det_features, held.det_true
+    ok = np.all(np.isfinite(features), axis=1)
+    features, truth = features[ok], truth[ok]
+    score = CircleScore()
+    p = score.probability(features)
+    far = (features[:, FEATURES.index("not refined")] == 1.0) & (np.exp(features[:, FEATURES.index("log range")]) > 7.0)
+    handed = sorting(score, [held])[-1]
+    assert handed.unrefined_range == 7.0 and handed.threshold == MIN_CIRCLE_SCORE
+    kept = (p >= MIN_CIRCLE_SCORE) & ~far
+    assert handed.circles_kept == pytest.approx(kept[truth].mean()) and handed.clutter_kept == pytest.approx(kept[~truth].mean())
+    d = doubt(score, [held], thresholds=(0.0, MIN_CIRCLE_SCORE))
+    assert d.counts == (far.sum(), (far & (p >= MIN_CIRCLE_SCORE)).sum()) and d.counts[0] > d.counts[1] > 0
+    assert d.circles[0] == pytest.approx(truth[far].mean()) and d.mean_scores[0] == pytest.approx(p[far].mean())
 
 
 def test_the_streams_own_model_is_calibrated_and_unbiased_on_its_frames(samples):
@@ -152,7 +184,9 @@ def test_the_report_states_every_target(tmp_path):
     text = markdown(result, "vslam-bench calibrate --every 4")
     for word in ("mean", "median", "tail", "range bins", "radial bias", "held out", "QQ plot", "frontend-7",
                  "The detector's accuracy", "frontend-8", "Do the errors repeat under fresh image noise?",
-                 "the features and the oracle", "The circle score, fitted and held out", "score >= 0.9"):
+                 "the features and the oracle", "The circle score, fitted and held out", "score >= 0.9",
+                 "score >= 0.9, unrefined beyond 7 m aside (handed over)",
+                 "Why the unrefined detections beyond 7 m are set aside whatever their score"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)

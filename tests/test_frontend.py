@@ -251,13 +251,20 @@ def test_the_stream_keeps_its_clutter_as_sightings_of_id_minus_one_and_the_given
     assert [s.observations for s in everything.steps] == list(stream.sightings[1:])
     assert -1 in everything.landmark_ids() and -1 not in given.landmark_ids()
     assert everything.name != given.name and "+clutter" in everything.name
-    # an association stage is handed what the circle score passes; the meta counts what it set aside
-    score = pipeline.CircleScore()
-    passed = iter((score.probability(stream.features) >= 0.5).tolist())
+    # an association stage is handed what the circle score passes, the unrefined detections beyond
+    # its range set aside whatever their score; the meta counts what it set aside
+    score = pipeline.CircleScore(unrefined_range=2.0)
+    reach = np.exp(stream.features[:, pipeline.FEATURES.index("log range")])
+    doubt = (stream.features[:, pipeline.FEATURES.index("not refined")] == 1.0) & (reach > 2.0)
+    likely = score.probability(stream.features) >= 0.5
+    assert np.sum(likely & doubt) > 0  # the rule has something to set aside
+    passed = iter((likely & ~doubt).tolist())
     wanted = [tuple(o for o in seen if next(passed)) for seen in stream.sightings]
-    scored = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True, min_score=0.5)
+    scored = to_dataset(stream, poses, deltas, odo[0].cov, WORLD, name="corridor", clutter=True, min_score=0.5,
+                        score=score)
     assert scored.initial_observations == wanted[0] and [s.observations for s in scored.steps] == wanted[1:]
     aside = scored.meta["circle score"]
+    assert aside["min_score"] == 0.5 and aside["unrefined_range"] == 2.0
     everyone = [o.landmark >= 0 for seen in stream.sightings for o in seen]
     kept = [o.landmark >= 0 for seen in wanted for o in seen]
     assert (aside["circles set aside"], aside["clutter set aside"]) == (

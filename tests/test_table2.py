@@ -221,10 +221,12 @@ def test_table2_through_an_associator_feeds_every_row_through_the_stage_on_the_c
     per_seed = [b.results[0].association["precision"] for _, b in through.seeds]
     assert row.association["precision"] == pytest.approx(np.mean(per_seed)) and row.association["paired"] > 0
     fed = scenario.dataset(0, clutter=True)
-    assert any(o.landmark == -1 for s in fed.steps for o in s.observations)  # the clutter went in
-    aside = fed.meta["circle score"]  # but what the front-end's circle score passes, no more
-    assert len(fed.initial_observations) + sum(len(s.observations) for s in fed.steps) == sum(
-        map(len, scenario.stream(quiet=True).sightings)) - aside["circles set aside"] - aside["clutter set aside"]
+    aside = fed.meta["circle score"]  # what the front-end's circle score passes, clutter included, no more
+    sightings = scenario.stream(quiet=True).sightings
+    fed_in = [*fed.initial_observations, *(o for s in fed.steps for o in s.observations)]
+    assert len(fed_in) == sum(map(len, sightings)) - aside["circles set aside"] - aside["clutter set aside"]
+    clutter = sum(o.landmark == -1 for seen in sightings for o in seen)
+    assert clutter > 0 and sum(o.landmark == -1 for o in fed_in) == clutter - aside["clutter set aside"]
     assert given.table.simulated.rows[0].association is None and given.table.association == "given"
     assert main(["table2", "--association", "jcbb", "--estimator", "ekf", "--seeds", "2", "--steps", str(STEPS),
                  "--no-real", "--no-rerun", "--out", str(tmp_path), "--cache", str(tmp_path / "cache"),

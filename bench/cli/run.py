@@ -18,7 +18,7 @@ from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
 from bench.data import load
-from bench.reports.run import markdown, write_outputs
+from bench.reports.run import markdown, set_aside_line, write_outputs
 from bench.sim.building import DATASET_NAME
 
 BUILDING = DATASET_NAME  # the front-end is loaded only for it (`scenario_of`)
@@ -62,9 +62,7 @@ def dataset_of(args: argparse.Namespace):
         scenario = scenario_of(args)  # its stream said on stderr (hash, counts, built or cached)
         dataset = scenario.dataset(0, scenario.stream(), clutter=args.association != GIVEN)
         if (aside := dataset.meta.get(SCORE_META)) is not None:
-            print(f"circle score >= {aside['min_score']:g}: {aside['circles set aside']} circles' and "
-                  f"{aside['clutter set aside']} clutter's sightings set aside before the association stage",
-                  file=sys.stderr)
+            print(set_aside_line(aside), file=sys.stderr)
     return with_clutter(dataset, args.clutter) if args.clutter else dataset
 
 

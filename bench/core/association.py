@@ -111,9 +111,9 @@ class Scoring:
                 first[t] = min(first.get(t, self.made[lid][0]), self.made[lid][0])
         return sum(1 for frame, t in self.sightings if t in first and frame > first[t])
 
-    def _merged(self, counts: dict[int, Counter], who: dict[int, int]) -> int:
-        return sum(1 for lid, c in counts.items()
-                   if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid])))
+    def _merged(self, counts: dict[int, Counter], who: dict[int, int]) -> set[int]:
+        return {lid for lid, c in counts.items()
+                if lid in who and any(n >= self.merge_count for t, n in c.items() if t not in (NONE, who[lid]))}
 
     @property
     def paired(self) -> int:
@@ -151,6 +151,12 @@ class Scoring:
         more (a stray pair or two is a loss of precision, not two landmarks in one)."""
         return self.summary()["merged"]
 
+    @property
+    def one_to_one(self) -> float | None:
+        """The share of the map's landmarks that match a true landmark one to one: each stands
+        for a true landmark no other stands for, and is not merged (None: no map)."""
+        return self.summary()["one_to_one"]
+
     def links(self) -> np.ndarray:
         """Every pair as a line to draw (K, 6): frame, the detection's x, y, the landmark's
         predicted x, y (world frame, by the pose estimated then) and 1 where it is correct (its
@@ -168,10 +174,13 @@ class Scoring:
         correct, findable, paired = self._correct(who), self._findable(who), self.paired
         mapped = {lid: t for lid, t in who.items() if lid not in self.unconfirmed}  # the map: what is counted
         standing = [t for t in mapped.values() if t != NONE]
+        merged, stand_for = self._merged(counts, mapped), Counter(standing)
+        alone = sum(1 for lid, t in mapped.items() if t != NONE and stand_for[t] == 1 and lid not in merged)
         ms = 1e3 * np.asarray(self.seconds)
         return {"precision": correct / paired if paired else None, "recall": correct / findable if findable else None,
                 "paired": paired, "landmarks": len(mapped), "from_clutter": len(mapped) - len(standing),
-                "duplicated": len(standing) - len(set(standing)), "merged": self._merged(counts, mapped),
+                "duplicated": len(standing) - len(set(standing)), "merged": len(merged),
+                "one_to_one": alone / len(mapped) if mapped else None,
                 "frames": len(ms), "median_ms": float(np.median(ms)) if len(ms) else None,
                 "p99_ms": float(np.quantile(ms, 0.99)) if len(ms) else None, "exhausted": self.exhausted}
 

@@ -231,7 +231,8 @@ class StepsBuilder:
 
 
 # The meta key of a data set whose detections a front-end's circle score has sorted: what the score
-# set aside ({"min_score", "circles set aside", "clutter set aside"}); an association stage reads
+# set aside ({"min_score", "unrefined_range" (m, None: none), "circles set aside", "clutter set aside"});
+# an association stage reads
 # it (`bench.core.association.made_at_once`), so `Dataset.stream_hash` hashes it with the numbers.
 SCORE_META = "circle score"
 

@@ -32,6 +32,9 @@ VICTORIA = "victoria-park"
 TARGET_LIGHT = 1.0  # the issue's targets: the building at light 1, JCBB, the EKF and iSAM2
 TARGET_ESTIMATORS = ("ekf", "isam2")
 TARGETS = {"precision": 0.995, "recall": 0.95, "duplicated share": 0.02, "RMSE ratio": 1.10, "median ms": 5.0}
+PARK = "Victoria Park"  # its section; there the EKF's map through JCBB is to match the true ids one to one
+PARK_TARGET = ("ekf", "one to one (Victoria Park)", 0.95)  # estimator, target, share of the map's landmarks
+AT_LEAST = ("precision", "recall", PARK_TARGET[1])  # the targets that are lower bounds
 
 
 @dataclass(frozen=True)
@@ -76,27 +79,35 @@ class AssociationResult:
     at_once: dict[str, bool] = field(default_factory=dict)  # per section: landmarks made at once (`Associated.bind`)
 
     def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
-        """The issue's targets on the building at light 1 through JCBB: (estimator, target,
-        value, met) per target and estimator present (value None: not measured)."""
-        out = []
+        """The issue's targets through JCBB, on the building at light 1 and (PARK_TARGET) on
+        Victoria Park: (estimator, target, value, met) per target and estimator present (value
+        None: not measured)."""
+        found = []
         section = building_title(TARGET_LIGHT)
         for row in self.rows:
-            if row.section != section or row.associator != "jcbb" or row.estimator not in TARGET_ESTIMATORS:
+            if row.associator != "jcbb":
                 continue
             s = row.score or {}
+            if row.section == PARK and row.estimator == PARK_TARGET[0]:
+                found.append((row.estimator, PARK_TARGET[1], s.get("one_to_one")))
+            if row.section != section or row.estimator not in TARGET_ESTIMATORS:
+                continue
             true_ones = (s.get("landmarks") or 0) - (s.get("from_clutter") or 0)  # landmarks standing for a true one
             values = {"precision": s.get("precision"), "recall": s.get("recall"),
                       "duplicated share": s["duplicated"] / true_ones if true_ones else None,
                       "RMSE ratio": row.ratio, "median ms": s.get("median_ms")}
-            for name, value in values.items():
-                met = None if value is None else (value >= TARGETS[name] if name in ("precision", "recall")
-                                                  else value <= TARGETS[name])
-                out.append((row.estimator, name, value, met))
-        return out
+            found += [(row.estimator, name, value) for name, value in values.items()]
+        return [(estimator, name, value, None if value is None else (
+            value >= target(name) if name in AT_LEAST else value <= target(name))) for estimator, name, value in found]
 
     @property
     def failures(self) -> list[tuple[str, str]]:
         return [(f"{r.estimator}+{r.associator} on {r.section}", r.error) for r in self.rows if r.error]
+
+
+def target(name: str) -> float:
+    """The value a target of `AssociationResult.targets` is held to."""
+    return PARK_TARGET[2] if name == PARK_TARGET[1] else TARGETS[name]
 
 
 def building_title(light: float, share: float = 0.0) -> str:
@@ -146,8 +157,8 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
                 set_aside[building_title(light, share)] = everything.meta[SCORE_META]
     if victoria:
         park = load(VICTORIA)
-        plain.append(("Victoria Park", park))
-        cluttered.append(("Victoria Park", "Victoria Park", park))
+        plain.append((PARK, park))
+        cluttered.append((PARK, PARK, park))
     specs = [spec for associator in associators for spec in fed_through(names, associator, robust)]
     plain_runs = run_all([Built(d) for _, d in plain], list(names), cache=cache, workers=workers, timeout=timeout,
                          label="association", names=[s for s, _ in plain], robust=robust)

@@ -290,19 +290,45 @@ class Sorting:
     clutter: int
     circles_kept: float | None
     clutter_kept: float | None
+    unrefined_range: float | None = None  # m: the unrefined detections beyond it set aside too (`CircleScore.passes`)
 
 
 def sorting(score: CircleScore, samples: Sequence[Samples], thresholds: Sequence[float] = SCORE_THRESHOLDS
             ) -> tuple[Sorting, ...]:
+    """What `score` keeps at each of `thresholds`, and last what it hands an association
+    stage (`CircleScore.passes` at MIN_CIRCLE_SCORE)."""
     features, truth = _sightings(samples)
     p = score.probability(features)
-    out = []
-    for threshold in thresholds:
-        kept = p >= threshold
-        out.append(Sorting(float(threshold), int(truth.sum()), int((~truth).sum()),
-                           float(kept[truth].mean()) if truth.any() else None,
-                           float(kept[~truth].mean()) if (~truth).any() else None))
-    return tuple(out)
+    kept = [(float(t), None, p >= t) for t in thresholds]
+    kept.append((MIN_CIRCLE_SCORE, score.unrefined_range, score.passes(features, MIN_CIRCLE_SCORE)))
+    return tuple(Sorting(threshold, int(truth.sum()), int((~truth).sum()),
+                         float(k[truth].mean()) if truth.any() else None,
+                         float(k[~truth].mean()) if (~truth).any() else None, reach) for threshold, reach, k in kept)
+
+
+DOUBT_THRESHOLDS = (MIN_CIRCLE_SCORE, 0.95, 0.98)  # where `doubt` looks
+
+
+@dataclass(frozen=True)
+class Doubt:
+    """Can any threshold on a circle score vouch for the detections it doubts (`CircleScore.
+    beyond_doubt`: unrefined, far)? Per threshold, how many of them it rates at least that
+    likely circles, the share of those that are, and their mean score (the two agree for a
+    calibrated score)."""
+
+    thresholds: tuple[float, ...]
+    counts: tuple[int, ...]
+    circles: tuple[float | None, ...]
+    mean_scores: tuple[float | None, ...]
+
+
+def doubt(score: CircleScore, samples: Sequence[Samples], thresholds: Sequence[float] = DOUBT_THRESHOLDS) -> Doubt:
+    features, truth = _sightings(samples)
+    p = score.probability(features)
+    cells = [score.beyond_doubt(features) & (p >= t) for t in thresholds]
+    return Doubt(tuple(float(t) for t in thresholds), tuple(int(c.sum()) for c in cells),
+                 tuple(float(truth[c].mean()) if c.any() else None for c in cells),
+                 tuple(float(p[c].mean()) if c.any() else None for c in cells))
 
 
 BLOCK = 200  # frames: the route is cut into blocks of this many, alternately for training and testing
@@ -545,6 +571,8 @@ class CalibrationResult:
     score_train: tuple[Sorting, ...] = ()  # the fitted score on its training frames
     score_held_out: dict[float, tuple[Sorting, ...]] = field(default_factory=dict)  # the stream's, per light
     score_streams: dict[float, tuple[Sorting, ...]] = field(default_factory=dict)  # the stream's, per light
+    doubt_held_out: dict[float, Doubt] = field(default_factory=dict)  # the front-end's score, per light
+    doubt_streams: dict[float, Doubt] = field(default_factory=dict)
 
     @property
     def largest_difference(self) -> float:
@@ -598,4 +626,6 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         score_train=sorting(score, train),
         score_held_out={light: sorting(CircleScore(), [s]) for light, s in held.items()},
         score_streams={light: sorting(CircleScore(), [s]) for light, s in streams.items()},
+        doubt_held_out={light: doubt(CircleScore(), [s]) for light, s in held.items()},
+        doubt_streams={light: doubt(CircleScore(), [s]) for light, s in streams.items()},
     )

@@ -63,6 +63,13 @@ CIRCLE_WEIGHTS = (-5.512, 0.494, 0.302, -1.195, 0.379, -0.335, -1.037, 0.841, -0
 # Sightings handed to an association stage are those the score rates at least this likely a
 # circle (the given ids, which the truth identifies, never see it); see results/calibration.md.
 MIN_CIRCLE_SCORE = 0.9
+# ... and, if the ellipse fit could not refine them, lie within this range (m, from the camera's
+# foot point). Beyond it the score cannot vouch for such detections: on the building's held-out
+# frames, of those it rates at least 0.9 likely circles 84 % are (it says 94 %), of those at
+# least 0.95 87-90 % (97 %), at every light (results/calibration.md). The rest are images of far
+# circles whose centre falls outside the circle's own image, which an association stage pairs
+# with the circle they lie by: most of the EKF's wrong pairs through JCBB (README, "Data association").
+UNREFINED_RANGE = 7.0
 
 
 @lru_cache(maxsize=4)
@@ -189,15 +196,30 @@ class CircleScore:
     stays put (texture, glare edges seen from frame to frame) from the circles."""
 
     weights: tuple[float, ...] = CIRCLE_WEIGHTS
+    unrefined_range: float = UNREFINED_RANGE  # m; inf: the score alone decides (`passes`)
 
     def __post_init__(self) -> None:
         if len(self.weights) != len(FEATURES) or not np.all(np.isfinite(self.weights)):
             raise ConfigError(f"CircleScore.weights: expected {len(FEATURES)} finite weights, got {self.weights!r}")
+        if not self.unrefined_range > 0:
+            raise ConfigError(f"CircleScore.unrefined_range: expected a range > 0 m (inf for none), "
+                              f"got {self.unrefined_range!r}")
 
     def probability(self, features: np.ndarray) -> np.ndarray:
         """(N,) the probability of each detection with `features` (N, F) being a circle."""
         logit = np.asarray(features, float).reshape(-1, len(FEATURES)) @ np.asarray(self.weights)
         return 0.5 * (1.0 + np.tanh(0.5 * logit))  # the logistic function, without overflow
+
+    def beyond_doubt(self, features: np.ndarray) -> np.ndarray:
+        """(N,) whether each detection is one the score cannot vouch for at any level: not
+        refined by the ellipse fit and beyond `unrefined_range`."""
+        f = np.asarray(features, float).reshape(-1, len(FEATURES))
+        return (f[:, FEATURES.index("not refined")] > 0.5) & (f[:, FEATURES.index("log range")] > np.log(self.unrefined_range))
+
+    def passes(self, features: np.ndarray, min_score: float) -> np.ndarray:
+        """(N,) whether each detection is handed to an association stage: rated at least
+        `min_score` likely a circle, and not `beyond_doubt`."""
+        return (self.probability(features) >= min_score) & ~self.beyond_doubt(features)
 
 
 @dataclass(frozen=True)

@@ -62,18 +62,19 @@ class Stream:
 
     def scored(self, score: CircleScore, min_score: float | None
                ) -> tuple[tuple[tuple[Observation, ...], ...], tuple[np.ndarray, ...], dict]:
-        """Per pose the sightings `score` rates at least `min_score` likely a circle (None:
+        """Per pose the sightings `score` passes at `min_score` (`CircleScore.passes`; None:
         every sighting), clutter included: what an association stage is handed; with their
         `rows` after the first pose and what the score set aside (a data set's SCORE_META), each
         made once: every Monte Carlo seed's data set shares them."""
         key = (score, min_score)
         if key not in self._scored:
             keep = (np.ones(len(self.features), bool) if min_score is None
-                    else score.probability(self.features) >= min_score)
+                    else score.passes(self.features, min_score))
             passed = iter(keep.tolist())
             kept = tuple(tuple(o for o in seen if next(passed)) for seen in self.sightings)
             circle = np.array([o.landmark >= 0 for seen in self.sightings for o in seen], bool)
-            aside = {"min_score": min_score, "circles set aside": int(np.sum(circle & ~keep)),
+            reach = None if min_score is None or np.isinf(score.unrefined_range) else score.unrefined_range
+            aside = {"min_score": min_score, "unrefined_range": reach, "circles set aside": int(np.sum(circle & ~keep)),
                      "clutter set aside": int(np.sum(~circle & ~keep))}
             self._scored[key] = (kept, _rows(kept[1:]), aside)
         return self._scored[key]

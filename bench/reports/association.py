@@ -8,9 +8,9 @@ from pathlib import Path
 
 from bench.core.association import CONFIRM
 from bench.core.machine import machine_line
-from bench.experiments.association import GIVEN, TARGET_LIGHT, TARGETS, AssociationResult, building_title
+from bench.experiments.association import AT_LEAST, GIVEN, TARGET_LIGHT, AssociationResult, building_title, target
 from bench.reports.files import write_report
-from bench.reports.run import ASSOCIATION_COLUMNS, _cell
+from bench.reports.run import ASSOCIATION_COLUMNS, _cell, set_aside_line
 from bench.reports.table2 import runs_text
 
 NAME = "association.md"
@@ -20,9 +20,7 @@ def _section(result: AssociationResult, section: str) -> list[str]:
     head = ["estimator", "associator", *(h for _, h, _ in ASSOCIATION_COLUMNS), "RMSE m", "RMSE / given ids",
             "landmark RMSE m"]
     aside = result.set_aside.get(section)
-    scored = [] if aside is None or aside["min_score"] is None else [
-        f"the front-end's circle score (>= {aside['min_score']:g}) set aside {aside['circles set aside']} of the "
-        f"circles' sightings and {aside['clutter set aside']} of the clutter's before the stage", ""]
+    scored = [] if aside is None or aside["min_score"] is None else [set_aside_line(aside), ""]
     rule = [] if section not in result.at_once else [
         f"new landmarks made at once, map once seen {CONFIRM} times (`Associated.bind`)" if result.at_once[section] else
         f"new landmarks by the tentative rule, made at their sighting {CONFIRM}: no circle score set all of this data "
@@ -46,12 +44,12 @@ def _section(result: AssociationResult, section: str) -> list[str]:
 
 def _targets(result: AssociationResult) -> list[str]:
     found = result.targets()
-    lines = [f"## Targets ({building_title(TARGET_LIGHT)}, JCBB)", ""]
+    lines = [f"## Targets (JCBB: {building_title(TARGET_LIGHT)}, and Victoria Park)", ""]
     if not found:
-        return lines + ["not measured (run with the EKF or iSAM2, JCBB and light 1)", ""]
+        return lines + ["not measured (run with the EKF or iSAM2, JCBB and light 1, or the EKF on Victoria Park)", ""]
     lines += ["| estimator | target | wanted | measured | met |", "|---|---|---|---|---|"]
     for estimator, name, value, met in found:
-        wanted = (">= " if name in ("precision", "recall") else "<= ") + format(TARGETS[name], "g")
+        wanted = (">= " if name in AT_LEAST else "<= ") + format(target(name), "g")
         lines.append(f"| {estimator} | {name} | {wanted} | {_cell(value, '.4g')} | "
                      f"{'n/a' if met is None else ('yes' if met else 'no')} |")
     return lines + [""]

@@ -12,8 +12,8 @@ from scipy import stats
 from bench.core.machine import machine_line
 from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult, PixelErrors, Repeatability, Sorting)
-from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE
+                                           CalibrationResult, Doubt, PixelErrors, Repeatability, Sorting)
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE
 from bench.reports.files import save_figure, write_report
 
 # The targets the stream is held to (the observations issue): mean and median squared
@@ -78,24 +78,47 @@ def _sorting_row(label: str, sortings: tuple[Sorting, ...]) -> str:
     return f"| {label} | {first.circles} | {first.clutter} | " + " | ".join(cells) + " |"
 
 
+def _sorting_head(s: Sorting) -> str:
+    return f"score >= {s.threshold:g}" + ("" if s.unrefined_range is None else
+                                          f", unrefined beyond {s.unrefined_range:g} m aside (handed over)")
+
+
+def _doubt_row(label: str, d: Doubt) -> str:
+    return f"| {label} | " + " | ".join(f"{n} / {_pct(c)} / {_pct(m)}"
+                                        for n, c, m in zip(d.counts, d.circles, d.mean_scores)) + " |"
+
+
 def _score_section(result: CalibrationResult) -> list[str]:
-    thresholds = [s.threshold for s in result.score_train]
+    heads = [_sorting_head(s) for s in result.score_train]
     lines = ["## The circle score, fitted and held out", "",
              "Per detection with a floor point, the probability that it is the image of a circle: the logistic "
              "function of weights . features (the noise model's), fitted by maximum likelihood to the training "
              "frames' circles and clutter and checked on the held-out frames (the splits above). An association "
              "stage is handed only the sightings the front-end's score rates at least "
-             f"{MIN_CIRCLE_SCORE:g} (`bench.frontend.stream.to_dataset`); the given ids never see it.", "",
+             f"{MIN_CIRCLE_SCORE:g}, the detections the ellipse fit could not refine only within {UNREFINED_RANGE:g} m "
+             "(`CircleScore.passes`, `bench.frontend.stream.to_dataset`; why, below); the given ids never see it.", "",
              "| weights | " + " | ".join(FEATURES) + " |", "|---|" + "---|" * len(FEATURES),
              _weights("fitted now", result.score_fitted.weights), _weights("the front-end's", result.score_used.weights),
              "",
              _baked("The front-end's score", "CIRCLE_WEIGHTS", result.score_difference), "",
              "What each threshold keeps: the share of the circles' detections / of the clutter's (the training "
              "frames scored by the score fitted now, the others by the front-end's).", "",
-             "| frames | circles | clutter | " + " | ".join(f"score >= {t:g}" for t in thresholds) + " |",
-             "|---|---|---|" + "---|" * len(thresholds), _sorting_row("training (all lights)", result.score_train)]
+             "| frames | circles | clutter | " + " | ".join(heads) + " |",
+             "|---|---|---|" + "---|" * len(heads), _sorting_row("training (all lights)", result.score_train)]
     lines += [_sorting_row(f"held out, light {light:g}", s) for light, s in result.score_held_out.items()]
     lines += [_sorting_row(f"the stream, light {light:g}", s) for light, s in result.score_streams.items()]
+    doubts = [*result.doubt_held_out.values(), *result.doubt_streams.values()]
+    if doubts:
+        lines += ["", f"Why the unrefined detections beyond {UNREFINED_RANGE:g} m are set aside whatever their score: "
+                  "fewer of them are circles than the score says. Of those the front-end's score rates "
+                  "at least each threshold: how many, the share that are circles, their mean score (the two agree for "
+                  "a calibrated score). Most of the rest are images of far circles whose centre falls outside the "
+                  "circle's own image: an association stage pairs them with the circle they lie by, a wrong pair "
+                  "that no other detection in the frame contradicts.", "",
+                  "| frames | " + " | ".join(f"score >= {t:g}" for t in doubts[0].thresholds) + " |",
+                  "|---|" + "---|" * len(doubts[0].thresholds)]
+        lines += [_doubt_row(f"held out, light {light:g}", d) for light, d in result.doubt_held_out.items()]
+        lines += [_doubt_row(f"the stream, light {light:g}", d) for light, d in result.doubt_streams.items()]
     return lines + [""]
 
 

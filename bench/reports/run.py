@@ -113,8 +113,18 @@ def metrics_json(benchmark: Benchmark, evaluation: Evaluation = Evaluation()) ->
 ASSOCIATION_COLUMNS = (("precision", "precision", ".4f"), ("recall", "recall", ".4f"), ("paired", "pairs", "d"),
                        ("landmarks", "landmarks made", "d"), ("from_clutter", "from clutter", "d"),
                        ("duplicated", "duplicated", "d"), ("merged", "merged", "d"),
+                       ("one_to_one", "one to one", ".3f"),
                        ("median_ms", "ms per frame (median)", ".3g"), ("p99_ms", "ms per frame (99 %)", ".3g"),
                        ("exhausted", "frames out of budget", "d"))
+
+
+def set_aside_line(aside: dict) -> str:
+    """What the front-end's circle score set aside before the association stage (a data set's
+    SCORE_META, its min_score not None), in words."""
+    reach = aside.get("unrefined_range")
+    rule = f">= {aside['min_score']:g}" + ("" if reach is None else f", the unrefined detections beyond {reach:g} m aside")
+    return (f"the front-end's circle score ({rule}) set aside {aside['circles set aside']} of the circles' sightings "
+            f"and {aside['clutter set aside']} of the clutter's before the association stage")
 
 
 def association_md(benchmark: Benchmark) -> list[str]:
