@@ -16,8 +16,8 @@ Optional, for the consistency tests (Bar-Shalom's NEES and NIS), read by the ben
 Optional, for data association (`associators`, issue 14):
 - `predicted(ids) -> (z (m, 2), cov (2m, 2m))`: the observations expected of landmarks `ids`
   from the current pose and their joint covariance, cross terms included (the Kalman-type
-  filters of `estimators.gaussian`, iSAM2 and batch through their joint marginals; the
-  fixed-lag smoother not yet).
+  filters of `estimators.gaussian`, iSAM2 and batch through their joint marginals, the
+  fixed-lag smoother through its window's).
 """
 
 from __future__ import annotations
