@@ -218,7 +218,7 @@ def to_dataset(stream: Stream, poses: np.ndarray, deltas: np.ndarray, odometry_c
     step t pairs odometry delta t (`deltas` (T, 3); `odometry_cov` (3, 3) or one per step) with
     the observations at pose t + 1. Its steps are `StepArrays` (a data set sent to many workers:
     the building's pickle in 4 ms, not 470 as messages, and unpickle in 5 ms, not 210).
-    With `clutter`, the sightings `score` rates at least `min_score` likely a circle (None:
+    With `clutter`, the sightings `score` passes at `min_score` (`CircleScore.passes`; None:
     every one), clutter included with the landmark id -1: the input of an association stage
     (`bench.core.association`), never of an estimator fed the ids; its meta[SCORE_META]
     says how many circles' and clutter's sightings the score set aside."""
