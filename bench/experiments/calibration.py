@@ -312,7 +312,7 @@ DOUBT_THRESHOLDS = (MIN_CIRCLE_SCORE, 0.95, 0.98)  # where `doubt` looks
 @dataclass(frozen=True)
 class Doubt:
     """Can any threshold on a circle score vouch for the detections it doubts (`CircleScore.
-    beyond_doubt`: unrefined, far)? Per threshold, how many of them it rates at least that
+    doubtful`: unrefined, far)? Per threshold, how many of them it rates at least that
     likely circles, the share of those that are, and their mean score (the two agree for a
     calibrated score)."""
 
@@ -325,7 +325,7 @@ class Doubt:
 def doubt(score: CircleScore, samples: Sequence[Samples], thresholds: Sequence[float] = DOUBT_THRESHOLDS) -> Doubt:
     features, truth = _sightings(samples)
     p = score.probability(features)
-    cells = [score.beyond_doubt(features) & (p >= t) for t in thresholds]
+    cells = [score.doubtful(features) & (p >= t) for t in thresholds]
     return Doubt(tuple(float(t) for t in thresholds), tuple(int(c.sum()) for c in cells),
                  tuple(float(truth[c].mean()) if c.any() else None for c in cells),
                  tuple(float(p[c].mean()) if c.any() else None for c in cells))

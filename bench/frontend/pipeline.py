@@ -210,7 +210,7 @@ class CircleScore:
         logit = np.asarray(features, float).reshape(-1, len(FEATURES)) @ np.asarray(self.weights)
         return 0.5 * (1.0 + np.tanh(0.5 * logit))  # the logistic function, without overflow
 
-    def beyond_doubt(self, features: np.ndarray) -> np.ndarray:
+    def doubtful(self, features: np.ndarray) -> np.ndarray:
         """(N,) whether each detection is one the score cannot vouch for at any level: not
         refined by the ellipse fit and beyond `unrefined_range`."""
         f = np.asarray(features, float).reshape(-1, len(FEATURES))
@@ -218,8 +218,8 @@ class CircleScore:
 
     def passes(self, features: np.ndarray, min_score: float) -> np.ndarray:
         """(N,) whether each detection is handed to an association stage: rated at least
-        `min_score` likely a circle, and not `beyond_doubt`."""
-        return (self.probability(features) >= min_score) & ~self.beyond_doubt(features)
+        `min_score` likely a circle, and not `doubtful`."""
+        return (self.probability(features) >= min_score) & ~self.doubtful(features)
 
 
 @dataclass(frozen=True)
