@@ -50,6 +50,7 @@ def test_the_association_command_again_reads_its_runs_from_the_run_cache(tmp_pat
 
 
 def test_the_targets_judge_the_building_at_light_1_and_victoria_parks_one_to_one_map():
+    from bench.core.adjustment import Restatement
     from bench.experiments.association import PARK, AssociationResult, AssociationRow, building_title
     from bench.reports.association import markdown
 
@@ -59,9 +60,14 @@ def test_the_targets_judge_the_building_at_light_1_and_victoria_parks_one_to_one
             AssociationRow(PARK, "ekf", "jcbb", None, {**score, "one_to_one": 0.94}, 3.0, 2.0, 1.0),
             AssociationRow(PARK, "isam2", "jcbb", None, {**score, "one_to_one": 0.99}, 3.0, 2.0, 1.0),
             AssociationRow(PARK, "ekf", "nn", None, {**score, "one_to_one": 0.99}, 3.0, 2.0, 1.0))
-    result = AssociationResult(rows, (building_title(1.0), PARK), None, {})
+    restated = Restatement(16.87, 5, ((189, 34, 0.207, 1.39),), 0.14)
+    result = AssociationResult(rows, (building_title(1.0), PARK), None, {}, restated={PARK: restated})
     found = {(e, name): (value, met) for e, name, value, met in result.targets()}
     assert found[("ekf", "one to one (Victoria Park)")] == (0.94, False)  # the EKF through JCBB only
     assert len(found) == 6 and found[("ekf", "precision")] == (0.996, True)
     assert found[("ekf", "RMSE ratio")][1] and found[("ekf", "duplicated share")] == (1 / 98, True)
-    assert "| ekf | one to one (Victoria Park) | >= 0.95 | 0.94 | no |" in markdown(result, "c")
+    text = markdown(result, "c")
+    assert "| ekf | one to one (Victoria Park) | >= 0.95 | 0.94 | no |" in text
+    park = text[text.index(f"## {PARK}"):]
+    assert "odometry covariance x 16.87 (its variance factor" in park and "189 is 34 (0.21 m apart" in park
+    assert "odometry covariance" not in text[:text.index(f"## {PARK}")]  # the building is not restated

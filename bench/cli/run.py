@@ -18,7 +18,7 @@ from bench.core.jobs import Built, run_all
 from bench.core.progress import MODES
 from bench.core.runner import run_estimators
 from bench.data import load
-from bench.reports.run import markdown, set_aside_line, write_outputs
+from bench.reports.run import markdown, restated_line, set_aside_line, write_outputs
 from bench.sim.building import DATASET_NAME
 
 BUILDING = DATASET_NAME  # the front-end is loaded only for it (`scenario_of`)
@@ -42,6 +42,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     timeout_option(parser)
     parser.add_argument("--no-rerun", action="store_true", help="do not write the Rerun recording OUT/run.rrd")
     association_option(parser)
+    parser.add_argument("--restate", action="store_true",
+                        help="state the data set's noise as its own ids say (bench.core.adjustment): each odometry "
+                             "covariance times its variance factor against the observations', and ids naming one "
+                             "landmark twice joined (about 2 min on Victoria Park)")
 
 
 def associated(names: list[str], association: str, robust) -> list:
@@ -52,8 +56,8 @@ def associated(names: list[str], association: str, robust) -> list:
 
 def dataset_of(args: argparse.Namespace):
     """The data set --dataset names: a loader's spec, or the building's stream (with its
-    clutter when the estimators are fed through an associator); with --clutter, synthetic
-    clutter added (`with_clutter`)."""
+    clutter when the estimators are fed through an associator); with --restate, its noise as
+    its own ids say (`restate`); with --clutter, synthetic clutter added (`with_clutter`)."""
     if args.clutter and args.association == GIVEN:
         raise ConfigError("--clutter needs --association: the given ids would hand the clutter to the estimators")
     if args.dataset != BUILDING:
@@ -63,6 +67,11 @@ def dataset_of(args: argparse.Namespace):
         dataset = scenario.dataset(0, scenario.stream(), clutter=args.association != GIVEN)
         if (aside := dataset.meta.get(SCORE_META)) is not None:
             print(set_aside_line(aside), file=sys.stderr)
+    if args.restate:
+        from bench.core.adjustment import restate  # scipy's sparse solvers loaded only for it
+
+        dataset, restatement = restate(dataset)
+        print(restated_line(restatement), file=sys.stderr)
     return with_clutter(dataset, args.clutter) if args.clutter else dataset
 
 

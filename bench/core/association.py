@@ -47,10 +47,11 @@ NEW_GATE = 50.0  # squared Mahalanobis distance: an unpaired detection this near
 # (about 7 sigma) is ambiguous and starts nothing (or, near one not yet map, is its: the second
 # look); on the building's first 200 frames it took the duplicates of 16 in 90 landmarks to 0
 # (from the first sighting on) at 2.5 % of the recall
-REACH = 15.0  # m: landmarks farther from the pose are never predicted
 # The sensor's reach as its detections show it: a landmark is predicted only if it lies within
 # the farthest range and the widest bearing any detection has had so far, with these margins
-# (the pose's and the landmark's error) — a camera's field of view, a laser's half circle.
+# (the pose's and the landmark's error) — a camera's field of view, a laser's half circle. No
+# cap besides: a fixed 15 m one left a quarter of Victoria Park's detections (to 20.7 m) with
+# nothing predicted, and every tree seen again from afar a duplicate.
 RANGE_MARGIN = 1.0  # m
 BEARING_MARGIN = 0.2  # rad
 
@@ -194,11 +195,11 @@ class Associating:
     (`_second_look`). The landmarks predicted are
     those whose place (where the stage last saw them: asking a smoother for its landmarks would
     settle it) lies within the sensor's reach so far (the farthest range, the widest bearing of
-    a detection, with RANGE_MARGIN and BEARING_MARGIN) and within `reach`. `at_once`: new
+    a detection, with RANGE_MARGIN and BEARING_MARGIN). `at_once`: new
     landmarks made from their first sighting (see the module docstring)."""
 
     def __init__(self, estimator, associate: str | Callable[[Predicted, Detected], Association] = "jcbb",
-                 confirm: int = CONFIRM, expire: int = EXPIRE, reach: float = REACH,
+                 confirm: int = CONFIRM, expire: int = EXPIRE,
                  new_gate: float | None = NEW_GATE, at_once: bool = False, second_look: bool = True) -> None:
         if isinstance(associate, str):
             associate = get(associate)
@@ -206,7 +207,7 @@ class Associating:
         if confirm < 1:
             raise ValueError(f"association: confirm must be >= 1, got {confirm}")
         self.estimator, self.associate = estimator, associate
-        self.confirm, self.expire, self.reach = confirm, expire, reach
+        self.confirm, self.expire = confirm, expire
         self.new_gate, self.at_once, self.second_look = new_gate, at_once, second_look
         self.tentative: list[_Tentative] = []
         self.sighted: dict[int, tuple[int, int]] = {}  # unconfirmed landmark made at once -> (sightings, last frame)
@@ -318,7 +319,7 @@ class Associating:
         local = observe_many(np.broadcast_to(pose, (len(ids), 3)), np.array([self.where[i] for i in ids]))
         far = np.hypot(local[:, 0], local[:, 1])
         wide = np.abs(np.arctan2(local[:, 1], local[:, 0]))
-        ok = (far <= min(self.reach, self.seen_range + RANGE_MARGIN)) & (wide <= self.seen_bearing + BEARING_MARGIN)
+        ok = (far <= self.seen_range + RANGE_MARGIN) & (wide <= self.seen_bearing + BEARING_MARGIN)
         return [i for i, k in zip(ids, ok) if k]
 
     def _sighting(self, world: np.ndarray, radius: float, truth: int) -> int | None:

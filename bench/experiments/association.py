@@ -1,7 +1,8 @@
 """Unknown data association measured (issue 14, results/association.md): every estimator fed
 through each associator instead of the given ids, on the building's stream with its clutter at
 several lights, with synthetic clutter added at light 1, and on Victoria Park (its ids as the
-truth), beside the same estimator on the given ids.
+truth, its noise as they say it should have been stated: `bench.core.adjustment.restate`), beside
+the same estimator on the given ids.
 
 Per section, the given ids run on the data set without clutter (the building's stream as every
 other command hands it over); the associators run on the detections the front-end's circle
@@ -15,6 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+from bench.core.adjustment import Restatement, restate
 from bench.core.association import GIVEN, fed_through, made_at_once, with_clutter
 from bench.core.dataset import SCORE_META, Dataset
 from bench.core.jobs import Built, run_all
@@ -66,7 +68,8 @@ class AssociationResult:
     stream hash of each section's data set fed to the associators, and how many runs were
     computed now or read from the run cache (and the entries that could not be read); per
     section of the building, what the front-end's circle score set aside before the stage
-    (`Dataset.meta[SCORE_META]`), and whether its landmarks were made at once."""
+    (`Dataset.meta[SCORE_META]`), and whether its landmarks were made at once; per section
+    restated (Victoria Park), what was changed."""
 
     rows: tuple[AssociationRow, ...]
     sections: tuple[str, ...]
@@ -77,6 +80,7 @@ class AssociationResult:
     cache_notes: tuple[str, ...] = ()
     set_aside: dict[str, dict] = field(default_factory=dict)
     at_once: dict[str, bool] = field(default_factory=dict)  # per section: landmarks made at once (`Associated.bind`)
+    restated: dict[str, Restatement] = field(default_factory=dict)  # per section: what `restate` changed (the park's)
 
     def targets(self) -> list[tuple[str, str, float | None, bool | None]]:
         """The issue's targets through JCBB, on the building at light 1 and (PARK_TARGET) on
@@ -155,8 +159,9 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
             for share in shares:
                 cluttered.append((building_title(light, share), title, with_clutter(everything, share)))
                 set_aside[building_title(light, share)] = everything.meta[SCORE_META]
+    restatements: dict[str, Restatement] = {}
     if victoria:
-        park = load(VICTORIA)
+        park, restatements[PARK] = restate(load(VICTORIA))
         plain.append((PARK, park))
         cluttered.append((PARK, PARK, park))
     specs = [spec for associator in associators for spec in fed_through(names, associator, robust)]
@@ -180,4 +185,4 @@ def run_association(names: Sequence[str] = ESTIMATORS, associators: Sequence[str
     return AssociationResult(tuple(ordered), sections, base.max_steps, hashes,
                              plain_runs.computed + fed_runs.computed, plain_runs.cached + fed_runs.cached,
                              fed_runs.cache_notes, set_aside,  # the cache's list: the first call's notes are in it
-                             {section: made_at_once(d) for section, _, d in cluttered})
+                             {section: made_at_once(d) for section, _, d in cluttered}, restatements)

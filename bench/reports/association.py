@@ -10,7 +10,7 @@ from bench.core.association import CONFIRM
 from bench.core.machine import machine_line
 from bench.experiments.association import AT_LEAST, GIVEN, TARGET_LIGHT, AssociationResult, building_title, target
 from bench.reports.files import write_report
-from bench.reports.run import ASSOCIATION_COLUMNS, _cell, set_aside_line
+from bench.reports.run import ASSOCIATION_COLUMNS, _cell, restated_line, set_aside_line
 from bench.reports.table2 import runs_text
 
 NAME = "association.md"
@@ -25,8 +25,9 @@ def _section(result: AssociationResult, section: str) -> list[str]:
         f"new landmarks made at once, map once seen {CONFIRM} times (`Associated.bind`)" if result.at_once[section] else
         f"new landmarks by the tentative rule, made at their sighting {CONFIRM}: no circle score set all of this data "
         "set's clutter aside", ""]
+    restated = [] if section not in result.restated else [restated_line(result.restated[section]), ""]
     lines = [f"## {section}", "", f"data set fed to the associators: `{result.hashes.get(section, 'n/a')}`", "",
-             *scored, *rule,
+             *restated, *scored, *rule,
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result.rows:
         if r.section != section:
@@ -63,8 +64,9 @@ def markdown(result: AssociationResult, command: str) -> str:
              "sightings the front-end's circle score passes, results/calibration.md), with "
              "synthetic clutter added at light 1, and Victoria Park, its ids the truth, where the command ran them. "
              "The given ids' rows run on the data set without clutter; RMSE against the truth (Victoria Park: the "
-             "batch optimum on its ids). Score columns as `vslam-bench run --association` shows them (README, "
-             "\"Data association\"); the duplicated share is of the landmarks standing for a true one.", "",
+             "batch optimum on its ids, the data set restated as its section says). Score columns as "
+             "`vslam-bench run --association` shows them (README, \"Data association\"); the duplicated share is of "
+             "the landmarks standing for a true one.", "",
              f"- machine: {machine_line()}", f"- command: `{command}`", "",
              runs_text(result.computed, result.cached, result.cache_notes), "", *_targets(result)]
     for section in result.sections:

@@ -127,6 +127,16 @@ def set_aside_line(aside: dict) -> str:
             f"and {aside['clutter set aside']} of the clutter's before the association stage")
 
 
+def restated_line(restatement) -> str:
+    """What `bench.core.adjustment.restate` changed of a data set, in words."""
+    same = "; ".join(f"{later} is {earlier} ({distance:.2f} m apart, squared Mahalanobis {d2:.1f})"
+                     for later, earlier, distance, d2 in restatement.same) or "none"
+    return (f"restated from its own adjustment on its ids: odometry covariance x {restatement.odometry_scale:.4g} "
+            f"(its variance factor against the observations' stated covariance, {restatement.rounds} rounds; the "
+            f"observations' own, left as stated: {restatement.observation_factor:.2g}); "
+            f"ids naming one landmark twice (never seen in one frame, not told apart at the optimum): {same}")
+
+
 def association_md(benchmark: Benchmark) -> list[str]:
     """The association scores of the runs fed through the association stage (none: no lines)."""
     return association_lines([(r.name, r.association) for r in benchmark.results if r.association is not None])
