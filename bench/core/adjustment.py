@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sparse
@@ -24,8 +25,10 @@ import scipy.sparse.linalg as sparse_linalg
 from associators.gates import gate
 from bench.core.dataset import Dataset, StepsBuilder
 from bench.core.errors import BenchError
+from bench.core.runner import run_estimators
 from estimators.messages import Observation, Odometry
-from estimators.models import wrap_angle
+from estimators.models import between_many, observe_jacobians_many, observe_many, wrap_angle
+from estimators.robust import NONE
 
 SAME_PLACE = 0.5  # m: two landmarks nearer than this are one (no two of the park's trunks, or the
 # building's circles, stand so close)
@@ -64,9 +67,14 @@ class Adjustment:
     def observation_factor(self) -> float:
         return self.chi2_observations / self.redundancy_observations
 
+    @cached_property
+    def _row(self) -> dict[int, int]:
+        """Landmark id -> its first row in `landmark_cov`."""
+        return {lid: 2 * k for k, lid in enumerate(self.landmark_ids)}
+
     def landmark_block(self, a: int, b: int) -> np.ndarray:
         """The (4, 4) joint covariance of landmarks `a` and `b`."""
-        at = {lid: 2 * k for k, lid in enumerate(self.landmark_ids)}
+        at = self._row
         rows = np.r_[at[a]:at[a] + 2, at[b]:at[b] + 2]
         return self.landmark_cov[np.ix_(rows, rows)]
 
@@ -100,6 +108,9 @@ class _Problem:
         self.z = np.array([o.xy for _, o in seen], float).reshape(-1, 2)
         self.z_covs = np.array([o.cov for _, o in seen], float).reshape(-1, 2, 2)
         self.prior_pose, self.prior_cov = np.asarray(dataset.prior_pose, float), np.asarray(dataset.prior_cov, float)
+        # the whiteners, once: a scale k of a covariance divides its whitener by sqrt(k)
+        self.w_odometry, self.w_z = _whitener(self.odometry_covs), _whitener(self.z_covs)
+        self.w_prior = _whitener(self.prior_cov[None])
         self.size = 3 * self.n_poses + 2 * len(self.ids)
         self.rows = 3 * len(steps) + 2 * len(seen) + 3
         self.name = dataset.name
@@ -109,35 +120,26 @@ class _Problem:
         predicted) at `x`; the rows where the observations start and end."""
         poses = x[:3 * self.n_poses].reshape(-1, 3)
         a, b = poses[:-1], poses[1:]
-        c, s = np.cos(a[:, 2]), np.sin(a[:, 2])
-        dp = b[:, :2] - a[:, :2]
-        predicted = np.column_stack([c * dp[:, 0] + s * dp[:, 1], -s * dp[:, 0] + c * dp[:, 1], b[:, 2] - a[:, 2]])
-        r_odometry = self.deltas - predicted
+        r_odometry = self.deltas - between_many(a, b)
         r_odometry[:, 2] = wrap_angle(r_odometry[:, 2])
+        # between's position is b's seen from a (`observe`); its heading is b's less a's
+        xy_a, xy_b = observe_jacobians_many(a, b[:, :2])
         j_a, j_b = np.zeros((len(a), 3, 3)), np.zeros((len(a), 3, 3))
-        j_a[:, 0, 0], j_a[:, 0, 1], j_a[:, 1, 0], j_a[:, 1, 1] = -c, -s, s, -c
-        j_a[:, 0, 2], j_a[:, 1, 2], j_a[:, 2, 2] = -s * dp[:, 0] + c * dp[:, 1], -c * dp[:, 0] - s * dp[:, 1], -1.0
-        j_b[:, 0, 0], j_b[:, 0, 1], j_b[:, 1, 0], j_b[:, 1, 1], j_b[:, 2, 2] = c, s, -s, c, 1.0
+        j_a[:, :2], j_a[:, 2, 2] = xy_a, -1.0
+        j_b[:, :2, :2], j_b[:, 2, 2] = xy_b, 1.0
         q = poses[self.pose_of]
         landmarks = x[self.column[:, None] + np.arange(2)]
-        cq, sq = np.cos(q[:, 2]), np.sin(q[:, 2])
-        dl = landmarks - q[:, :2]
-        r_z = self.z - np.column_stack([cq * dl[:, 0] + sq * dl[:, 1], -sq * dl[:, 0] + cq * dl[:, 1]])
-        j_q, j_l = np.zeros((len(q), 2, 3)), np.zeros((len(q), 2, 2))
-        j_q[:, 0, 0], j_q[:, 0, 1], j_q[:, 1, 0], j_q[:, 1, 1] = -cq, -sq, sq, -cq
-        j_q[:, 0, 2], j_q[:, 1, 2] = -sq * dl[:, 0] + cq * dl[:, 1], -cq * dl[:, 0] - sq * dl[:, 1]
-        j_l[:, 0, 0], j_l[:, 0, 1], j_l[:, 1, 0], j_l[:, 1, 1] = cq, sq, -sq, cq
-        w_odometry = _whitener(self.odometry_covs * odometry_scale)
-        w_z = _whitener(self.z_covs)
-        w_prior = _whitener(self.prior_cov[None])
+        r_z = self.z - observe_many(q, landmarks)
+        j_q, j_l = observe_jacobians_many(q, landmarks)
+        w_odometry = self.w_odometry / np.sqrt(odometry_scale)
         r_prior = self.prior_pose - poses[0]
         r_prior[2] = wrap_angle(r_prior[2])
         n_odometry, z0 = len(a), 3 * len(a)
         blocks = [(3 * np.arange(n_odometry), 3 * np.arange(n_odometry), w_odometry @ j_a),
                   (3 * np.arange(n_odometry), 3 * np.arange(1, n_odometry + 1), w_odometry @ j_b),
-                  (z0 + 2 * np.arange(len(q)), 3 * self.pose_of, w_z @ j_q),
-                  (z0 + 2 * np.arange(len(q)), self.column, w_z @ j_l),
-                  (np.array([self.rows - 3]), np.array([0]), -w_prior)]
+                  (z0 + 2 * np.arange(len(q)), 3 * self.pose_of, self.w_z @ j_q),
+                  (z0 + 2 * np.arange(len(q)), self.column, self.w_z @ j_l),
+                  (np.array([self.rows - 3]), np.array([0]), -self.w_prior)]
         rows, cols, values = [], [], []
         for r0, c0, m in blocks:
             k, h, w = m.shape
@@ -147,7 +149,7 @@ class _Problem:
         jacobian = sparse.csr_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
                                      shape=(self.rows, self.size))
         e = np.concatenate([np.einsum("kij,kj->ki", w_odometry, r_odometry).ravel(),
-                            np.einsum("kij,kj->ki", w_z, r_z).ravel(), w_prior[0] @ r_prior])
+                            np.einsum("kij,kj->ki", self.w_z, r_z).ravel(), self.w_prior[0] @ r_prior])
         return jacobian, e, z0, z0 + 2 * len(q)
 
 
@@ -188,8 +190,6 @@ def _solve(problem: _Problem, x: np.ndarray, odometry_scale: float, iterations: 
 
 def _start(problem: _Problem, dataset: Dataset) -> np.ndarray:
     """The batch estimator's optimum on the ids (GTSAM), where Gauss-Newton starts."""
-    from bench.core.runner import run_estimators
-    from estimators.robust import NONE
     benchmark = run_estimators(dataset, ["batch"], progress=False, robust=NONE)
     result = benchmark.results[0]
     if not result.ok:
@@ -296,8 +296,7 @@ def restated(dataset: Dataset, odometry_scale: float = 1.0, same: Mapping[int, i
     built = StepsBuilder()
 
     def renamed(observations) -> list[Observation]:
-        return [Observation(same.get(o.landmark, o.landmark), o.xy, o.cov) if o.landmark in same else o
-                for o in observations]
+        return [Observation(same[o.landmark], o.xy, o.cov) if o.landmark in same else o for o in observations]
 
     for step in dataset.steps:
         built.step(Odometry(step.odometry.delta, step.odometry.cov * odometry_scale))
