@@ -17,13 +17,18 @@ ellipse, semi-axes 2 sqrt(eigenvalue). Blobs too faint, too small or large, too 
 too empty for their ellipse are dropped; the quality (0 bad .. 1 good, as in the DLR set)
 combines fill, contrast and size. Everything after the four image filters is vectorised over
 all blobs, so the cost hardly depends on how many there are.
+Small, blurred circles far away often never seed: their hat stays under the threshold, or their
+seed pixels join a large region beside them (glare, the dark far floor) and are dropped with it.
+`BlobSeeds` adds a second seed stage for them: pixels where a difference of Gaussians (a blob
+filter matched to a pixel-sized disc, zero on straight edges and flat floor) passes its own
+threshold, measured the same way; a blob found by both stages is kept once.
 "cv-blob" runs OpenCV's SimpleBlobDetector with matching limits, the baseline it was chosen
 against (results/filters.md measures both).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -82,6 +87,20 @@ class Limits:
     max_axis: float = np.inf  # px, semi-major axis: longer ellipses are merged or cut circles
 
 
+@dataclass(frozen=True)
+class BlobSeeds:
+    """The second seed stage, for small blurred circles: seeds are pixels whose difference of
+    Gaussians (sd `scales` px, grey levels) passes `contrast` and whose hat passes `min_hat` of
+    the first stage's seeding contrast; their blobs need a peak hat of `min_contrast` and are
+    kept only farther than `apart` px from every blob of the first stage."""
+
+    contrast: float = 8.0
+    scales: tuple[float, float] = (0.8, 2.5)
+    min_hat: float = 0.5
+    min_contrast: float = 40.0
+    apart: float = 2.0
+
+
 def grey_levels(image: np.ndarray) -> np.ndarray:
     """Luma (ITU-R 601) of a checked RGB image as float32 grey levels 0..255."""
     image = check_rgb(image)
@@ -91,10 +110,10 @@ def grey_levels(image: np.ndarray) -> np.ndarray:
 
 
 def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray | None = None,
-                   method: str = "moments") -> list[Detection]:
+                   method: str = "moments", blobs: BlobSeeds | None = None) -> list[Detection]:
     """The black and white circles in an RGB image (uint8, or float in [0, 1]) whose centre
     lies inside `roi` (bool H x W; None: everywhere), e.g. the floor the camera sees in range
-    and not the robot's own body."""
+    and not the robot's own body; `blobs` adds the second seed stage (None: none)."""
     if method not in METHODS:
         raise ValueError(f"detect_circles: unknown method {method!r}; known: {METHODS}")
     grey = grey_levels(image)
@@ -113,6 +132,10 @@ def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray
     kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (limits.window, limits.window))
     side = 2 * limits.window - 1
     offset = grey - cv2.blur(grey, (side, side), borderType=cv2.BORDER_REPLICATE)
+    dog = None
+    if blobs is not None:
+        dog = (cv2.GaussianBlur(grey, (0, 0), blobs.scales[0], borderType=cv2.BORDER_REPLICATE)
+               - cv2.GaussianBlur(grey, (0, 0), blobs.scales[1], borderType=cv2.BORDER_REPLICATE))
     found: list[Detection] = []
     for white in (False, True):
         # top-hat (white) or black-hat: the contrast of structures smaller than the window
@@ -124,7 +147,13 @@ def detect_circles(image: np.ndarray, limits: Limits = Limits(), roi: np.ndarray
         else:
             hat = cv2.morphologyEx(grey, cv2.MORPH_CLOSE, kernel) - grey
             seed = (hat > limits.contrast) & (offset < -limits.contrast)
-        found.extend(_blobs(grey, hat, seed, white, limits, origin))
+        mine = _blobs(grey, hat, seed, white, limits, origin)
+        if blobs is not None:
+            small = ((dog > blobs.contrast) if white else (dog < -blobs.contrast)) & (hat > blobs.min_hat * limits.contrast)
+            have = np.array([d.centre for d in mine]).reshape(-1, 2)
+            mine += [d for d in _blobs(grey, hat, small, white, replace(limits, min_contrast=blobs.min_contrast), origin)
+                     if len(have) == 0 or np.min(np.hypot(*(have - d.centre).T)) > blobs.apart]
+        found.extend(mine)
     return _inside(found, roi)
 
 

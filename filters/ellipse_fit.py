@@ -5,7 +5,8 @@ cutting it, glare beside it, a fleck of texture in its edge) pulls its centre, b
 on the building's far circles. When the ellipse's shape is known (a circle of known size on the
 floor images as an ellipse whose axes follow from where it lies), its centre is better found by
 fitting that ellipse: per pixel of a window, grey = floor plane + contrast x coverage(centre),
-the coverage anti-aliased over the pixel box; Gauss-Newton on the centre, the plane and the
+the coverage anti-aliased over the pixel box (and blurred by the lens's point-spread function,
+when it has one); Gauss-Newton on the centre, the plane and the
 contrast at once, with Tukey weights on the residuals, so pixels the model does not explain (a
 wall, glare, a fleck) drop out and the visible part of the edge fixes the centre. Saturated
 pixels carry no weight. Pure numpy; the caller supplies the shapes.
@@ -89,11 +90,23 @@ def coverage(du: np.ndarray, dv: np.ndarray, axes: np.ndarray, angle: np.ndarray
     return np.clip(ramp, 0.0, 1.0), np.where(inside, -ramp_u, 0.0), np.where(inside, -ramp_v, 0.0)
 
 
+def blur_matrix(offsets: np.ndarray, psf: float) -> np.ndarray:
+    """The 1-D Gaussian blur (sd `psf` px, cut and normalised as OpenCV's GaussianBlur cuts
+    it for float images: about 4 sd) on a row of pixels at integer `offsets`, as a symmetric
+    matrix."""
+    gap = offsets[:, None] - offsets[None, :]
+    radius = (int(round(8.0 * psf + 1.0)) | 1) // 2
+    kernel = np.exp(-0.5 * (np.arange(-radius, radius + 1) / psf) ** 2)
+    return np.where(np.abs(gap) <= radius, np.exp(-0.5 * (gap / psf) ** 2), 0.0) / kernel.sum()
+
+
 def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: np.ndarray,
-                 contrast: np.ndarray) -> EllipseFits:
+                 contrast: np.ndarray, psf: float = 0.0) -> EllipseFits:
     """Fit ellipses of known semi-axes (N, 2) and angles (N,) to `grey` (H, W, grey levels),
     starting at centres `start` (N, 2) px with signed contrasts (N,: positive for bright
-    ellipses, grey levels)."""
+    ellipses, grey levels); `psf` the sd (px) of the Gaussian point-spread function the image
+    was blurred by (0: none). Blur is linear, so the blurred coverage and its derivatives are
+    the blurred ones of the sharp ellipse: the model stays exact."""
     start = np.asarray(start, float).reshape(-1, 2)
     n = len(start)
     if n == 0:
@@ -103,6 +116,7 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
     angle = np.asarray(angle, float).reshape(-1)
     half = int(min(HALF, np.ceil(np.nanmax(axes[:, 0])) + MARGIN))
     offs = np.arange(-half, half + 1)
+    blur = blur_matrix(offs.astype(float), psf) if psf > 0 else None
     ou, ov = np.meshgrid(offs, offs)
     ou, ov = ou.ravel()[None, :], ov.ravel()[None, :]
     base = np.round(start).astype(int)
@@ -122,6 +136,8 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
     for it in range(ITERATIONS):
         du, dv = pu - cu[:, None], pv - cv[:, None]
         cov, d_u, d_v = coverage(du, dv, axes, angle)
+        if blur is not None:  # rows are v, columns u: blur both
+            cov, d_u, d_v = ((blur @ x.reshape(n, len(offs), len(offs)) @ blur).reshape(n, -1) for x in (cov, d_u, d_v))
         model = params[:, :1] + params[:, 1:2] * du0 + params[:, 2:3] * dv0 + params[:, 3:4] * cov
         res = g - model
         if it > 0:  # robust weights from the residuals of the last fit

@@ -11,7 +11,7 @@ from bench.core.errors import ConfigError
 from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
                                            calibrate, doubt, fit_logistic, fit_noise, gate_ids, rates, repeatability,
                                            sample, sorting, split)
-from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, Optics
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
 
@@ -177,6 +177,32 @@ def test_gate_ids_take_the_nearest_landmark_within_the_gate():
                   lamps=np.zeros((0, 2)), ids=np.array([100, 101]))
     ids = gate_ids(np.array([[0.1, 0.0], [0.9, 0.1], [0.5, 0.5], [np.nan, np.nan], [0.05, 0.0]]), np.zeros(3), world)
     assert ids.tolist() == [-1, 101, -1, -1, 100]
+
+
+@pytest.fixture(scope="module")
+def optics_samples():
+    return sample(Scenario(cache_dir=None), lights=(1.0,), seeds=(0, 1), every=8, workers=2, optics=Optics())
+
+
+def test_a_blurring_lens_and_its_front_end_keep_every_circle_and_calibrate_better(samples, optics_samples):
+    held_out = {}
+    for name, data in (("sharp", samples), ("blurred", optics_samples)):
+        train, held = split(data[(1.0, 0)], "train"), split(data[(1.0, 1)], "held-out")
+        held_out[name] = Calibration.of(held.mahalanobis(fit_noise([train])))
+    assert len(optics_samples[(1.0, 0)].frame) >= len(samples[(1.0, 0)].frame)  # calibration not bought with circles
+    assert held_out["blurred"].median >= 1.2 > held_out["sharp"].median, held_out
+    assert held_out["blurred"].beyond_999 < held_out["sharp"].beyond_999, held_out
+
+
+def test_with_optics_the_report_scores_the_fit_now_and_says_so(tmp_path):
+    result = calibrate(Scenario(cache_dir=None, max_steps=60), every=6, workers=1, optics=Optics())
+    assert result.matches and result.used == result.fitted and result.score_used == result.score_fitted
+    text = markdown(result, "c")
+    assert "Optics: every frame rendered through a lens" in text and "sd 0.7 px" in text
+    assert "With these optics the stream's model is the one fitted now" in text and "DIFFERS" not in text
+    written = write_calibration(result, tmp_path / "calibration_optics.md", "c")
+    assert written[1] == tmp_path / "figures" / "calibration_optics_qq.png" and written[1].stat().st_size > 0
+    assert "figures/calibration_optics_qq.png" in written[0].read_text()
 
 
 def test_the_report_states_every_target(tmp_path):

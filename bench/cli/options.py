@@ -66,6 +66,10 @@ def number(text: str, fits: Callable[[float], bool], not_a_number: str, out_of_r
     return value
 
 
+def positive_float(text: str) -> float:
+    return number(text, lambda v: 0 < v < float("inf"), "must be a number > 0", "must be a finite number > 0")
+
+
 def seconds(text: str) -> float:
     return number(text, lambda v: 0 < v < float("inf"), "must be a number of seconds > 0",
                   "must be a number of seconds > 0")

@@ -16,7 +16,9 @@ other frame of alternate blocks of BLOCK frames, all lights. Held out: image see
 other blocks (other image noise, other places). The stream's own model (`NoiseModel()`, baked into
 the front-end from this fit) is what the held-out frames and the main job's stream are scored
 with: squared Mahalanobis errors of the floor centres, per range and quality bin, against the
-chi-square distribution with 2 degrees of freedom.
+chi-square distribution with 2 degrees of freedom. With `Optics` (a blurring lens and the
+front-end made for it) the frames are rendered and detected that way, and scored with the model
+and circle score fitted now: what a stream with those optics would state once they are baked.
 
 Association: the stream up to frontend-7 gave each detection the nearest true landmark within
 0.3 m on the floor (`gate_ids`, kept here to count what changed); since frontend-8 a detection
@@ -26,13 +28,13 @@ has an id only when it is the image of that circle (`bench.frontend.pipeline.ass
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import optimize, stats
 
 from bench.core import engine
-from bench.frontend.pipeline import (FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, StreamConfig,
+from bench.frontend.pipeline import (FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, Optics, StreamConfig,
                                      detection_features, floor_covariance, process_frame)
 from bench.frontend.scenario import Scenario
 from bench.frontend.stream import render_frame, stream_exposures
@@ -134,15 +136,20 @@ class Samples:
             cov = floor_covariance(self.features, self.angle, self.floor, StreamConfig().camera, noise)
         return np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err)
 
+    def restated(self, noise: NoiseModel) -> Samples:
+        """The samples with the covariances `noise` states for them."""
+        return replace(self, cov=floor_covariance(self.features, self.angle, self.floor, StreamConfig().camera, noise))
+
     def radial_error(self) -> np.ndarray:
         """Each floor centre's error along its line of sight, as a fraction of its range."""
         rng = np.linalg.norm(self.truth, axis=1)
         return np.einsum("ni,ni->n", self.floor - self.truth, self.truth) / rng**2
 
 
-def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence[int]) -> dict:
+def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence[int],
+                   optics: Optics | None = None) -> dict:
     """The raw arrays of `Samples` for some frames of one (light, seed)."""
-    config = StreamConfig(light=light, use_filter=scenario.use_filter, seed=seed)
+    config = StreamConfig(light=light, use_filter=scenario.use_filter, seed=seed, optics=optics)
     camera, world, truth_poses = config.camera, scenario.world, scenario.route.truth
     exposure = stream_exposures(len(truth_poses), config)
     index = {int(i): k for k, i in enumerate(world.ids)}
@@ -184,14 +191,16 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
 
 
 def sample(scenario: Scenario, lights: Sequence[float] = LIGHTS, seeds: Sequence[int] = SEEDS,
-           every: int = 1, workers: int = 1) -> dict[tuple[float, int], Samples]:
+           every: int = 1, workers: int = 1, optics: Optics | None = None) -> dict[tuple[float, int], Samples]:
     """Samples of every `every`-th frame of the route for each (light, seed), built in
-    `workers` processes (the result does not depend on it)."""
+    `workers` processes (the result does not depend on it), through `optics` (None: the
+    default camera and front-end)."""
     n = len(scenario.route.truth)
     frames = tuple(range(0, n, every))
     keys = [(float(light), int(seed)) for light in lights for seed in seeds]
     chunks = np.array_split(np.array(frames), max(1, workers))
-    jobs = [(scenario, light, seed, tuple(int(t) for t in c)) for light, seed in keys for c in chunks if len(c)]
+    jobs = [(scenario, light, seed, tuple(int(t) for t in c), optics)
+            for light, seed in keys for c in chunks if len(c)]
     if engine.inline(workers):
         parts = [_sample_frames(*job) for job in jobs]
     else:
@@ -573,6 +582,7 @@ class CalibrationResult:
     score_streams: dict[float, tuple[Sorting, ...]] = field(default_factory=dict)  # the stream's, per light
     doubt_held_out: dict[float, Doubt] = field(default_factory=dict)  # the front-end's score, per light
     doubt_streams: dict[float, Doubt] = field(default_factory=dict)
+    optics: Optics | None = None  # set: the frames went through these optics, scored with the fit now
 
     @property
     def largest_difference(self) -> float:
@@ -592,14 +602,19 @@ class CalibrationResult:
         return max(self.largest_difference, self.score_difference) <= FIT_TOLERANCE
 
 
-def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1) -> CalibrationResult:
+def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1,
+              optics: Optics | None = None) -> CalibrationResult:
     """Sample, fit and score (see the module docstring)."""
     scenario = scenario or Scenario(cache_dir=None)
-    data = sample(scenario, LIGHTS, SEEDS, every, workers)
+    data = sample(scenario, LIGHTS, SEEDS, every, workers, optics)
     train = [split(data[(light, 0)], "train") for light in LIGHTS]
     fitted = fit_noise(train)
     score = fit_circle_score(train)
-    used = StreamConfig().noise
+    used, score_used = StreamConfig().noise, CircleScore()
+    if optics is not None:  # the stream with these optics states what is fitted now
+        used, score_used = fitted, score
+        data = {key: s.restated(fitted) for key, s in data.items()}
+        train = [split(data[(light, 0)], "train") for light in LIGHTS]
     held = {light: split(data[(light, 1)], "held-out") for light in LIGHTS}
     main = data[(MAIN_LIGHT, 0)]
     streams = {light: data[(light, 0)] for light in LIGHTS}
@@ -622,10 +637,11 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         n_frames=main.n_frames,
         repeats=repeatability(data),
         score_fitted=score,
-        score_used=CircleScore(),
+        score_used=score_used,
         score_train=sorting(score, train),
-        score_held_out={light: sorting(CircleScore(), [s]) for light, s in held.items()},
-        score_streams={light: sorting(CircleScore(), [s]) for light, s in streams.items()},
-        doubt_held_out={light: doubt(CircleScore(), [s]) for light, s in held.items()},
-        doubt_streams={light: doubt(CircleScore(), [s]) for light, s in streams.items()},
+        score_held_out={light: sorting(score_used, [s]) for light, s in held.items()},
+        score_streams={light: sorting(score_used, [s]) for light, s in streams.items()},
+        doubt_held_out={light: doubt(score_used, [s]) for light, s in held.items()},
+        doubt_streams={light: doubt(score_used, [s]) for light, s in streams.items()},
+        optics=optics,
     )

@@ -220,7 +220,7 @@ def navigate(estimator_name: str, scenario: Scenario, goals=None, seed: int = 0,
 
     def observe(pose: np.ndarray, k: int):
         frame = render(world, pose, config.light, image_rng, exposure=float(exposure[k]),
-                       camera=config.camera)
+                       camera=config.camera, psf=config.psf)
         if frame_every is None or k % frame_every:
             return process_frame(frame.image, pose, world, frame.landmark_ids, frame.landmark_px, config).observations
         record, result = frame_record(frame, pose, k, world, config)

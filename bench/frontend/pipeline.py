@@ -27,7 +27,7 @@ from bench.sim.camera import DEFAULT_CAMERA, Camera
 from bench.sim.render import World
 from estimators import Observation
 from estimators.models import observe_many
-from filters.detection import Detection, Limits, detect_circles, grey_levels
+from filters.detection import BlobSeeds, Detection, Limits, detect_circles, grey_levels
 from filters.ellipse_fit import EllipseFit, fit_ellipses
 from filters.light import remove_light
 
@@ -268,6 +268,25 @@ def floor_covariance(features: np.ndarray, angles: np.ndarray, floor_xy: np.ndar
 
 
 @dataclass(frozen=True)
+class Optics:
+    """A camera whose lens blurs (a Gaussian point-spread function of sd `psf` px, as real
+    lenses do; the default camera's pixels are sharp boxes), and the front-end made for it: the
+    ellipse fit models the same blur, blobs need a peak hat of `min_contrast` (blur lowers the
+    peaks of small circles) and the small-blob seed stage `blobs` finds the far circles whose
+    blurred images never seed. Why: without a blur an ellipse thinner than a pixel is partly
+    unobservable (its position across a pixel row is confounded with its contrast), the source
+    of much of the calibration's tail (results/calibration_optics.md)."""
+
+    psf: float = 0.7
+    min_contrast: float = 40.0
+    blobs: BlobSeeds = BlobSeeds()
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.psf) and self.psf > 0):
+            raise ConfigError(f"Optics.psf: must be > 0 px, got {self.psf}")
+
+
+@dataclass(frozen=True)
 class StreamConfig:
     """Everything besides the world, route and odometry that shapes an observation stream."""
 
@@ -280,6 +299,18 @@ class StreamConfig:
     noise: NoiseModel = NoiseModel()
     circle_radius: float = CIRCLE_RADIUS  # m, the landmarks' known size
     min_range: float = MIN_RANGE
+    # None: the default camera's sharp pixels; set, it joins the stream's hash (`hash_text`)
+    optics: Optics | None = field(default=None, repr=False)
+
+    @property
+    def psf(self) -> float:
+        """The sd (px) of the lens's point-spread function (0: none)."""
+        return 0.0 if self.optics is None else self.optics.psf
+
+    def hash_text(self) -> str:
+        """Every setting as text, for the stream's hash; the optics only when set, so the
+        streams made without them keep their hashes."""
+        return repr(self) + ("" if self.optics is None else repr(self.optics))
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.light) and self.light >= 0):
@@ -291,17 +322,18 @@ class StreamConfig:
 
 
 def refine_centres(image: np.ndarray, detections: Sequence[Detection], camera: Camera,
-                   radius: float = CIRCLE_RADIUS) -> tuple[Detection, ...]:
+                   radius: float = CIRCLE_RADIUS, psf: float = 0.0) -> tuple[Detection, ...]:
     """The detections with their centres refined by fitting the ellipse a circle of `radius`
-    makes where each lies (`filters.ellipse_fit`: robust to a wall, glare or a fleck beside it,
-    which pull a moment centroid); those off the floor are kept as they are."""
+    makes where each lies, blurred by the lens's point-spread function (sd `psf` px)
+    (`filters.ellipse_fit`: robust to a wall, glare or a fleck beside it, which pull a moment
+    centroid); those off the floor are kept as they are."""
     if not detections:
         return tuple(detections)
     xy = floor_positions(detections, camera, radius)
     _, axes, angle = camera.circle_images(np.nan_to_num(xy, nan=1.0), radius)
     good = np.flatnonzero(np.all(np.isfinite(axes), axis=1) & np.all(np.isfinite(xy), axis=1))
     contrast = np.array([d.signed_contrast for d in detections], float)
-    fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good])
+    fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good], psf)
     out = list(detections)
     for k, i in enumerate(good):
         out[i] = replace(detections[i], centre=fits.centre[k], fit=fits[k])
@@ -309,10 +341,16 @@ def refine_centres(image: np.ndarray, detections: Sequence[Detection], camera: C
 
 
 def detections_in(image: np.ndarray, camera: Camera, limits: Limits = Limits(),
-                  radius: float = CIRCLE_RADIUS) -> tuple[Detection, ...]:
+                  radius: float = CIRCLE_RADIUS, optics: Optics | None = None) -> tuple[Detection, ...]:
     """The front-end's detections in an image (after the light filter, if any): the circles
-    centred in the floor region, their centres refined (`refine_centres`)."""
-    return refine_centres(image, detect_circles(image, limits, roi=floor_roi(camera)), camera, radius)
+    centred in the floor region, their centres refined (`refine_centres`), by the front-end
+    made for `optics` (None: the default camera's)."""
+    if optics is None:
+        found = detect_circles(image, limits, roi=floor_roi(camera))
+        return refine_centres(image, found, camera, radius)
+    found = detect_circles(image, replace(limits, min_contrast=optics.min_contrast), roi=floor_roi(camera),
+                           blobs=optics.blobs)
+    return refine_centres(image, found, camera, radius, optics.psf)
 
 
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
@@ -324,7 +362,7 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     camera = config.camera
     if config.use_filter:
         image = remove_light(image, floor_roi(camera))
-    found = detections_in(image, camera, config.limits, config.circle_radius)
+    found = detections_in(image, camera, config.limits, config.circle_radius, config.optics)
     xy = floor_positions(found, camera, config.circle_radius)
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)

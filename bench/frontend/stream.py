@@ -128,7 +128,7 @@ def config_hash(world: World, poses: np.ndarray, odometry, config: StreamConfig)
     for o in odometry:
         h.update(o.delta.tobytes())
         h.update(o.cov.tobytes())
-    h.update(repr(config).encode())
+    h.update(config.hash_text().encode())
     return h.hexdigest()
 
 
@@ -178,7 +178,8 @@ def stream_exposures(n: int, config: StreamConfig) -> np.ndarray:
 
 def render_frame(world: World, pose: np.ndarray, t: int, config: StreamConfig, exposure: float):
     """Frame t of a route as the stream renders it."""
-    return render(world, pose, config.light, frame_rng(config, t), exposure=float(exposure), camera=config.camera)
+    return render(world, pose, config.light, frame_rng(config, t), exposure=float(exposure), camera=config.camera,
+                  psf=config.psf)
 
 
 def _compute_chunk(world: World, poses: np.ndarray, config: StreamConfig, start: int,

@@ -1,5 +1,5 @@
 """The calibration of the observation stream as a file a user keeps: results/calibration.md and
-its QQ plot (figures/calibration_qq.png). Presentation only: the numbers come from
+its QQ plot (figures/calibration_qq.png, or the report's own name). Presentation only: the numbers come from
 `bench.experiments.calibration`."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from bench.core.machine import machine_line
 from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
                                            CalibrationResult, Doubt, PixelErrors, Repeatability, Sorting)
-from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE
+from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE, Optics
 from bench.reports.files import save_figure, write_report
 
 # The targets the stream is held to (the observations issue): mean and median squared
@@ -64,8 +64,11 @@ def _pixel_row(label: str, e: PixelErrors) -> str:
     return f"| {label} | {e.count} | {e.median_major:.3f} | {e.median_minor:.3f} | {e.p99:.2f} | {e.p999:.2f} |"
 
 
-def _baked(what: str, constants: str, difference: float) -> str:
+def _baked(what: str, constants: str, difference: float, optics: Optics | None) -> str:
     """Whether the weights baked into the front-end are this command's fit."""
+    if optics is not None:
+        return (f"With these optics {what[0].lower() + what[1:]} is the one fitted now, as it would be once baked; "
+                f"the weights baked into `bench.frontend.pipeline` ({constants}) are the default camera's.")
     return (f"{what} is the one this command fitted when it was baked into `bench.frontend.pipeline` ({constants})"
             + (f"; the fit now is the same (no weight differs by more than {difference:.3f})."
                if difference <= FIT_TOLERANCE else
@@ -100,7 +103,7 @@ def _score_section(result: CalibrationResult) -> list[str]:
              "| weights | " + " | ".join(FEATURES) + " |", "|---|" + "---|" * len(FEATURES),
              _weights("fitted now", result.score_fitted.weights), _weights("the front-end's", result.score_used.weights),
              "",
-             _baked("The front-end's score", "CIRCLE_WEIGHTS", result.score_difference), "",
+             _baked("The front-end's score", "CIRCLE_WEIGHTS", result.score_difference, result.optics), "",
              "What each threshold keeps: the share of the circles' detections / of the clutter's (the training "
              "frames scored by the score fitted now, the others by the front-end's).", "",
              "| frames | circles | clutter | " + " | ".join(heads) + " |",
@@ -156,7 +159,15 @@ def _repeats_section(r: Repeatability) -> list[str]:
     ]
 
 
-def markdown(result: CalibrationResult, command: str) -> str:
+def _optics_text(o: Optics) -> str:
+    b = o.blobs
+    return (f"every frame rendered through a lens whose point-spread function is a Gaussian of sd {o.psf:g} px, "
+            f"the ellipse fit blurred alike, blobs kept from a peak hat of {o.min_contrast:g} grey levels, and "
+            f"the small-blob seed stage on (a difference of Gaussians of sd {b.scales[0]:g} and {b.scales[1]:g} px "
+            f"beyond {b.contrast:g} grey levels, blobs kept {b.apart:g} px clear of the first stage's)")
+
+
+def markdown(result: CalibrationResult, command: str, figure: str = "calibration_qq.png") -> str:
     main = result.streams[MAIN_LIGHT]
     lines = [
         "# Calibration of the observation stream", "",
@@ -168,6 +179,12 @@ def markdown(result: CalibrationResult, command: str) -> str:
         "Mahalanobis error is the floor centre's error under the covariance the stream states for it; "
         "for a calibrated 2-D Gaussian its mean is 2, its median 1.39 and 0.1 % lie beyond "
         f"{CHI2_999:.2f} (the chi-square 99.9 % point).", "",
+    ]
+    if result.optics is not None:
+        o = result.optics
+        lines += [f"Optics: {_optics_text(o)}. The stream states the noise model and the circle score this "
+                  "command fits (below), as it will once they are baked into the front-end.", ""]
+    lines += [
         "## Targets", "",
         "| light | stream | observations | mean | median | beyond 99.9 % | targets |",
         "|---|---|---|---|---|---|---|",
@@ -197,7 +214,7 @@ def markdown(result: CalibrationResult, command: str) -> str:
               _weights("major (fitted now)", result.fitted.major), _weights("minor (fitted now)", result.fitted.minor),
               _weights("major (the stream's)", result.used.major), _weights("minor (the stream's)", result.used.minor),
               "",
-              _baked("The stream's model", "NOISE_MAJOR, NOISE_MINOR", result.largest_difference), "",
+              _baked("The stream's model", "NOISE_MAJOR, NOISE_MINOR", result.largest_difference, result.optics), "",
               "| frames | observations | mean | median | beyond 99.9 % |",
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
@@ -215,7 +232,7 @@ def markdown(result: CalibrationResult, command: str) -> str:
     for b in result.main_range_bins:
         lines.append(f"| {b.range[0]:g}-{b.range[1]:g} | all | {_calibration_cells(b.calibration)} | "
                      f"{'n/a' if b.radial_bias is None else f'{100 * b.radial_bias:+.3f} %'} |")
-    lines += ["", "![QQ plot](figures/calibration_qq.png)", "",
+    lines += ["", f"![QQ plot](figures/{figure})", "",
               "## Ground-truth association", "",
               f"Up to frontend-7 the stream gave each detection the nearest true landmark within {OLD_GATE} m on "
               "the floor; now a detection has an id only when it is the image of that circle (its ellipse's "
@@ -265,6 +282,7 @@ def qq_figure(result: CalibrationResult, path: Path) -> Path:
 
 
 def write_calibration(result: CalibrationResult, out: Path, command: str) -> list[Path]:
-    """OUT (the markdown) and figures/calibration_qq.png beside it."""
-    png = qq_figure(result, out.parent / "figures" / "calibration_qq.png")
-    return [write_report(out, markdown(result, command)), png]
+    """OUT (the markdown) and figures/<OUT's stem>_qq.png beside it."""
+    figure = f"{out.stem}_qq.png"
+    png = qq_figure(result, out.parent / "figures" / figure)
+    return [write_report(out, markdown(result, command, figure)), png]

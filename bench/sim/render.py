@@ -6,7 +6,9 @@ Lambertian ceiling lamps, sunlit patches near doors), m_s the specular term (a B
 per ceiling lamp on the glossy floor, seen from each pixel's own view direction, and the sun's
 glare on the sunlit patches) and L a white illuminant (the assumption maximum-chromaticity
 specular removal makes). `light` >= 0 scales m_s: 0 none, 1 strong office light, 2 glare;
-`exposure` scales everything. Sensor noise is added after the shading, then 8-bit quantisation.
+`exposure` scales everything. A lens's point-spread function (a Gaussian of sd `psf` px, 0 by
+default: each pixel a box) blurs the light before the sensor; sensor noise is added after the
+shading and the blur, then 8-bit quantisation.
 
 Each frame also returns its ground truth: the diffuse image (the same frame without m_s, same
 noise), the highlight mask (specular term above HIGHLIGHT_LEVEL) and the circles in view.
@@ -345,13 +347,16 @@ class Renderer:
         return cv2.merge([p.reshape(h, w) for p in u8])
 
     def render(self, world: World, pose, light: float, rng: np.random.Generator,
-               exposure: float = 1.0) -> Frame:
-        """The frame seen from robot pose (x, y, theta) in `world`."""
+               exposure: float = 1.0, psf: float = 0.0) -> Frame:
+        """The frame seen from robot pose (x, y, theta) in `world`, through a lens whose
+        point-spread function is a Gaussian of sd `psf` px (0: none)."""
         pose = np.asarray(pose, float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"render: pose must be 3 finite numbers, got {pose!r}")
         if not (light >= 0 and np.isfinite(light)) or not (exposure > 0 and np.isfinite(exposure)):
             raise ValueError(f"render: need light >= 0 and exposure > 0, got {light}, {exposure}")
+        if not (psf >= 0 and np.isfinite(psf)):
+            raise ValueError(f"render: need psf >= 0 px, got {psf}")
         h, w = self.shape
         cam = self.camera
         c, s = np.cos(pose[2]), np.sin(pose[2])
@@ -384,6 +389,11 @@ class Renderer:
         n = h * w * 3
         off = int(rng.integers(0, n))
         diffuse = albedo * (m_d * np.float32(exposure / 255.0))
+        if psf > 0:
+            def blur(plane: np.ndarray) -> np.ndarray:
+                return cv2.GaussianBlur(plane.reshape(h, w), (0, 0), psf).reshape(-1)
+
+            diffuse, m_s = np.stack([blur(p) for p in diffuse]), blur(m_s)
         diffuse += self.noise[off : off + n].reshape(3, -1)
         image = diffuse + m_s
         return Frame(
@@ -403,9 +413,9 @@ def renderer(camera: Camera = DEFAULT_CAMERA) -> Renderer:
 
 
 def render(world: World, pose, light: float, rng: np.random.Generator, exposure: float = 1.0,
-           camera: Camera = DEFAULT_CAMERA) -> Frame:
+           camera: Camera = DEFAULT_CAMERA, psf: float = 0.0) -> Frame:
     """The frame the camera sees from robot pose (x, y, theta) in `world` (see `Renderer`)."""
-    return renderer(camera).render(world, pose, light, rng, exposure)
+    return renderer(camera).render(world, pose, light, rng, exposure, psf)
 
 
 def demo_world(seed: int = 0, length: float = 30.0, width: float = 2.4) -> World:

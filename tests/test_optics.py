@@ -1,0 +1,100 @@
+"""A blurring lens and the front-end made for it (`Optics`): the renderer's point-spread function,
+the ellipse fit that models the same blur, the small-blob seed stage that finds blurred circles
+the first stage misses, and a stream hash that the default optics leave as it was."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from bench.core.errors import ConfigError
+from bench.frontend.pipeline import Optics, StreamConfig
+from bench.sim.render import demo_world, render
+from filters.detection import BlobSeeds, detect_circles, grey_levels
+from filters.ellipse_fit import blur_matrix, fit_ellipses
+
+from test_detection import _canvas, _supersampled_ellipse
+
+
+def _blurred(img: np.ndarray, psf: float = 0.7) -> np.ndarray:
+    f = img.astype(np.float32)
+    return np.stack([cv2.GaussianBlur(f[..., c], (0, 0), psf) for c in range(3)], -1)
+
+
+@pytest.mark.parametrize("psf", [0.5, 0.7, 1.3])
+def test_the_fits_blur_is_opencvs_gaussian_blur(psf):
+    offsets = np.arange(-9, 10, dtype=float)
+    window = np.random.default_rng(1).uniform(0, 1, (len(offsets), len(offsets))).astype(np.float32)
+    window[:, :2] = window[:, -2:] = window[:2] = window[-2:] = 0  # the fit's coverage: nothing at the border
+    want = cv2.GaussianBlur(window, (0, 0), psf, borderType=cv2.BORDER_CONSTANT)
+    blur = blur_matrix(offsets, psf)  # rows are v, columns u
+    np.testing.assert_allclose(blur @ window @ blur, want, atol=1e-5)
+
+
+def test_a_thin_blurred_ellipse_is_fitted_with_the_blur_and_worse_without_it():
+    rng = np.random.default_rng(0)
+    errors = {0.0: [], 0.7: []}
+    refined = {0.0: 0, 0.7: 0}
+    axes = (2.5, 0.6)  # a far circle's image: thinner than two pixels
+    for k in range(40):
+        centre = np.array([50.0, 40.0]) + rng.uniform(0, 1, 2)
+        angle = rng.uniform(-10, 10)
+        img = _blurred(_supersampled_ellipse(np.full((120, 160, 3), 110, np.uint8), centre, axes, angle, 10, k=16))
+        img = np.clip(img + rng.normal(0, 1.0, img.shape[:2] + (1,)), 0, 255).astype(np.uint8)
+        start = centre + rng.normal(0, 0.05, 2)
+        for psf in errors:
+            fit = fit_ellipses(grey_levels(img), start[None], np.array([axes]), np.radians([angle]),
+                               np.array([-60.0]), psf)
+            refined[psf] += int(fit.refined[0])
+            errors[psf].append(np.linalg.norm(fit.centre[0] - centre))
+    assert refined[0.7] == 40
+    assert np.median(errors[0.7]) < 0.06
+    assert np.median(errors[0.0]) > 1.5 * np.median(errors[0.7])  # the sharp model is biased on a blurred image
+
+
+def test_the_small_blob_stage_finds_blurred_circles_the_first_stage_misses_and_nothing_twice():
+    img = _canvas()
+    small = [(30.3, 40.6), (70.8, 40.2), (110.4, 80.7), (50.5, 90.1)]
+    for i, centre in enumerate(small):
+        img = _supersampled_ellipse(img, centre, (1.4, 0.5), 10 * i, 10 if i % 2 else 240, k=16)
+    big = (130.2, 30.3)
+    img = _supersampled_ellipse(img, big, (5.0, 3.0), 0, 10, k=16)
+    img = np.clip(_blurred(img) + 0.5, 0, 255).astype(np.uint8)
+    first = detect_circles(img)
+    assert [tuple(np.round(d.centre)) for d in first] == [(130.0, 30.0)]  # the small ones peak under 70
+    both = detect_circles(img, blobs=BlobSeeds())
+    assert len(both) == 5
+    for centre in small + [big]:
+        assert min(np.linalg.norm(d.centre - centre) for d in both) < 0.15
+    assert all(d.contrast >= BlobSeeds().min_contrast for d in both)
+    assert detect_circles(np.clip(_blurred(_canvas(seed=3)), 0, 255).astype(np.uint8), blobs=BlobSeeds()) == []
+
+
+def test_the_lens_blurs_the_light_but_not_the_sensor_noise_and_keeps_the_exposure():
+    world = demo_world()
+    pose = np.array([2.0, 0.0, 0.0])
+    sharp = render(world, pose, 1.0, np.random.default_rng(4))
+    soft = render(world, pose, 1.0, np.random.default_rng(4), psf=0.7)
+    for a, b in ((sharp.diffuse, soft.diffuse), (sharp.image, soft.image)):
+        assert abs(float(a.mean()) - float(b.mean())) < 0.5  # blur moves light, it does not make any
+
+    def detail(img: np.ndarray) -> float:
+        return float(np.var(cv2.Laplacian(grey_levels(img), cv2.CV_32F)))
+
+    assert detail(soft.diffuse) < 0.6 * detail(sharp.diffuse)
+    noise_only = render(demo_world(), pose, 0.0, np.random.default_rng(4), exposure=1e-6, psf=0.7)
+    assert np.std(noise_only.image.astype(float)) > 1.0  # ~2.6 grey levels of noise, clipped at black
+    assert np.array_equal(soft.landmark_ids, sharp.landmark_ids) and np.array_equal(soft.floor, sharp.floor)
+    with pytest.raises(ValueError, match="psf >= 0"):
+        render(world, pose, 1.0, np.random.default_rng(4), psf=-1.0)
+
+
+def test_the_default_optics_leave_the_streams_hash_and_others_change_it():
+    assert StreamConfig().hash_text() == repr(StreamConfig())
+    assert StreamConfig().psf == 0.0 and StreamConfig(optics=Optics()).psf == 0.7
+    hashes = {StreamConfig(optics=o).hash_text() for o in (None, Optics(), Optics(psf=0.9),
+                                                           Optics(blobs=BlobSeeds(contrast=6.0)))}
+    assert len(hashes) == 4
+    with pytest.raises(ConfigError, match="Optics.psf"):
+        Optics(psf=0.0)
