@@ -94,10 +94,10 @@ class BlobSeeds:
     the first stage's seeding contrast; their blobs need a peak hat of `min_contrast` and are
     kept only farther than `apart` px from every blob of the first stage."""
 
-    contrast: float = 8.0
+    contrast: float = 6.0
     scales: tuple[float, float] = (0.8, 2.5)
     min_hat: float = 0.5
-    min_contrast: float = 40.0
+    min_contrast: float = 25.0
     apart: float = 2.0
 
 

@@ -198,7 +198,8 @@ def test_with_optics_the_report_scores_the_fit_now_and_says_so(tmp_path):
     result = calibrate(Scenario(cache_dir=None, max_steps=60), every=6, workers=1, optics=Optics())
     assert result.matches and result.used == result.fitted and result.score_used == result.score_fitted
     text = markdown(result, "c")
-    assert "Optics: every frame rendered through a lens" in text and "sd 0.7 px" in text
+    assert "Optics: every frame rendered through a lens" in text and f"sd {Optics().psf:g} px" in text
+    assert f"within {Optics().grow:g} px of a circle's image" in text
     assert "With these optics the stream's model is the one fitted now" in text and "DIFFERS" not in text
     written = write_calibration(result, tmp_path / "calibration_optics.md", "c")
     assert written[1] == tmp_path / "figures" / "calibration_optics_qq.png" and written[1].stat().st_size > 0

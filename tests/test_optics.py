@@ -92,9 +92,30 @@ def test_the_lens_blurs_the_light_but_not_the_sensor_noise_and_keeps_the_exposur
 
 def test_the_default_optics_leave_the_streams_hash_and_others_change_it():
     assert StreamConfig().hash_text() == repr(StreamConfig())
-    assert StreamConfig().psf == 0.0 and StreamConfig(optics=Optics()).psf == 0.7
-    hashes = {StreamConfig(optics=o).hash_text() for o in (None, Optics(), Optics(psf=0.9),
-                                                           Optics(blobs=BlobSeeds(contrast=6.0)))}
-    assert len(hashes) == 4
+    assert StreamConfig().psf == 0.0 and StreamConfig(optics=Optics()).psf == Optics().psf > 0
+    hashes = {StreamConfig(optics=o).hash_text() for o in (None, Optics(), Optics(psf=0.7), Optics(grow=0.0),
+                                                           Optics(blobs=BlobSeeds(contrast=8.0)))}
+    assert len(hashes) == 5
     with pytest.raises(ConfigError, match="Optics.psf"):
         Optics(psf=0.0)
+
+
+def test_a_blurring_lens_widens_a_far_circles_image_by_grow_pixels_and_no_more():
+    from bench.frontend import pipeline
+    from bench.sim.camera import DEFAULT_CAMERA as CAM
+    from test_frontend import _detection, _world
+
+    where = np.array([[7.5, 0.4]])  # a far circle: its image is thinner than a pixel
+    world = _world(where.tolist())
+    centre, axes, angle = CAM.circle_images(where, pipeline.CIRCLE_RADIUS)
+    assert axes[0, 1] < 0.5
+    px = CAM.project(where)[0]
+    across = np.array([-np.sin(angle[0]), np.cos(angle[0])])
+    for off, sharp, blurred in ((0.0, 100, 100), (axes[0, 1] + 0.4, -1, 100), (axes[0, 1] + 1.0, -1, -1)):
+        det = [_detection(centre[0] + off * across, axes[0], angle[0])]
+        floor = pipeline.floor_positions(det, CAM)
+        args = (det, floor, np.zeros(3), world, np.array([100]), px, CAM)
+        assert pipeline.associate(*args).tolist() == [sharp], off
+        assert pipeline.associate(*args, grow=Optics().grow).tolist() == [blurred], off
+    with pytest.raises(ConfigError, match="Optics.grow"):
+        Optics(grow=-1.0)

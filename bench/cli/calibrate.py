@@ -20,7 +20,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "calibration is only complete with 1)")
     parser.add_argument("--psf", type=positive_float, metavar="SIGMA",
                         help="render through a lens whose point-spread function is a Gaussian of sd SIGMA px "
-                             "and run the front-end made for it (`bench.frontend.pipeline.Optics`; 0.7 is "
+                             "and run the front-end made for it (`bench.frontend.pipeline.Optics`; 0.9 is "
                              "measured in results/calibration_optics.md); the stream then states the model "
                              "fitted now (default: the default camera's sharp pixels)")
     workers_option(parser, "worker processes of the Dask LocalCluster (default: CPU count)")

@@ -113,13 +113,15 @@ def floor_positions(detections: Sequence[Detection], camera: Camera, radius: flo
 
 def associate(detections: Sequence[Detection], floor_xy: np.ndarray, pose: np.ndarray, world: World,
               visible_ids: np.ndarray, visible_px: np.ndarray, camera: Camera,
-              radius: float = CIRCLE_RADIUS) -> np.ndarray:
+              radius: float = CIRCLE_RADIUS, grow: float = 0.0) -> np.ndarray:
     """Ground-truth ids, from the truth of the frame: a detection is the image of a circle in
     view when its ellipse's centre lies inside that circle's image (its ray meets the floor
-    within `radius` of the circle's centre); one detection per circle, the nearest in the image
-    (its floor centre's pixel to the circle centre's pixel) when several are; every other
-    detection is clutter (-1). `visible_ids` (V,) and `visible_px` (V, 2) are the circles in
-    view and the images of their centres (the renderer's truth); `pose` the true pose."""
+    within `radius` of the circle's centre), or inside that image's ellipse with both semi-axes
+    grown by `grow` px (a lens that blurs spreads a far circle's image, thinner than a pixel,
+    over its neighbours); one detection per circle, the nearest in the image (its floor
+    centre's pixel to the circle centre's pixel) when several are; every other detection is
+    clutter (-1). `visible_ids` (V,) and `visible_px` (V, 2) are the circles in view and the
+    images of their centres (the renderer's truth); `pose` the true pose."""
     ids = np.full(len(detections), -1, dtype=int)
     visible_ids = np.asarray(visible_ids, int).reshape(-1)
     if len(detections) == 0 or len(visible_ids) == 0:
@@ -129,6 +131,12 @@ def associate(detections: Sequence[Detection], floor_xy: np.ndarray, pose: np.nd
                          world.landmarks[[index[int(i)] for i in visible_ids]])
     ray_xy, _ = camera.backproject(centres(detections))
     inside = np.linalg.norm(ray_xy[:, None, :] - truth[None, :, :], axis=2) <= radius
+    if grow > 0:
+        images, axes, angle = camera.circle_images(truth, radius)
+        d = centres(detections)[:, None, :] - images[None, :, :]
+        c, s = np.cos(angle)[None], np.sin(angle)[None]
+        along, across = d[..., 0] * c + d[..., 1] * s, d[..., 1] * c - d[..., 0] * s
+        inside |= np.hypot(along / (axes[None, :, 0] + grow), across / (axes[None, :, 1] + grow)) <= 1.0
     px = np.where(np.isfinite(floor_xy), camera.project(np.nan_to_num(floor_xy))[0], centres(detections))
     gap = np.linalg.norm(px[:, None, :] - np.asarray(visible_px, float)[None, :, :], axis=2)
     gap = np.where(inside, gap, np.inf)
@@ -272,18 +280,22 @@ class Optics:
     """A camera whose lens blurs (a Gaussian point-spread function of sd `psf` px, as real
     lenses do; the default camera's pixels are sharp boxes), and the front-end made for it: the
     ellipse fit models the same blur, blobs need a peak hat of `min_contrast` (blur lowers the
-    peaks of small circles) and the small-blob seed stage `blobs` finds the far circles whose
-    blurred images never seed. Why: without a blur an ellipse thinner than a pixel is partly
-    unobservable (its position across a pixel row is confounded with its contrast), the source
-    of much of the calibration's tail (results/calibration_optics.md)."""
+    peaks of small circles), the small-blob seed stage `blobs` finds the far circles whose
+    blurred images never seed, and the ground truth takes a detection for a circle's image
+    within `grow` px of it (`associate`). Why: without a blur an ellipse thinner than a pixel is
+    partly unobservable (its position across a pixel row is confounded with its contrast), the
+    source of much of the calibration's tail (results/calibration_optics.md)."""
 
-    psf: float = 0.7
-    min_contrast: float = 40.0
+    psf: float = 0.9
+    min_contrast: float = 30.0
     blobs: BlobSeeds = BlobSeeds()
+    grow: float = 0.7
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.psf) and self.psf > 0):
             raise ConfigError(f"Optics.psf: must be > 0 px, got {self.psf}")
+        if not (np.isfinite(self.grow) and self.grow >= 0):
+            raise ConfigError(f"Optics.grow: must be >= 0 px, got {self.grow}")
 
 
 @dataclass(frozen=True)
@@ -367,7 +379,8 @@ def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids
     near = np.hypot(xy[:, 0], xy[:, 1]) < config.min_range  # NaN (no floor point) compares False
     detections = tuple(d for d, n in zip(found, near) if not n)
     xy = xy[~near]
-    ids = associate(detections, xy, pose, world, visible_ids, visible_px, camera, config.circle_radius)
+    ids = associate(detections, xy, pose, world, visible_ids, visible_px, camera, config.circle_radius,
+                    0.0 if config.optics is None else config.optics.grow)
     matched = np.flatnonzero((ids >= 0) & np.all(np.isfinite(xy), axis=1))
     ids[np.setdiff1d(np.flatnonzero(ids >= 0), matched)] = -1  # no floor point: nothing to observe
     clutter = np.flatnonzero((ids < 0) & np.all(np.isfinite(xy), axis=1))

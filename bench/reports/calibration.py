@@ -164,7 +164,9 @@ def _optics_text(o: Optics) -> str:
     return (f"every frame rendered through a lens whose point-spread function is a Gaussian of sd {o.psf:g} px, "
             f"the ellipse fit blurred alike, blobs kept from a peak hat of {o.min_contrast:g} grey levels, and "
             f"the small-blob seed stage on (a difference of Gaussians of sd {b.scales[0]:g} and {b.scales[1]:g} px "
-            f"beyond {b.contrast:g} grey levels, blobs kept {b.apart:g} px clear of the first stage's)")
+            f"beyond {b.contrast:g} grey levels, its blobs from a peak hat of {b.min_contrast:g}, kept {b.apart:g} px "
+            f"clear of the first stage's), and a detection within {o.grow:g} px of a circle's image taken for its "
+            "image (the ground truth's association, the lens spreading a far circle's thin image)")
 
 
 def markdown(result: CalibrationResult, command: str, figure: str = "calibration_qq.png") -> str:
