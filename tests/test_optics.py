@@ -9,12 +9,15 @@ import numpy as np
 import pytest
 
 from bench.core.errors import ConfigError
+from bench.frontend import pipeline
 from bench.frontend.pipeline import Optics, StreamConfig
+from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.sim.render import demo_world, render
 from filters.detection import BlobSeeds, detect_circles, grey_levels
 from filters.ellipse_fit import blur_matrix, fit_ellipses
 
 from test_detection import _canvas, _supersampled_ellipse
+from test_frontend import _detection, _world
 
 
 def _blurred(img: np.ndarray, psf: float = 0.7) -> np.ndarray:
@@ -101,10 +104,6 @@ def test_the_default_optics_leave_the_streams_hash_and_others_change_it():
 
 
 def test_a_blurring_lens_widens_a_far_circles_image_by_grow_pixels_and_no_more():
-    from bench.frontend import pipeline
-    from bench.sim.camera import DEFAULT_CAMERA as CAM
-    from test_frontend import _detection, _world
-
     where = np.array([[7.5, 0.4]])  # a far circle: its image is thinner than a pixel
     world = _world(where.tolist())
     centre, axes, angle = CAM.circle_images(where, pipeline.CIRCLE_RADIUS)

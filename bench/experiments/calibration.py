@@ -131,9 +131,7 @@ class Samples:
         """Squared Mahalanobis error (N,) of each floor centre under its stated covariance, or
         under the covariance `noise` would state for it."""
         err = self.floor - self.truth
-        cov = self.cov
-        if noise is not None:
-            cov = floor_covariance(self.features, self.angle, self.floor, StreamConfig().camera, noise)
+        cov = self.cov if noise is None else self.restated(noise).cov
         return np.einsum("ni,nij,nj->n", err, np.linalg.inv(cov), err)
 
     def restated(self, noise: NoiseModel) -> Samples:

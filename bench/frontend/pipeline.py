@@ -357,12 +357,10 @@ def detections_in(image: np.ndarray, camera: Camera, limits: Limits = Limits(),
     """The front-end's detections in an image (after the light filter, if any): the circles
     centred in the floor region, their centres refined (`refine_centres`), by the front-end
     made for `optics` (None: the default camera's)."""
-    if optics is None:
-        found = detect_circles(image, limits, roi=floor_roi(camera))
-        return refine_centres(image, found, camera, radius)
-    found = detect_circles(image, replace(limits, min_contrast=optics.min_contrast), roi=floor_roi(camera),
-                           blobs=optics.blobs)
-    return refine_centres(image, found, camera, radius, optics.psf)
+    blobs, psf = None, 0.0
+    if optics is not None:
+        limits, blobs, psf = replace(limits, min_contrast=optics.min_contrast), optics.blobs, optics.psf
+    return refine_centres(image, detect_circles(image, limits, roi=floor_roi(camera), blobs=blobs), camera, radius, psf)
 
 
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,
