@@ -10,6 +10,13 @@ when it has one); Gauss-Newton on the centre, the plane and the
 contrast at once, with Tukey weights on the residuals, so pixels the model does not explain (a
 wall, glare, a fleck) drop out and the visible part of the edge fixes the centre. Saturated
 pixels carry no weight. Pure numpy; the caller supplies the shapes.
+
+Two options serve a camera whose lens blurs (`bench.frontend.pipeline.Optics`): a quadratic
+floor instead of the plane (`background=2`: a highlight's curve across a near circle's window,
+which a plane leaves in the residuals and the centre absorbs), and a bounded fit (`bounded`:
+Gauss-Newton kept within REACH of the start, the bounded optimum, instead of falling back to the
+start when the fit leaves it; that fallback is a switch that flips with the image noise, the
+source of most of the errors that do not repeat under fresh noise).
 """
 
 from __future__ import annotations
@@ -100,13 +107,24 @@ def blur_matrix(offsets: np.ndarray, psf: float) -> np.ndarray:
     return np.where(np.abs(gap) <= radius, np.exp(-0.5 * (gap / psf) ** 2), 0.0) / kernel.sum()
 
 
+def _axes_frame(angle: np.ndarray) -> np.ndarray:
+    """(N, 2, 2) rotations whose rows are the unit major and minor axes of ellipses at `angle`."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([np.column_stack([c, s]), np.column_stack([-s, c])], axis=1)
+
+
 def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: np.ndarray,
-                 contrast: np.ndarray, psf: float = 0.0) -> EllipseFits:
+                 contrast: np.ndarray, psf: float = 0.0, background: int = 1, bounded: bool = False
+                 ) -> EllipseFits:
     """Fit ellipses of known semi-axes (N, 2) and angles (N,) to `grey` (H, W, grey levels),
     starting at centres `start` (N, 2) px with signed contrasts (N,: positive for bright
     ellipses, grey levels); `psf` the sd (px) of the Gaussian point-spread function the image
     was blurred by (0: none). Blur is linear, so the blurred coverage and its derivatives are
-    the blurred ones of the sharp ellipse: the model stays exact."""
+    the blurred ones of the sharp ellipse: the model stays exact. `background` is the degree
+    of the floor's polynomial in the window (1 a plane, 2 quadratic); `bounded` keeps each
+    centre within REACH of its start (see the module docstring)."""
+    if background not in (1, 2):
+        raise ValueError(f"fit_ellipses: background must be 1 (a plane) or 2 (quadratic), got {background!r}")
     start = np.asarray(start, float).reshape(-1, 2)
     n = len(start)
     if n == 0:
@@ -130,7 +148,13 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
     around = window & (from_start > axes[:, :1] + 1)
     around |= window & ~around.any(axis=1, keepdims=True)
     floor = _median(g, around, 0.0)
-    params = np.column_stack([floor, np.zeros(n), np.zeros(n), np.asarray(contrast, float)])
+    terms = [np.ones_like(du0), du0, dv0]  # the floor's polynomial; the curved terms scaled to the window
+    if background == 2:
+        terms += [du0 * du0 / half, du0 * dv0 / half, dv0 * dv0 / half]
+    nb = len(terms)  # params: the floor's coefficients, then the contrast
+    params = np.column_stack([floor, np.zeros((n, nb - 1)), np.asarray(contrast, float)])
+    frame = _axes_frame(angle)
+    reach = REACH * axes
     robust = window.astype(float)
     scale = mad = np.full(n, 1.0)
     for it in range(ITERATIONS):
@@ -138,33 +162,37 @@ def fit_ellipses(grey: np.ndarray, start: np.ndarray, axes: np.ndarray, angle: n
         cov, d_u, d_v = coverage(du, dv, axes, angle)
         if blur is not None:  # rows are v, columns u: blur both
             cov, d_u, d_v = ((blur @ x.reshape(n, len(offs), len(offs)) @ blur).reshape(n, -1) for x in (cov, d_u, d_v))
-        model = params[:, :1] + params[:, 1:2] * du0 + params[:, 2:3] * dv0 + params[:, 3:4] * cov
-        res = g - model
+        contrast_now = params[:, nb:]
+        res = g - (sum(params[:, k:k + 1] * term for k, term in enumerate(terms)) + contrast_now * cov)
         if it > 0:  # robust weights from the residuals of the last fit
             mad = _median(np.abs(res), window, 1.0)
-            scale = np.maximum(1.4826 * mad, np.maximum(SCALE_FLOOR * np.abs(params[:, 3]), 1.0))
+            scale = np.maximum(1.4826 * mad, np.maximum(SCALE_FLOOR * np.abs(contrast_now[:, 0]), 1.0))
             t = res / (TUKEY * scale[:, None])
             robust = np.where(window & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
-        jac = np.stack([np.ones_like(du), du0, dv0, cov, params[:, 3:4] * d_u, params[:, 3:4] * d_v], axis=-1)
+        jac = np.stack([*terms, cov, contrast_now * d_u, contrast_now * d_v], axis=-1)
         jw = np.swapaxes(jac * robust[..., None], 1, 2)
-        normal = jw @ jac + 1e-6 * np.eye(6)
+        normal = jw @ jac + 1e-6 * np.eye(nb + 3)
         rhs = (jw @ res[..., None])[..., 0]
         step = np.linalg.solve(normal, rhs[..., None])[..., 0]
-        shift = step[:, 4:]
+        shift = step[:, nb + 1:]
         big = np.linalg.norm(shift, axis=1)
         shift *= np.minimum(1.0, 0.5 / np.maximum(big, 1e-12))[:, None]
-        params = params + step[:, :4]
+        params = params + step[:, :nb + 1]
         cu, cv = cu + shift[:, 0], cv + shift[:, 1]
+        if bounded:  # back onto the box of REACH around the start, along the ellipse's axes
+            moved = np.clip(np.einsum("nai,ni->na", frame, np.column_stack([cu, cv]) - start), -reach, reach)
+            kept = start + np.einsum("nai,na->ni", frame, moved)
+            finite = np.all(np.isfinite(kept), axis=1)
+            cu, cv = np.where(finite, kept[:, 0], cu), np.where(finite, kept[:, 1], cv)
     centre = np.column_stack([cu, cv])
-    cc = scale[:, None, None] ** 2 * np.linalg.inv(normal)[:, 4:, 4:]
-    ca, sa = np.cos(angle), np.sin(angle)
-    along = np.stack([np.column_stack([ca, sa]), np.column_stack([-sa, ca])], axis=1)  # rows: major, minor
-    se = np.sqrt(np.abs(np.einsum("nai,nij,naj->na", along, cc, along)))
-    moved = np.einsum("nai,ni->na", along, centre - start)
-    ok = np.all(np.isfinite(centre), axis=1) & np.all(np.abs(moved) <= REACH * axes, axis=1)
-    ok &= np.sign(params[:, 3]) == np.sign(contrast)
-    centre[~ok] = start[~ok]
+    cc = scale[:, None, None] ** 2 * np.linalg.inv(normal)[:, nb + 1:, nb + 1:]
+    se = np.sqrt(np.abs(np.einsum("nai,nij,naj->na", frame, cc, frame)))
+    moved = np.einsum("nai,ni->na", frame, centre - start)
+    sound = np.all(np.isfinite(centre), axis=1) & (np.sign(params[:, nb]) == np.sign(contrast))
+    ok = sound & np.all(np.abs(moved) < (1.0 - 1e-6) * reach if bounded else np.abs(moved) <= reach, axis=1)
+    keep = sound if bounded else ok  # bounded: a centre on the box's edge is the bounded optimum, kept, not refined
+    centre[~keep] = start[~keep]
     used = window.sum(axis=1)
     outliers = 1.0 - robust.sum(axis=1) / np.maximum(used, 1)
-    noise = 1.4826 * mad / np.maximum(np.abs(params[:, 3]), 1e-9)
+    noise = 1.4826 * mad / np.maximum(np.abs(params[:, nb]), 1e-9)
     return EllipseFits(centre, ok, outliers, noise, se)

@@ -4,6 +4,8 @@ frames (a reduced-size version of results/calibration.md's targets)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -200,6 +202,9 @@ def test_with_optics_the_report_scores_the_fit_now_and_says_so(tmp_path):
     text = markdown(result, "c")
     assert "Optics: every frame rendered through a lens" in text and f"sd {Optics().psf:g} px" in text
     assert f"within {Optics().grow:g} px of a circle's image" in text
+    assert "fitted as a quadratic, each fit bounded to its reach" in text
+    plane = markdown(replace(result, optics=Optics(background=1, bounded=False)), "c")
+    assert "fitted as a plane, and a detection" in plane
     assert "With these optics the stream's model is the one fitted now" in text and "DIFFERS" not in text
     written = write_calibration(result, tmp_path / "calibration_optics.md", "c")
     assert written[1] == tmp_path / "figures" / "calibration_optics_qq.png" and written[1].stat().st_size > 0
@@ -224,7 +229,6 @@ def test_the_report_says_whether_the_streams_model_is_the_fit():
     result = calibrate(Scenario(cache_dir=None, max_steps=60), every=6, workers=1)
     assert not result.matches  # so few frames give another fit
     assert "DIFFERS" in markdown(result, "c")
-    from dataclasses import replace
 
     same = replace(result, fitted=result.used, score_fitted=result.score_used)
     assert same.matches and same.largest_difference == 0 and "is the same" in markdown(same, "c")

@@ -118,3 +118,63 @@ def test_a_blurring_lens_widens_a_far_circles_image_by_grow_pixels_and_no_more()
         assert pipeline.associate(*args, grow=Optics().grow).tolist() == [blurred], off
     with pytest.raises(ConfigError, match="Optics.grow"):
         Optics(grow=-1.0)
+
+
+def _circle_on_a_curved_floor(rng: np.random.Generator, axes=(4.0, 2.8), angle=15.0) -> tuple[np.ndarray, np.ndarray]:
+    """A near circle's blurred image on a floor whose brightness curves across the window (a
+    quadratic, the flank of a highlight), with sensor noise; and its true centre."""
+    centre = np.array([60.0, 50.0]) + rng.uniform(0, 1, 2)
+    disc = _supersampled_ellipse(np.zeros((100, 120, 3), np.uint8), centre, axes, angle, 70, k=16).astype(float)
+    v, u = np.mgrid[:100, :120]
+    du, dv = u - centre[0] - 6.0, v - centre[1] + 2.0
+    img = 90.0 - disc + (0.5 * (du**2 + 0.6 * du * dv + 0.5 * dv**2))[..., None]
+    img = _blurred(np.clip(img, 0, 255).astype(np.uint8), 0.9) + rng.normal(0, 1.0, (100, 120, 1))
+    return np.clip(np.round(img), 0, 255).astype(np.uint8), centre
+
+
+def test_a_quadratic_floor_holds_the_curve_a_plane_leaves_to_the_centre():
+    rng = np.random.default_rng(3)
+    axes, angle = (4.0, 2.8), 15.0
+    errors: dict[int, list[float]] = {1: [], 2: []}
+    residuals: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(20):
+        img, centre = _circle_on_a_curved_floor(rng, axes, angle)
+        start = centre + rng.normal(0, 0.1, 2)
+        for degree in errors:
+            fit = fit_ellipses(grey_levels(img), start[None], np.array([axes]), np.radians([angle]),
+                               np.array([-60.0]), 0.9, background=degree)
+            errors[degree].append(np.linalg.norm(fit.centre[0] - centre))
+            residuals[degree].append(fit.noise[0])
+    assert np.median(errors[2]) < 0.02
+    assert np.median(errors[1]) > 2.5 * np.median(errors[2])
+    assert np.median(residuals[1]) > 2.0 * np.median(residuals[2])  # what the plane cannot hold stays in its residuals
+    with pytest.raises(ValueError, match="background must be 1"):
+        fit_ellipses(grey_levels(img), start[None], np.array([axes]), np.radians([angle]), np.array([-60.0]),
+                     background=3)
+
+
+def test_a_bounded_fit_keeps_its_bounded_optimum_where_the_plain_fit_falls_back_to_its_start():
+    rng = np.random.default_rng(5)
+    axes, angle = (3.0, 1.2), 0.0
+    centre = np.array([50.3, 40.6])
+    img = _blurred(_supersampled_ellipse(np.full((90, 110, 3), 110, np.uint8), centre, axes, angle, 20, k=16), 0.9)
+    img = np.clip(img + rng.normal(0, 1.0, (90, 110, 1)), 0, 255).astype(np.uint8)
+    reach = 0.3 * np.array(axes)  # filters.ellipse_fit.REACH of the semi-axes
+    args = (grey_levels(img), np.array([[0.0, 0.0]]), np.array([axes]), np.radians([angle]), np.array([-70.0]), 0.9)
+    for off in (np.array([0.0, 0.5]), np.array([1.2, 0.0])):  # beyond reach across the ellipse, then along it
+        start = centre + off
+        args = (args[0], start[None], *args[2:])
+        plain, bounded = fit_ellipses(*args), fit_ellipses(*args, bounded=True)
+        assert not plain.refined[0] and np.array_equal(plain.centre[0], start)
+        assert not bounded.refined[0]  # on its box's edge: not refined, but moved as far as it may
+        moved = np.abs(bounded.centre[0] - start)  # the ellipse's axes are u and v here
+        pinned = off > 0
+        assert np.allclose(moved[pinned], reach[pinned], atol=1e-6) and np.all(moved[~pinned] < reach[~pinned])
+        assert np.linalg.norm(bounded.centre[0] - centre) < np.linalg.norm(start - centre) - 0.9 * reach.min()
+    near = centre + np.array([0.05, -0.05])  # within reach both fits agree
+    args = (args[0], near[None], *args[2:])
+    plain, bounded = fit_ellipses(*args), fit_ellipses(*args, bounded=True)
+    assert plain.refined[0] and bounded.refined[0]
+    np.testing.assert_allclose(bounded.centre, plain.centre, atol=1e-9)
+    with pytest.raises(ConfigError, match="Optics.background"):
+        Optics(background=0)

@@ -284,18 +284,26 @@ class Optics:
     blurred images never seed, and the ground truth takes a detection for a circle's image
     within `grow` px of it (`associate`). Why: without a blur an ellipse thinner than a pixel is
     partly unobservable (its position across a pixel row is confounded with its contrast), the
-    source of much of the calibration's tail (results/calibration_optics.md)."""
+    source of much of the calibration's tail (results/calibration_optics.md). The ellipse fit
+    holds the floor around each circle as a polynomial of degree `background` (2: the curve of a
+    highlight across a near circle) and, `bounded`, keeps the bounded optimum where a fit leaves
+    its reach instead of falling back to its start (`filters.ellipse_fit.fit_ellipses`)."""
 
     psf: float = 0.9
     min_contrast: float = 30.0
     blobs: BlobSeeds = BlobSeeds()
     grow: float = 0.7
+    background: int = 2
+    bounded: bool = True
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.psf) and self.psf > 0):
             raise ConfigError(f"Optics.psf: must be > 0 px, got {self.psf}")
         if not (np.isfinite(self.grow) and self.grow >= 0):
             raise ConfigError(f"Optics.grow: must be >= 0 px, got {self.grow}")
+        if self.background not in (1, 2):
+            raise ConfigError(f"Optics.background: the floor's degree must be 1 (a plane) or 2 (quadratic), "
+                              f"got {self.background!r}")
 
 
 @dataclass(frozen=True)
@@ -334,18 +342,19 @@ class StreamConfig:
 
 
 def refine_centres(image: np.ndarray, detections: Sequence[Detection], camera: Camera,
-                   radius: float = CIRCLE_RADIUS, psf: float = 0.0) -> tuple[Detection, ...]:
+                   radius: float = CIRCLE_RADIUS, optics: Optics | None = None) -> tuple[Detection, ...]:
     """The detections with their centres refined by fitting the ellipse a circle of `radius`
-    makes where each lies, blurred by the lens's point-spread function (sd `psf` px)
-    (`filters.ellipse_fit`: robust to a wall, glare or a fleck beside it, which pull a moment
-    centroid); those off the floor are kept as they are."""
+    makes where each lies (`filters.ellipse_fit`: robust to a wall, glare or a fleck beside it,
+    which pull a moment centroid), as the front-end for `optics` fits it (None: the default
+    camera's); those off the floor are kept as they are."""
     if not detections:
         return tuple(detections)
     xy = floor_positions(detections, camera, radius)
     _, axes, angle = camera.circle_images(np.nan_to_num(xy, nan=1.0), radius)
     good = np.flatnonzero(np.all(np.isfinite(axes), axis=1) & np.all(np.isfinite(xy), axis=1))
     contrast = np.array([d.signed_contrast for d in detections], float)
-    fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good], psf)
+    how = {} if optics is None else {"psf": optics.psf, "background": optics.background, "bounded": optics.bounded}
+    fits = fit_ellipses(grey_levels(image), centres(detections)[good], axes[good], angle[good], contrast[good], **how)
     out = list(detections)
     for k, i in enumerate(good):
         out[i] = replace(detections[i], centre=fits.centre[k], fit=fits[k])
@@ -357,10 +366,10 @@ def detections_in(image: np.ndarray, camera: Camera, limits: Limits = Limits(),
     """The front-end's detections in an image (after the light filter, if any): the circles
     centred in the floor region, their centres refined (`refine_centres`), by the front-end
     made for `optics` (None: the default camera's)."""
-    blobs, psf = None, 0.0
+    blobs = None
     if optics is not None:
-        limits, blobs, psf = replace(limits, min_contrast=optics.min_contrast), optics.blobs, optics.psf
-    return refine_centres(image, detect_circles(image, limits, roi=floor_roi(camera), blobs=blobs), camera, radius, psf)
+        limits, blobs = replace(limits, min_contrast=optics.min_contrast), optics.blobs
+    return refine_centres(image, detect_circles(image, limits, roi=floor_roi(camera), blobs=blobs), camera, radius, optics)
 
 
 def process_frame(image: np.ndarray, pose: np.ndarray, world: World, visible_ids: np.ndarray,

@@ -165,7 +165,10 @@ def _optics_text(o: Optics) -> str:
             f"the ellipse fit blurred alike, blobs kept from a peak hat of {o.min_contrast:g} grey levels, and "
             f"the small-blob seed stage on (a difference of Gaussians of sd {b.scales[0]:g} and {b.scales[1]:g} px "
             f"beyond {b.contrast:g} grey levels, its blobs from a peak hat of {b.min_contrast:g}, kept {b.apart:g} px "
-            f"clear of the first stage's), and a detection within {o.grow:g} px of a circle's image taken for its "
+            f"clear of the first stage's), the floor around each circle fitted as "
+            f"{'a quadratic' if o.background == 2 else 'a plane'}"
+            f"{', each fit bounded to its reach (its bounded optimum kept, not its start)' if o.bounded else ''}, "
+            f"and a detection within {o.grow:g} px of a circle's image taken for its "
             "image (the ground truth's association, the lens spreading a far circle's thin image)")
 
 
