@@ -36,9 +36,9 @@ SATURATED = (1.0, 254.0)  # grey levels at or beyond which a pixel tells nothing
 
 @dataclass(frozen=True)
 class EllipseFit:
-    """How one ellipse's fit went: whether its centre was refined (False: the fit failed, and
-    the start was kept, or it would move the centre further than REACH of its semi-axes, and
-    the start was kept, or, bounded, the bounded optimum on the edge of that reach); the share of
+    """How one ellipse's fit went: whether its centre was refined (False: the fit failed or
+    would move the centre further than REACH of its semi-axes; the start was kept then, but a
+    bounded fit that only reached that far keeps its bounded optimum on the edge); the share of
     its window's pixels the robust loss set aside (0 clean .. 1); the residuals' robust scale
     over the fitted contrast; the centre's standard errors (px) along the ellipse's major and
     minor axes, from the fit's normal equations."""

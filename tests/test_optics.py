@@ -14,7 +14,7 @@ from bench.frontend.pipeline import Optics, StreamConfig
 from bench.sim.camera import DEFAULT_CAMERA as CAM
 from bench.sim.render import demo_world, render
 from filters.detection import BlobSeeds, detect_circles, grey_levels
-from filters.ellipse_fit import blur_matrix, fit_ellipses
+from filters.ellipse_fit import REACH, blur_matrix, fit_ellipses
 
 from test_detection import _canvas, _supersampled_ellipse
 from test_frontend import _detection, _world
@@ -159,21 +159,22 @@ def test_a_bounded_fit_keeps_its_bounded_optimum_where_the_plain_fit_falls_back_
     centre = np.array([50.3, 40.6])
     img = _blurred(_supersampled_ellipse(np.full((90, 110, 3), 110, np.uint8), centre, axes, angle, 20, k=16), 0.9)
     img = np.clip(img + rng.normal(0, 1.0, (90, 110, 1)), 0, 255).astype(np.uint8)
-    reach = 0.3 * np.array(axes)  # filters.ellipse_fit.REACH of the semi-axes
-    args = (grey_levels(img), np.array([[0.0, 0.0]]), np.array([axes]), np.radians([angle]), np.array([-70.0]), 0.9)
+    reach = REACH * np.array(axes)
+
+    def fits(start: np.ndarray) -> tuple:  # the plain fit and the bounded one
+        return tuple(fit_ellipses(grey_levels(img), start[None], np.array([axes]), np.radians([angle]),
+                                  np.array([-70.0]), 0.9, bounded=b) for b in (False, True))
+
     for off in (np.array([0.0, 0.5]), np.array([1.2, 0.0])):  # beyond reach across the ellipse, then along it
         start = centre + off
-        args = (args[0], start[None], *args[2:])
-        plain, bounded = fit_ellipses(*args), fit_ellipses(*args, bounded=True)
+        plain, bounded = fits(start)
         assert not plain.refined[0] and np.array_equal(plain.centre[0], start)
         assert not bounded.refined[0]  # on its box's edge: not refined, but moved as far as it may
         moved = np.abs(bounded.centre[0] - start)  # the ellipse's axes are u and v here
         pinned = off > 0
         assert np.allclose(moved[pinned], reach[pinned], atol=1e-6) and np.all(moved[~pinned] < reach[~pinned])
         assert np.linalg.norm(bounded.centre[0] - centre) < np.linalg.norm(start - centre) - 0.9 * reach.min()
-    near = centre + np.array([0.05, -0.05])  # within reach both fits agree
-    args = (args[0], near[None], *args[2:])
-    plain, bounded = fit_ellipses(*args), fit_ellipses(*args, bounded=True)
+    plain, bounded = fits(centre + np.array([0.05, -0.05]))  # within reach both fits agree
     assert plain.refined[0] and bounded.refined[0]
     np.testing.assert_allclose(bounded.centre, plain.centre, atol=1e-9)
     with pytest.raises(ConfigError, match="Optics.background"):
