@@ -140,7 +140,7 @@ def light_weight(image: np.ndarray, patch: int = 1, ramp: float = 1.0) -> np.nda
 
 REMOVE_LIGHT = Settings(
     sigma_space=None, noise=0.01, min_chroma=10 / 255, ratio=2.0, guide_blur=1, scale=4, max_iterations=2,
-    sensor_noise=0.01, lift_opening=True,
+    sensor_noise=0.01, noise_sds=1.0, opening_chroma=np.inf, opening_margin=0.0, snr=0.0, nearby=False,
 )
 """The per-frame settings of `remove_light` (measured in `bench.experiments.light_filter`): the fast path
 (the specular part estimated at a quarter of the resolution, where 4 x 4 averaging already
@@ -149,8 +149,11 @@ camera, whose sensor noise is 0.01 of full scale (so the noise margin is 0.01, c
 levels is no colour on the shrunk image, and the no-harm rule keeps every full-resolution
 pixel with less chroma than 5 noise sds, 12.75 levels, or a clipped channel; the noise is given,
 not measured, which saves a frame 0.2 ms); a frame's walls are pale and share the floor's hue,
-hence the ratio cap of 2; and the lift bound is the opening's (`filters.specular.lift`), the one
-that never harms a pale surface beside a saturated one of its hue."""
+hence the ratio cap of 2; and the lift bound is the opening's everywhere, with no margin
+(`filters.specular.lift`), the one that never harms a pale surface beside a saturated one of its
+hue. The whole-image scheme's other bounds (`nearby`, `snr`, a margin of 1.75 sds) are off: the
+mask's chroma floor of 30 levels already keeps the faint colours out, and the SLAM stream is
+measured with these settings."""
 
 
 FRAME_PATCH = 7

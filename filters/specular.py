@@ -30,19 +30,28 @@ What we change, each measured on the four standard images (see `bench.experiment
   is kept, and lends nothing, where a channel is clipped (`saturated`) or its chroma is below
   `noise_chroma` sensor noise sds (`readable`); it is kept where the Lambda it receives would
   leave less than `share` sd / chroma of its light diffuse (`borrowed`: a near-grey surface
-  next to a coloured one of its hue); and s is at most the lift of its weakest channel over
-  that channel's minimum around it plus `noise_chroma` sds (`lift`, eq. 1's dark channel:
-  light lifts the weakest channel above its unlit surroundings), or, tighter, over that
-  channel's opening (`lift_opening`, which `remove_light` uses). The noise margin is at least
-  one sd. The sd is measured on the image (`noise_level`) unless `sensor_noise` gives it.
-  Measured on seeded synthetic scenes of white, grey and near-grey objects with their true
-  diffuse image (`bench.experiments.light_filter.achromatic_scene`): without the rule the
-  filter lost up to 21 dB on them. What the minimum's bound cannot tell from a highlight: a
-  near-grey or pale surface touching a more saturated one of its hue, which takes that one's
-  Lambda; the opening's bound can, at a price in removal on textured surfaces.
+  next to a coloured one of its hue). A pale or near-grey surface beside a more saturated one
+  of its hue looks like a highlight on that one to every test above, so four bounds follow,
+  each measured (`bench.experiments.light_filter`): Lambda is at most the largest max
+  chromaticity of a readable pixel within the lift patch (`nearby_chromaticity`: a highlight's
+  own surface shows its colour beside it, a surface a patch away lends nothing; alone it keeps
+  no scene within the target, but it gains cups 0.3 dB and masks 0.2, which the bounds below
+  then spend); the noise margin is `noise_sds` sds; s is at most the lift of its weakest
+  channel above that channel's surroundings (`lift`, eq. 1's dark channel: light lifts the weakest channel above
+  its unlit surroundings), over its minimum in the patch plus `noise_chroma` sds where the
+  chroma is at least `opening_chroma` sds, and, tighter, over its opening less
+  `opening_margin` sds where it is less (a faint colour next to a darker surface); and s is at
+  most chroma^2 / (`snr` sd) (`snr_cap`: the fainter a colour against the noise, the less
+  light it can be read to carry). The sd is measured on the image (`noise_level`) unless
+  `sensor_noise` gives it. Measured on seeded synthetic scenes of white, grey and near-grey
+  objects with their true diffuse image (`bench.experiments.light_filter.achromatic_scene`):
+  without the rule the filter lost up to 21 dB on them. What the bounds still miss: a pale
+  surface on or beside a more saturated one of its hue over more than the patch, whose colour
+  is well measured (a pale sphere on a coloured plane of its hue).
 For noisy cameras (the front-end's frames, `filters.light.REMOVE_LIGHT`): s may be capped at
-`ratio` times the chroma (a pale wall of the floor's hue is not a lit floor), and the fast path
-(`scale` > 1) estimates s on the shrunk image and interpolates it back.
+`ratio` times the chroma (a pale wall of the floor's hue is not a lit floor), the opening's
+bound may serve everywhere, and the fast path (`scale` > 1) estimates s on the shrunk image
+and interpolates it back.
 """
 
 from __future__ import annotations
@@ -80,8 +89,12 @@ class Settings:
     saturated: float = SATURATED  # a pixel whose brightest channel reaches this is kept (inf: never)
     noise_chroma: float = 5.0  # chroma below this many sensor noise sds is noise: the pixel is kept
     share: float = 0.7  # kept if less than share * sd / chroma of its light would stay diffuse
-    lift_patch: int = 31  # px (full resolution): s <= min_c I_c - its minimum over this patch + 5 sds
-    lift_opening: bool = False  # the lift over the patch's opening instead of its minimum (see `lift`)
+    noise_sds: float = 1.75  # the noise margin is at least this many sensor noise sds
+    lift_patch: int = 31  # px (full resolution): the patch of `lift` and `nearby_chromaticity`
+    opening_chroma: float = 14.0  # sds of chroma below which `lift` is the opening's (inf: everywhere)
+    opening_margin: float = 5.0  # sds taken off the opening's lift (see `lift`)
+    snr: float = 2.0  # s <= chroma^2 / (snr sd) (`snr_cap`); 0 turns it off
+    nearby: bool = True  # Lambda at most the largest max chromaticity within the patch (`nearby_chromaticity`)
     sensor_noise: float | None = None  # sd of the sensor noise (fraction of full scale); None: measured
 
     def __post_init__(self) -> None:
@@ -96,7 +109,8 @@ class Settings:
             raise ValueError(f"saturated must be positive (inf: never), got {self.saturated!r}")
         if self.sensor_noise is not None and not self.sensor_noise >= 0:
             raise ValueError(f"sensor_noise must be non-negative or None, got {self.sensor_noise!r}")
-        for name in ("noise", "min_chroma", "smooth", "ratio", "noise_chroma", "share"):
+        for name in ("noise", "min_chroma", "smooth", "ratio", "noise_chroma", "share", "noise_sds",
+                     "opening_chroma", "opening_margin", "snr"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be non-negative, got {getattr(self, name)!r}")
         for name in ("max_iterations", "stride", "scale", "guide_blur", "lift_patch"):
@@ -218,10 +232,11 @@ def estimate_lambda(
 ) -> np.ndarray:
     """The maximum diffuse chromaticity Lambda at `receivers` (flat indices into the H x W
     image `shape` whose (H*W, 3) float `pixels` are given), by Yang's iterative joint
-    bilateral scheme with our guide, noise margin and achromatic guard (module docstring;
-    `sensor` is the sensor noise sd). Pixels that are not `usable` (flat bool; default
-    `readable`) keep their own max chromaticity and lend nothing, nor do pixels at full scale;
-    with `settings.stride` > 1 only every stride-th pixel lends."""
+    bilateral scheme with our guide, noise margin (`settings.noise` or `settings.noise_sds`
+    sensor noise sds `sensor`, the larger) and achromatic guard (module docstring). Pixels that
+    are not `usable` (flat bool; default `readable`) keep their own max chromaticity and lend
+    nothing, nor do pixels at full scale; with `settings.stride` > 1 only every stride-th pixel
+    lends."""
     if usable is None:
         usable = readable(pixels, settings, sensor)
     current = max_chromaticity(pixels)
@@ -243,7 +258,7 @@ def estimate_lambda(
         (targets, guide[targets]),
         period=3.0 if settings.guide == "hue" else None,
     )
-    margin = max(settings.noise, sensor) / np.maximum(channel_sum(pixels[targets]), 1e-6)
+    margin = max(settings.noise, settings.noise_sds * sensor) / np.maximum(channel_sum(pixels[targets]), 1e-6)
     weight = np.ones(len(sources), np.float32)
     for _ in range(settings.max_iterations):
         before = current[targets]
@@ -276,28 +291,67 @@ def borrowed(rgb: np.ndarray, estimate: np.ndarray, doubt: float) -> np.ndarray:
     return left * chroma(rgb) < doubt
 
 
-def lift(rgb: np.ndarray, settings: Settings, sensor: float, scale: int = 1) -> np.ndarray:
-    """H x W: how far light may have lifted each pixel, min_c I_c less its minimum over the
-    `settings.lift_patch` patch (divided by `scale` on a shrunk image; the dark channel,
-    eq. 1, of that patch) plus `settings.noise_chroma` noise sds `sensor`: light lifts the
-    weakest channel above that of its unlit surroundings, so a removal beyond it is not light
-    but a chromaticity borrowed from another surface. Infinite (no bound) for a patch of 1.
+def lift_window(settings: Settings, scale: int = 1) -> int:
+    """The side (px, odd) of `settings.lift_patch` on an image shrunk by `scale`."""
+    return max(settings.lift_patch // scale, 1) | 1
 
-    With `settings.lift_opening` the lift is min_c I_c less its opening by the patch (the
-    white top-hat: what stands above its surroundings on a spot narrower than the patch, as a
-    highlight does), with no noise margin. The minimum bounds a pale surface beside a darker
-    one only a patch away from their edge, where it takes the darker one's Lambda; the opening
-    bounds it up to the edge. It is tighter on texture too (part of a highlight over a dark
-    pattern stays): measured in `bench.experiments.light_filter`, `remove_light` uses it."""
-    patch = max(settings.lift_patch // scale, 1) | 1
+
+def lift(rgb: np.ndarray, settings: Settings, sensor: float, scale: int = 1) -> np.ndarray:
+    """H x W: how far light may have lifted each pixel, from the weakest channel min_c I_c and
+    its surroundings in the `settings.lift_patch` patch (divided by `scale` on a shrunk image):
+    light lifts the weakest channel above that of its unlit surroundings (eq. 1's dark
+    channel), so a removal beyond it is not light but a chromaticity borrowed from another
+    surface. Infinite (no bound) for a patch of 1.
+
+    Two bounds, chosen per pixel by its chroma (`sensor` is the noise sd): where the chroma is
+    at least `settings.opening_chroma` sds, min_c I_c less its minimum over the patch plus
+    `settings.noise_chroma` sds; below, min_c I_c less its opening by the patch (the white
+    top-hat: what stands above its surroundings on a spot narrower than the patch, as a
+    highlight does) less `settings.opening_margin` sds, and never below 0. The minimum bounds a
+    pale surface beside a darker one only a patch away from their edge, where it takes the
+    darker one's Lambda; the opening bounds it up to the edge (the top-hat of a noisy flat
+    surface is a few sds, hence its margin), but is tighter on texture too (part of a highlight
+    over a dark pattern stays), which a well-measured colour does not need: measured in
+    `bench.experiments.light_filter`; `remove_light` uses the opening everywhere."""
+    patch = lift_window(settings, scale)
     if patch == 1:
         return np.full(rgb.shape[:2], np.inf, np.float32)
     low = channel_min(rgb)
     square = np.ones((patch, patch), np.uint8)
     floor = cv2.erode(low, square, borderType=cv2.BORDER_REPLICATE)
-    if settings.lift_opening:
-        return low - cv2.dilate(floor, square, borderType=cv2.BORDER_REPLICATE)
-    return low - floor + np.float32(settings.noise_chroma * sensor)
+    minimum = low - floor + np.float32(settings.noise_chroma * sensor)
+    if settings.opening_chroma <= 0:
+        return minimum
+    opened = cv2.dilate(floor, square, borderType=cv2.BORDER_REPLICATE)
+    opening = np.maximum(low - opened - np.float32(settings.opening_margin * sensor), np.float32(0.0))
+    if settings.opening_chroma == np.inf:
+        return opening
+    return np.where(chroma(rgb) < np.float32(settings.opening_chroma * sensor), opening, minimum)
+
+
+def nearby_chromaticity(rgb: np.ndarray, usable: np.ndarray, patch: int) -> np.ndarray:
+    """H x W: the largest max chromaticity among the `usable` (flat bool) pixels of an H x W x 3
+    float image in the `patch` x `patch` window around each pixel (0 where there is none;
+    infinite, no bound, for a patch of 1). A highlight lies on a surface whose unlit part shows
+    its diffuse chromaticity beside it, so a pixel's Lambda need not exceed this; a pale or
+    near-grey object with no more saturated surface of its hue within the patch keeps its own."""
+    if patch == 1:
+        return np.full(rgb.shape[:2], np.inf, np.float32)
+    lenders = np.where(usable.reshape(rgb.shape[:2]), max_chromaticity(rgb), np.float32(0.0))
+    square = np.ones((patch, patch), np.uint8)
+    return cv2.dilate(lenders.astype(np.float32), square, borderType=cv2.BORDER_REPLICATE)
+
+
+def snr_cap(rgb: np.ndarray, snr: float, sensor: float) -> np.ndarray:
+    """(...): the most specular light a pixel of a (..., 3) image may be read to hold from its
+    colour, chroma^2 / (`snr` `sensor`): s / chroma, eq. 4's amplification of the colour, at most
+    the colour's signal-to-noise ratio chroma / sensor over `snr`. A faint colour (a near-grey
+    or pale surface, a white disc's edge) cannot carry a large s; a strong one is not bounded.
+    Infinite when `snr` or `sensor` is 0."""
+    if snr <= 0 or sensor <= 0:
+        return np.full(rgb.shape[:-1], np.inf, np.float32)
+    spread = chroma(rgb)
+    return spread * spread / np.float32(snr * sensor)
 
 
 def ceiling(
@@ -329,15 +383,20 @@ def specular_image(
 ) -> np.ndarray:
     """The specular part (H x W float32) of an H x W x 3 float image at the `receivers` (flat
     indices; zero elsewhere), spikes suppressed, under the no-harm rule (`sensor` is the
-    image's noise sd; `scale` how far it was shrunk, for `settings.lift_patch`): zero where
-    the pixel is not `readable` or `borrowed`, and at most its `lift`."""
+    image's noise sd; `scale` how far it was shrunk, for `settings.lift_patch`): Lambda at most
+    the `nearby_chromaticity` (with `settings.nearby`; never below the pixel's own), zero where
+    the pixel is not `readable` or `borrowed`, and at most its `lift` and `snr_cap`."""
     shape = rgb.shape[:2]
     pixels = rgb.reshape(-1, 3)
     specular = np.zeros(len(pixels), np.float32)
     usable = readable(pixels, settings, sensor)
     estimate = estimate_lambda(pixels, shape, receivers, settings, sensor, usable)
     own = pixels[receivers]
+    if settings.nearby:
+        nearby = nearby_chromaticity(rgb, usable, lift_window(settings, scale)).ravel()[receivers]
+        estimate = np.minimum(estimate, np.maximum(max_chromaticity(own), nearby))
     part = specular_part(own, estimate, settings.ratio)
+    part = np.minimum(part, snr_cap(own, settings.snr, sensor))
     part = np.minimum(part, lift(rgb, settings, sensor, scale).ravel()[receivers])
     kept = ~usable[receivers] | borrowed(own, estimate, settings.share * sensor)
     specular[receivers] = np.where(kept, np.float32(0.0), part)

@@ -1,10 +1,11 @@
 """The light filter's no-harm rule: where the dichromatic separation is ill-posed (grey, white and
 near-grey colours, clipped channels) both entry points, `specular_to_diffuse` and `remove_light`,
 leave the pixel as it is. Checked on the seeded synthetic scenes of
-`bench.experiments.light_filter.achromatic_scene` (held-out seeds: `remove_light`, which meets
-the target on all of them), on grey and clipped pixels by hand, on a pale surface beside a
-saturated one of its hue (the opening's lift bound), on a coloured scene (the highlight still
-goes) and on the four standard images (still above Yang 2010)."""
+`bench.experiments.light_filter.achromatic_scene` (held-out seeds: every entry point on grey
+ones, `remove_light` on coloured ones too), on the tuning scenes and the rendered frame the
+first rule alone lost most on, on grey and clipped pixels by hand, on a pale surface beside a
+saturated one of its hue (the opening's lift bound), on each bound by hand, on a coloured scene
+(the highlight still goes) and on the four standard images (still above Yang 2010)."""
 
 from __future__ import annotations
 
@@ -15,11 +16,14 @@ import numpy as np
 import pytest
 
 from bench.experiments.light_filter import (
-    NO_HARM_DB, OURS, SIHR_YANG, TEST_SEEDS, UNRULED, achromatic_scene, without_rule,
+    BASIC, FRAME_POSES, NO_HARM_DB, OURS, SIHR_YANG, TEST_SEEDS, UNRULED, achromatic_scene, without_rule,
 )
+from bench.sim.render import demo_world, render
 from filters.light import REMOVE_LIGHT, light_weight, remove_light
 from filters.quality import psnr
-from filters.specular import SATURATED, Settings, lift, noise_level, readable, specular_to_diffuse
+from filters.specular import (
+    SATURATED, Settings, lift, nearby_chromaticity, noise_level, readable, snr_cap, specular_to_diffuse,
+)
 from filters.validation import to_float
 
 ENTRY_POINTS = {
@@ -55,14 +59,39 @@ def test_without_the_rule_the_filter_loses_many_db_on_grey_objects():
     assert _change(ENTRY_POINTS["specular_to_diffuse(image)"], scene.image, scene.diffuse) > -NO_HARM_DB
 
 
-@pytest.mark.parametrize("coloured", [False, True])
 @pytest.mark.parametrize("seed", HELD_OUT)
-def test_remove_light_harms_no_held_out_scene(seed, coloured):
+@pytest.mark.parametrize("entry", list(ENTRY_POINTS))
+def test_no_entry_point_harms_a_held_out_grey_scene(seed, entry):
+    scene = achromatic_scene(seed)
+    assert _change(ENTRY_POINTS[entry], scene.image, scene.diffuse) >= -NO_HARM_DB
+
+
+@pytest.mark.parametrize("seed", HELD_OUT)
+def test_remove_light_harms_no_held_out_coloured_scene(seed):
     """The front-end's filter; the whole-image scheme misses the target on some held-out
-    scenes (results/filters.md says which), so it is held to it on the cases made by hand and the
-    tuning scene of the failure."""
-    scene = achromatic_scene(seed, coloured=coloured)
+    coloured scenes (a pale sphere on a plane of its hue: results/filters.md says which)."""
+    scene = achromatic_scene(seed, coloured=True)
     assert _change(ENTRY_POINTS["remove_light(image)"], scene.image, scene.diffuse) >= -NO_HARM_DB
+
+
+@pytest.mark.parametrize("seed", [202, 337])
+def test_the_rest_of_the_rule_keeps_a_near_grey_sphere_beside_one_of_its_hue(seed):
+    """The tuning scenes the first rule alone (`BASIC`) lost most on: a near-grey sphere that
+    takes a more saturated one's Lambda (202: one smaller than the lift patch, which the opening
+    cannot bound; 337: one touching a saturated sphere of its hue)."""
+    scene = achromatic_scene(seed)
+    assert _change(lambda im: specular_to_diffuse(im, settings=BASIC), scene.image, scene.diffuse) < -1.0
+    assert _change(ENTRY_POINTS["specular_to_diffuse(image)"], scene.image, scene.diffuse) >= -NO_HARM_DB
+
+
+def test_the_whole_image_scheme_keeps_a_rendered_frames_pale_walls():
+    """The rendered frame the whole-image scheme lost most on (demo_world(0), light 0.5, x 3.5 m:
+    pale walls of the floor's hue, white discs, the floor's pale blotches): the first rule alone
+    loses over 10 dB; the full rule is at the target on the report's frames but within 0.1 dB of
+    it across noise draws (-0.37 to -0.56 dB over rng seeds 0-5), so this holds it to 1 dB."""
+    frame = render(demo_world(seed=0), FRAME_POSES[1], 0.5, np.random.default_rng(0))
+    assert _change(lambda im: specular_to_diffuse(im, settings=BASIC), frame.image, frame.diffuse) < -10.0
+    assert _change(ENTRY_POINTS["specular_to_diffuse(image)"], frame.image, frame.diffuse) > -1.0
 
 
 @pytest.mark.parametrize("seed", [416, 530])
@@ -71,7 +100,7 @@ def test_remove_light_keeps_a_pale_surface_beside_a_saturated_one_of_its_hue(see
     minimum's lift bound `remove_light` took the saturated one's Lambda and lost over 1 dB;
     the opening's bound keeps the pale one and the rest of the highlights still go."""
     scene = achromatic_scene(seed, coloured=True)
-    minimum = dataclasses.replace(REMOVE_LIGHT, lift_opening=False)
+    minimum = dataclasses.replace(REMOVE_LIGHT, opening_chroma=0.0)
     assert _change(lambda im: remove_light(im, settings=minimum), scene.image, scene.diffuse) < -1.0
     assert _change(remove_light, scene.image, scene.diffuse) > 0.0
 
@@ -83,11 +112,56 @@ def test_the_opening_bounds_a_pale_plateau_up_to_its_edge():
     rgb = np.full((60, 80, 3), 0.2, np.float32)
     rgb[:, 40:] = 0.6  # a pale plateau beside a darker surface
     rgb[28:33, 58:63] += 0.3  # a 5 px highlight on it
-    opening = lift(rgb, Settings(lift_opening=True), 0.0)
-    minimum = lift(rgb, Settings(), 0.0)
+    opening = lift(rgb, Settings(opening_chroma=np.inf, opening_margin=0.0), 0.0)
+    minimum = lift(rgb, Settings(opening_chroma=0.0), 0.0)
     np.testing.assert_allclose(opening[:, 40:56], 0.0, atol=1e-6)
     np.testing.assert_allclose(opening[30, 60], 0.3, atol=1e-6)
     assert minimum[30, 41] == pytest.approx(0.4, abs=1e-6)
+
+
+def test_the_lift_bound_is_the_openings_where_the_colour_is_faint():
+    """Per pixel by its chroma in noise sds: at least `opening_chroma`, the minimum's bound
+    plus `noise_chroma` sds; below, the opening's less `opening_margin` sds, never below 0."""
+    rgb = np.full((60, 80, 3), 0.2, np.float32)
+    rgb[:, 40:] = (0.62, 0.6, 0.6)  # a pale plateau of faint colour (0.02: 10 sds of 0.002)
+    rgb[:30, 40:] = (0.9, 0.6, 0.6)  # and of strong colour (0.3: 150 sds)
+    got = lift(rgb, Settings(opening_chroma=14.0, opening_margin=5.0), 0.002)
+    assert got[45, 41] == 0.0  # faint: the opening's 0 less 5 sds, kept at 0
+    assert got[10, 41] == pytest.approx(0.4 + 5 * 0.002, abs=1e-6)  # strong: the minimum's step plus 5 sds
+    spot = rgb.copy()
+    spot[43:48, 58:63] += 0.05  # a 5 px highlight on the faint plateau: its top-hat less 5 sds
+    assert lift(spot, Settings(), 0.002)[45, 60] == pytest.approx(0.05 - 5 * 0.002, abs=1e-6)
+    assert np.all(lift(rgb, Settings(lift_patch=1), 0.002) == np.inf)
+
+
+def test_lambda_comes_only_from_a_surface_within_the_patch(shared_data):
+    """`nearby_chromaticity` is the largest max chromaticity of a usable pixel in the window:
+    a near-grey pixel further than half the patch from a saturated square of its hue keeps its
+    own, one next to the square gets the square's; unusable pixels lend nothing. On cups the
+    bound gains what keeps the whole-image scheme above Yang 2010 (results/filters.md)."""
+    rgb = np.full((40, 100, 3), (0.5, 0.48, 0.48), np.float32)  # near grey, max chromaticity 0.342
+    rgb[:, :20] = (0.6, 0.2, 0.2)  # saturated, the same hue: 0.6
+    usable = np.ones(40 * 100, bool)
+    near = nearby_chromaticity(rgb, usable, 31)
+    assert near[20, 30] == pytest.approx(0.6) and near[20, 60] == pytest.approx(0.5 / 1.46)
+    usable.reshape(40, 100)[:, :20] = False
+    assert nearby_chromaticity(rgb, usable, 31)[20, 30] == pytest.approx(0.5 / 1.46)
+    assert nearby_chromaticity(rgb, usable, 31)[20, 2] == 0.0  # no usable pixel in reach
+    assert np.all(nearby_chromaticity(rgb, usable, 1) == np.inf)
+    image, truth = (_load(shared_data / "highlights", n) for n in ("cups", "cups_gt"))
+    far = dataclasses.replace(Settings(), nearby=False)
+    assert psnr(specular_to_diffuse(image), truth) > psnr(specular_to_diffuse(image, settings=far), truth) + 0.2
+
+
+def test_the_snr_cap_by_hand():
+    """s <= chroma^2 / (snr sd): a faint colour carries little light, a strong one much; off
+    when snr or the sd is 0."""
+    rgb = np.array([[0.5, 0.48, 0.48], [0.8, 0.2, 0.2]], np.float32)
+    np.testing.assert_allclose(snr_cap(rgb, 2.0, 0.01), [0.02**2 / 0.02, 0.6**2 / 0.02], rtol=1e-5)
+    assert np.all(snr_cap(rgb, 0.0, 0.01) == np.inf) and np.all(snr_cap(rgb, 2.0, 0.0) == np.inf)
+    for name in ("noise_sds", "opening_chroma", "opening_margin", "snr"):
+        with pytest.raises(ValueError, match=name):
+            Settings(**{name: -1.0})
 
 
 # -- by hand: grey under a white highlight, clipped pixels -------------------------------------
@@ -111,7 +185,11 @@ def test_a_grey_surface_under_a_white_highlight_is_kept(entry):
     out = ENTRY_POINTS[entry](image)
     grey = np.zeros(image.shape[:2], bool)
     grey[50:110, 0:100] = True  # the grey plane and the white disc, highlight included
-    np.testing.assert_array_equal(out[grey], image[grey])
+    moved = np.abs(out[grey].astype(int) - image[grey]).max(axis=-1)
+    # kept, but where the noise gave a grey pixel 5 sds of chroma (1 in 800: readable), and
+    # there by less than one noise sd (0.01)
+    assert np.count_nonzero(moved) <= grey.sum() / 800
+    assert moved.max() < 0.01 * 255
     assert psnr(out, truth) >= psnr(image, truth) - NO_HARM_DB
 
 
@@ -198,13 +276,12 @@ def test_the_report_states_each_target():
     assert ("- On the held-out scenes: `specular_to_diffuse(image)` met (worst +0.10 dB, seed 401); "
             "`specular_to_diffuse(image, light_weight(image))` missed by 0.50 dB (1 of 2 below; worst -1.00 dB, "
             "seed 400); `remove_light(image, roi)` met (worst -0.20 dB, seed 401); "
-            "`specular_to_diffuse(image), the opening's lift bound` met (worst +0.00 dB, seed 400).") in text
+            "`specular_to_diffuse(image), the first rule alone` met (worst +0.00 dB, seed 400).") in text
     assert "without the rule" in text.lower() and "-10.00, -9.00, +0.00, -10.00 dB (2 of 2, 2 of 2, 0 of 2, 2 of 2" in text
     assert "| 0 | 1 | +0.20, 0 below |" in text and "| 100 | 1 | -1.00, 1 below |" in text
     assert ("| test | seed 400 | 25.00 | 25.50 (+0.50) | 24.00 (-1.00) | 25.00 (+0.00) | 25.00 (+0.00) "
             "| -10.00 / -9.00 / +0.10 / -10.00 |") in text
     assert "| rendered | light 1, x 3.5 m |" in text and "| tune | seed 0 |" not in text
-    assert ("with the opening's, its mean PSNR gain on the four standard images would be +4.00 dB against "
-            "+4.74 (at or below Yang 2010: cups 36.26 dB against 37.5), and the rendered frames' pale walls "
-            "would still lose up to 1.00 dB (light 1, x 3.5 m).") in text
+    assert "the margin over Yang 2010 that the whole-image scheme keeps (cups -0.50 dB (at or below it))." in text
+    assert "chroma is at least 14 sds" in text and "chroma^2 / (2 sd)" in text  # the rule, from Settings()
     assert "What remains (test seed 400, tune seed 100):" in text

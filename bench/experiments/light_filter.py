@@ -41,6 +41,10 @@ def without_rule(settings: Settings) -> Settings:
 UNRULED = without_rule(Settings())
 """The filter as it was designed on the four standard images, before the no-harm rule."""
 UNRULED_FRAME = without_rule(REMOVE_LIGHT)  # remove_light's settings before the rule
+BASIC = dataclasses.replace(Settings(), noise_sds=1.0, opening_chroma=0.0, snr=0.0, nearby=False)
+"""The first no-harm rule alone (`readable`, `borrowed`, the minimum's lift bound, a noise
+margin of one sd): the default before a pale or near-grey surface beside a more saturated one
+of its hue was measured on the rendered frames (shown beside ours: what the rest of the rule buys)."""
 
 HIGHLIGHTS = Path(__file__).resolve().parents[3] / "shared" / "data" / "highlights"  # beside the repository
 NAMES = ("animals", "cups", "fruit", "masks")
@@ -69,17 +73,19 @@ def _plain(config: Settings) -> Callable[[np.ndarray], np.ndarray]:
     return lambda image: specular_to_diffuse(image, settings=config)
 
 
-OURS = Method("ours: specular_to_diffuse(image, light_weight(image))", _soft(Settings()))
-FAST = Method("ours, fast path (scale=2, 3 iterations)", _soft(Settings(scale=2, max_iterations=3)))
+OURS = Method("ours: specular_to_diffuse(image)", _plain(Settings()))
+FAST = Method("ours, fast path (scale=2, 3 iterations)", _plain(Settings(scale=2, max_iterations=3)))
 STEPS = (  # each adds one change to the one before it
     Method("Yang 2010, our reproduction (lambda_max guide, sigma_r 0.04)", _plain(YANG)),
     Method("+ hue guide, sigma_r 0.02", _plain(dataclasses.replace(YANG, guide="hue", sigma_range=0.02))),
     Method("+ noise margin 0.003 / sum(I)", _plain(dataclasses.replace(UNRULED, min_chroma=0.0, smooth=0.0))),
     Method("+ achromatic guard (chroma >= 2/255)", _plain(dataclasses.replace(UNRULED, smooth=0.0))),
     Method("+ spike suppression (sigma 0.8 px)", _plain(UNRULED)),
-    Method("+ no-harm rule (`filters.specular.readable`, `borrowed`, `lift`): specular_to_diffuse(image)",
-           _plain(Settings())),
-    Method("+ soft light mask (light_weight, eq. 2-3 with a 1 px patch)", OURS.run),
+    Method("+ no-harm rule, the minimum's lift bound only (`filters.specular.readable`, `borrowed`, `lift`)",
+           _plain(BASIC)),
+    Method("+ the rest of the rule (`nearby_chromaticity`, noise margin 1.75 sds, the opening's lift bound "
+           "below 14 sds of chroma, `snr_cap`): specular_to_diffuse(image), ours", OURS.run),
+    Method("(not kept) + soft light mask (light_weight, eq. 2-3 with a 1 px patch)", _soft(Settings())),
     Method("the paper's pipeline as the front-end runs it: remove_light(image)", remove_light),
 )
 
@@ -161,7 +167,11 @@ coloured one's Lambda (seed 127), which gave the borrowing test (share 0.7) and 
 out then, showed `remove_light` losing 2.0 dB on a pale sphere beside a saturated one of its
 hue (coloured seed 416), as did fresh ones (coloured 500-539: seed 530, -1.3 dB); the opening's
 lift bound (`filters.specular.lift`) was chosen on them, and on seeds 500-559, over the same
-with its channel smoothed first (0.75 or 1.5 px on the shrunk frame: no better)."""
+with its channel smoothed first (0.75 or 1.5 px on the shrunk frame: no better). The rest of
+the whole-image rule (`nearby_chromaticity`, the noise margin of 1.75 sds, the opening's bound
+below 14 sds of chroma less 5 sds, `snr_cap` 2) was chosen on these seeds, the four standard
+images and the rendered frames of `no_harm` (looked at too: the pale walls, the white discs'
+edges and the floor's pale blotches were the cases), with seeds 202 and 337 the synthetic ones."""
 TEST_SEEDS = tuple(range(600, 660))
 """Held-out synthetic scenes: generated and scored only once the rule was fixed."""
 COLOURED_SEEDS = TEST_SEEDS[:40]
@@ -172,11 +182,8 @@ ENTRY_POINTS = (
     "specular_to_diffuse(image)",
     "specular_to_diffuse(image, light_weight(image))",
     "remove_light(image, roi)",
-    "specular_to_diffuse(image), the opening's lift bound",
+    "specular_to_diffuse(image), the first rule alone",
 )
-OPENING = dataclasses.replace(Settings(), lift_opening=True)
-"""The whole-image scheme with `remove_light`'s lift bound (the opening's): measured beside the
-default to show what it would cost the standard images."""
 _KINDS = ("white", "grey", "near-grey", "coloured")
 
 
@@ -246,12 +253,12 @@ def achromatic_scene(seed: int, height: int = 240, width: int = 320, *, coloured
 
 def _entry_points(rule: bool) -> tuple[Callable[[np.ndarray, np.ndarray | None], np.ndarray], ...]:
     """The entry points of ENTRY_POINTS, with the no-harm rule or without it."""
-    plain, frame, opening = (Settings(), REMOVE_LIGHT, OPENING) if rule else (UNRULED, UNRULED_FRAME, UNRULED)
+    plain, frame, basic = (Settings(), REMOVE_LIGHT, BASIC) if rule else (UNRULED, UNRULED_FRAME, UNRULED)
     return (
         lambda image, roi: specular_to_diffuse(image, settings=plain),
         lambda image, roi: specular_to_diffuse(image, light_weight(image), plain),
         lambda image, roi: remove_light(image, roi, settings=frame),
-        lambda image, roi: specular_to_diffuse(image, settings=opening),
+        lambda image, roi: specular_to_diffuse(image, settings=basic),
     )
 
 

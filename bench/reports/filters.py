@@ -18,7 +18,8 @@ from bench.experiments.light_filter import (
 )
 from bench.reports.files import write_report
 from bench.reports.frontend import frontend_figures, rendered_section
-from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH
+from filters.light import FRAME_MIN_CHROMA, FRAME_PATCH, REMOVE_LIGHT
+from filters.specular import Settings
 
 
 def save_tiles(tiles: tuple[np.ndarray, ...], path: Path, height: int = 240) -> Path:
@@ -145,39 +146,42 @@ def _means(result: NoHarmResult, group: str, rule: bool) -> list[float]:
             for k in range(len(ENTRY_POINTS))]
 
 
-def _opening_price(result: NoHarmResult) -> str:
-    """What the opening's lift bound (the last entry point) does to the whole-image scheme."""
-    opening = len(ENTRY_POINTS) - 1
-    means = _means(result, "standard", True)
-    below = [f"{r.name} {r.after[opening]:.2f} dB against {SIHR_YANG[r.name]}"
-             for r in result.group("standard") if r.after[opening] <= SIHR_YANG[r.name]]
-    worst, name = result.worst("rendered", opening)
-    return (f"with the opening's, its mean PSNR gain on the four standard images would be "
-            f"{means[opening]:+.2f} dB against {means[0]:+.2f}"
-            + (f" (at or below Yang 2010: {'; '.join(below)})" if below else "")
-            + (f", and the rendered frames' pale walls would still lose up to {-worst:.2f} dB ({name})."
-               if worst < -NO_HARM_DB else f", and the rendered frames would meet the target (worst {worst:+.2f} dB).")
-            )
+def _above_yang(result: NoHarmResult) -> str:
+    """The whole-image scheme (the first entry point, ours) against Yang 2010 on the four
+    standard images, as "cups +0.05 dB, ..."; those at or below it flagged."""
+    cells = []
+    for r in result.group("standard"):
+        margin = r.after[0] - SIHR_YANG[r.name]
+        cells.append(f"{r.name} {margin:+.2f} dB" + ("" if margin > 0 else " (at or below it)"))
+    return ", ".join(cells)
 
 
 def no_harm_section(result: NoHarmResult) -> list[str]:
     """The markdown lines of the no-harm evaluation: the rule, one sentence per target, the
     tuning scenes summed up and every other image in a table."""
-    tune, test = result.group("tune"), result.group("test")
+    tune, test, ours = result.group("tune"), result.group("test"), Settings()
     lines = [
         "### Does the filter ever harm? PSNR before and after, on every image with ground truth",
         "",
         "The dichromatic separation is ill-posed where the colour is grey, white or near grey (the "
         "chroma of grey is sensor noise, a white highlight leaves it so, and eq. 4 divides by "
         "3 Lambda - 1) and where a channel clips. The no-harm rule (`filters.specular`) keeps such "
-        "a pixel as it is: clipped (a channel >= 0.98 of full scale) or chroma below 5 sensor "
-        "noise sds (`readable`; these lend nothing either), or the Lambda it receives would leave "
-        "less than 0.7 sd / chroma of its light diffuse (`borrowed`); and it bounds s by the lift "
-        "of the weakest channel over its minimum in a 31 px patch plus 5 sds (`lift`; "
-        "`remove_light`: over its opening by that patch, the white top-hat, which bounds a pale "
-        "surface beside a darker one right up to their edge). The noise "
-        "margin is at least one sd; the sd is measured on the image (median absolute response of "
-        "Immerkaer's high-pass), or given (`remove_light`: the simulated camera's 0.01).",
+        f"a pixel as it is: clipped (a channel >= {ours.saturated} of full scale) or chroma below "
+        f"{ours.noise_chroma:g} sensor noise sds (`readable`; these lend nothing either), or the "
+        f"Lambda it receives would leave less than {ours.share} sd / chroma of its light diffuse "
+        "(`borrowed`). A pale or near-grey surface beside a more saturated one of its hue passes "
+        "those tests, so the rule bounds more: Lambda is at most the largest max chromaticity of "
+        f"a readable pixel within {ours.lift_patch} px (`nearby_chromaticity`); the noise margin is "
+        f"{ours.noise_sds:g} sds; s is at most the lift of the weakest channel over its minimum in "
+        f"a {ours.lift_patch} px patch plus {ours.noise_chroma:g} sds where the chroma is at least "
+        f"{ours.opening_chroma:g} sds, and over its opening by that patch (the white top-hat, which "
+        "bounds a pale surface beside a darker one right up to their edge) less "
+        f"{ours.opening_margin:g} sds below (`lift`); and s is at most chroma^2 / "
+        f"({ours.snr:g} sd) (`snr_cap`). `remove_light` takes the opening's bound everywhere, with "
+        f"no margin, a noise margin of {REMOVE_LIGHT.noise_sds:g} sd and neither of the other two "
+        "bounds. The sd is measured on the image (median absolute response of Immerkaer's "
+        "high-pass), or given (`remove_light`: the simulated camera's "
+        f"{REMOVE_LIGHT.sensor_noise}).",
         "",
         "Images: seeded synthetic scenes I = m_d D + m_s (white light) with their true diffuse "
         "image (`achromatic_scene(seed)` in bench/experiments/light_filter.py: a white, grey or "
@@ -201,7 +205,7 @@ def no_harm_section(result: NoHarmResult) -> list[str]:
     worst = [result.worst("test", k, rule=False)[0] for k in range(len(ENTRY_POINTS))]
     below = [sum(r.unruled_change[k] < -NO_HARM_DB for r in test) for k in range(len(ENTRY_POINTS))]
     failing = [f"{r.group} {r.name}" for g in ("test", "tune", "coloured") for r in result.group(g)
-               if min(r.change) < -NO_HARM_DB]
+               if min(r.change[:-1]) < -NO_HARM_DB]  # the last entry point is the first rule, for comparison
     lines += [
         "- Without the rule (the filter as designed on the four standard images) the worst "
         "changes on the held-out scenes are " + ", ".join(f"{w:+.2f}" for w in worst) + " dB ("
@@ -215,13 +219,14 @@ def no_harm_section(result: NoHarmResult) -> list[str]:
         + ", ".join(f"{m:+.2f}" for m in _means(result, "standard", False)) + " dB.",
         "",
         "What remains (" + (", ".join(failing) or "no synthetic scene below the target") + "): a "
-        "near-grey or pale surface touching a more saturated one of its hue takes its Lambda, and "
-        "no chromaticity test tells the two apart from a highlight; only the opening's lift bound "
-        "does, and `remove_light` uses it. The whole-image scheme keeps the minimum's bound: "
-        + _opening_price(result) + " On rendered frames the "
-        "walls and the floor's own colour texture share the floor's hue, which is why the "
-        "front-end runs `remove_light` (a mask within the floor ROI, chroma >= 30 levels, the "
-        "ratio cap, the opening's bound) and not the whole-image scheme.",
+        "pale surface on or beside a more saturated one of its hue over more than the lift patch "
+        "(a pale sphere on a coloured plane of its hue), whose colour is still well measured: it "
+        "takes its neighbour's Lambda and no bound above tells the two apart from a highlight; "
+        "`remove_light` keeps it out with its mask (chroma >= 30 levels) and the opening's bound "
+        "everywhere, which would cost the four standard images the margin over Yang 2010 that the "
+        f"whole-image scheme keeps ({_above_yang(result)}). The first rule alone (the last column: "
+        "`readable`, `borrowed`, the minimum's lift bound, a noise margin of one sd) is what the "
+        "rest of the rule buys on the rendered frames' pale walls and white discs.",
         "",
         "Tuning scenes, summed up (worst PSNR change, dB, and scenes below the target):",
         "",
@@ -250,7 +255,7 @@ def highlight_section(result: HighlightResult, command: str) -> str:
         f"{machine_line()}. Images read with "
         "cv2.imread, BGR -> RGB, 8 bit; PSNR with peak 255; SSIM is Wang et al. 2004 (11x11 Gaussian "
         "window, sigma 1.5, K1 0.01, K2 0.03) averaged over the three RGB channels, equal to "
-        "scikit-image's. The same parameters (`filters.specular.Settings()`, `light_weight` ramp 1) "
+        "scikit-image's. The same parameters (`filters.specular.Settings()`, the whole image) "
         "serve all four images: no per-image tuning.",
         "",
         *_standard_images(result),
@@ -262,9 +267,13 @@ def highlight_section(result: HighlightResult, command: str) -> str:
         "The hue guide stops lambda_max from pairing a red with a green; the noise margin stops "
         "diffuse pixels darker than their neighbours' mean from being stripped of their noise; the "
         "achromatic guard and the spike suppression stop near-grey and mixed edge pixels from "
-        "being read as highlights; the no-harm rule keeps the pixels whose separation is "
+        "being read as highlights; the first no-harm rule keeps the pixels whose separation is "
         "ill-posed (clipped, grey, near grey: the last section), which costs these images little; "
-        "the soft light mask spares the pixels the light does not reach. "
+        "the rest of the rule keeps a pale or near-grey surface beside a more saturated one of its "
+        "hue, at a small price here (its nearby lenders, a pixel taking no Lambda from beyond the "
+        "lift patch, make up for most of what its bounds cost). The soft light mask, which spares the pixels the "
+        "light does not reach, gains on animals, fruit and masks but loses cups its margin over "
+        "Yang 2010: it is not kept. "
         "The front-end's remove_light runs settings made for the simulated camera (noise 0.01, "
         f"hard mask with a {FRAME_PATCH} px patch, chroma >= {FRAME_MIN_CHROMA * 255:.0f} levels, reopened, "
         "fast path), not for these images.",
