@@ -12,7 +12,7 @@ import pytest
 from bench.core.errors import ConfigError
 from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
                                            calibrate, doubt, fit_logistic, fit_noise, gate_ids, rates, repeatability,
-                                           sample, sorting, split)
+                                           sample, sorting, split, track_correlation)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, Optics
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
@@ -110,6 +110,8 @@ def test_the_score_is_asked_where_it_doubts_and_hands_over_what_it_passes(sample
 def test_the_streams_own_model_is_calibrated_and_unbiased_on_its_frames(samples):
     stream = samples[(1.0, 0)]
     c = Calibration.of(stream.mahalanobis())
+    np.testing.assert_allclose(np.sum(stream.whitened() ** 2, axis=1), stream.mahalanobis(), rtol=1e-9)
+    assert len(stream.landmark) == len(stream.frame) and np.all(stream.landmark >= 0)
     assert 1.5 <= c.mean <= 2.6, c
     assert abs(np.mean(stream.radial_error())) < 0.0005  # the known-radius floor centre
     per_bin = [b.calibration.mean for b in bins(stream, by_quality=False) if b.calibration.count >= 30]
@@ -172,6 +174,30 @@ def test_repeatability_tells_a_fixed_error_from_fresh_noise():
     assert 1.8 < fixed.noise_part.mean < 2.2 and 1.2 < fixed.noise_part.median < 1.6  # Gaussian noise part
 
 
+def test_track_correlation_recovers_an_ar1_errors_correlation_at_each_lag():
+    rng = np.random.default_rng(7)
+    rho, n = 0.8, 5000
+    frames, marks, values = [], [], []
+    for mark in (11, 12, 13):  # three circles' tracks, each an AR(1) per component
+        x = np.zeros((n, 2))
+        x[0] = rng.normal(0, 1, 2)
+        for t in range(1, n):
+            x[t] = rho * x[t - 1] + np.sqrt(1 - rho**2) * rng.normal(0, 1, 2)
+        seen = rng.random(n) < 0.9  # with gaps: a lag pairs only sightings that both exist
+        frames.append(np.arange(n)[seen]), marks.append(np.full(seen.sum(), mark)), values.append(x[seen])
+    frame, mark, value = (np.concatenate(v) for v in (frames, marks, values))
+    order = rng.permutation(len(frame))  # the order of the sightings does not matter
+    t = track_correlation(frame[order], mark[order], value[order], lags=(1, 3, 8))
+    assert t.lags == (1, 3, 8)
+    assert abs(t.pairs[0] - 3 * (n - 1) * 0.81) < 200
+    for lag, c in zip(t.lags, t.correlation):
+        assert all(abs(v - rho**lag) < 0.06 for v in c), (lag, c)  # sd of the estimate about 0.02
+    shuffled = track_correlation(frame, mark, rng.permutation(value), lags=(1,))
+    assert all(abs(v) < 0.05 for v in shuffled.correlation[0])
+    lone = track_correlation(np.array([0, 1]), np.array([5, 6]), np.zeros((2, 2)), lags=(1,))
+    assert lone.pairs == (0,) and all(np.isnan(v) for v in lone.correlation[0])
+
+
 def test_gate_ids_take_the_nearest_landmark_within_the_gate():
     from bench.sim.render import World
 
@@ -218,7 +244,8 @@ def test_the_report_states_every_target(tmp_path):
                  "The detector's accuracy", "frontend-8", "Do the errors repeat under fresh image noise?",
                  "the features and the oracle", "The circle score, fitted and held out", "score >= 0.9",
                  "score >= 0.9, unrefined beyond 7 m aside (handed over)",
-                 "Why the unrefined detections beyond 7 m are set aside whatever their score"):
+                 "Why the unrefined detections beyond 7 m are set aside whatever their score",
+                 "Do the errors repeat from frame to frame?", "| frames apart | pairs |"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)

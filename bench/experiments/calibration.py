@@ -138,6 +138,17 @@ class Samples:
         """The samples with the covariances `noise` states for them."""
         return replace(self, cov=floor_covariance(self.features, self.angle, self.floor, StreamConfig().camera, noise))
 
+    @property
+    def landmark(self) -> np.ndarray:
+        """The true landmark id (N,) of each identified detection."""
+        return self.det_id[self.det_id >= 0]
+
+    def whitened(self) -> np.ndarray:
+        """(N, 2): each floor centre's error under its stated covariance, whitened (robot frame;
+        its squared length is the squared Mahalanobis error)."""
+        root = np.linalg.cholesky(np.linalg.inv(self.cov))  # inv(cov) = root root^T
+        return np.einsum("nji,nj->ni", root, self.floor - self.truth)
+
     def radial_error(self) -> np.ndarray:
         """Each floor centre's error along its line of sight, as a fraction of its range."""
         rng = np.linalg.norm(self.truth, axis=1)
@@ -420,6 +431,37 @@ class Repeatability:
     noise_part: Calibration
 
 
+TRACK_LAGS = (1, 2, 5, 10, 20, 50)  # frames between two sightings of a circle
+
+
+@dataclass(frozen=True)
+class TrackCorrelation:
+    """Does a detection's error repeat from frame to frame? Along each circle's track on the
+    main job's stream, the correlation of the whitened floor errors (robot frame x and y, each
+    under the covariance the stream states for it) of two sightings `lags` frames apart, and
+    how many such pairs there are. Every estimator here takes a circle's sightings as
+    independent; errors that repeat over n frames carry the information of far fewer."""
+
+    lags: tuple[int, ...]
+    pairs: tuple[int, ...]
+    correlation: tuple[tuple[float, float], ...]
+
+
+def track_correlation(frame: np.ndarray, landmark: np.ndarray, values: np.ndarray,
+                      lags: Sequence[int] = TRACK_LAGS) -> TrackCorrelation:
+    """The correlation of `values` (N, 2) between the sightings (`frame`, `landmark`) of one
+    landmark `lag` frames apart, per component (NaN with fewer than 3 pairs)."""
+    index = {(int(t), int(i)): n for n, (t, i) in enumerate(zip(frame, landmark))}
+    pairs, correlation = [], []
+    for lag in lags:
+        matched = [(n, index[(t + lag, i)]) for (t, i), n in index.items() if (t + lag, i) in index]
+        a, b = np.array(matched, int).reshape(-1, 2).T
+        pairs.append(len(a))
+        correlation.append(tuple(float(np.corrcoef(values[a, k], values[b, k])[0, 1]) if len(a) >= 3 else float("nan")
+                                 for k in range(values.shape[1])))
+    return TrackCorrelation(tuple(int(v) for v in lags), tuple(pairs), tuple(correlation))
+
+
 def _paired(a: Samples, b: Samples) -> tuple[np.ndarray, np.ndarray]:
     """Indices into a's and b's identified detections of the same (frame, circle)."""
     def keys(s: Samples) -> list[tuple[int, int]]:
@@ -581,6 +623,7 @@ class CalibrationResult:
     doubt_held_out: dict[float, Doubt] = field(default_factory=dict)  # the front-end's score, per light
     doubt_streams: dict[float, Doubt] = field(default_factory=dict)
     optics: Optics | None = None  # set: the frames went through these optics, scored with the fit now
+    tracks: TrackCorrelation | None = None  # the main job's stream; None: not measured
 
     @property
     def largest_difference(self) -> float:
@@ -634,6 +677,7 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
             "held out": np.sort(np.concatenate([s.mahalanobis() for s in held.values()]))},
         n_frames=main.n_frames,
         repeats=repeatability(data),
+        tracks=track_correlation(main.frame, main.landmark, main.whitened()),
         score_fitted=score,
         score_used=score_used,
         score_train=sorting(score, train),

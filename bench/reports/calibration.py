@@ -12,7 +12,8 @@ from scipy import stats
 from bench.core.machine import machine_line
 from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult, Doubt, PixelErrors, Repeatability, Sorting)
+                                           CalibrationResult, Doubt, PixelErrors, Repeatability, Sorting,
+                                           TrackCorrelation)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE, Optics
 from bench.reports.files import save_figure, write_report
 
@@ -125,6 +126,20 @@ def _score_section(result: CalibrationResult) -> list[str]:
     return lines + [""]
 
 
+def _tracks_section(t: TrackCorrelation | None) -> list[str]:
+    """What the estimators are not told: a circle's errors repeat from one frame to the next."""
+    if t is None:
+        return []
+    cells = [f"| {lag} | {n} | {_f(c[0])} | {_f(c[1])} |" for lag, n, c in zip(t.lags, t.pairs, t.correlation)]
+    return ["", "## Do the errors repeat from frame to frame?", "",
+            f"Along each circle's track on the main job's stream (light {MAIN_LIGHT:g}), the correlation of the "
+            "floor errors of two sightings some frames apart, each error whitened by the covariance the stream "
+            "states for it (robot frame x, y). Every estimator here takes a circle's sightings as independent; "
+            "errors that repeat over many frames carry the information of far fewer sightings, which a "
+            "per-sighting covariance cannot say, however well it covers each error.", "",
+            "| frames apart | pairs | correlation x | correlation y |", "|---|---|---|---|", *cells]
+
+
 def _repeats_section(r: Repeatability) -> list[str]:
     """Why the median and the tail resist the noise model: the errors repeat under fresh noise."""
     reached = _within(r.oracle.median, TARGET_MEDIAN), (r.oracle.beyond_999 or 0.0) <= TARGET_TAIL
@@ -224,7 +239,7 @@ def markdown(result: CalibrationResult, command: str, figure: str = "calibration
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
     lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
-    lines += ["", *_score_section(result), *_repeats_section(result.repeats)]
+    lines += ["", *_score_section(result), *_repeats_section(result.repeats), *_tracks_section(result.tracks)]
     lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
               "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
               "mean error along the line of sight as a fraction of the range.", "",
