@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from bench.core.errors import ConfigError
-from bench.experiments.calibration import (FRONTEND_8_PIXELS, Calibration, PixelErrors, associations, bins,
-                                           calibrate, doubt, fit_logistic, fit_noise, gate_ids, rates, repeatability,
-                                           sample, sorting, split, track_correlation)
+from bench.experiments.calibration import (CHI2_999, FRONTEND_8_PIXELS, Calibration, PixelErrors, associations,
+                                           bins, calibrate, doubt, fit_logistic, fit_noise, gate_ids, rates,
+                                           repeatability, richer_noise, sample, sorting, split, tail_anatomy,
+                                           tail_groups, track_correlation, view_of)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, Optics
 from bench.frontend.scenario import Scenario
 from bench.reports.calibration import markdown, write_calibration
@@ -198,6 +199,72 @@ def test_track_correlation_recovers_an_ar1_errors_correlation_at_each_lag():
     assert lone.pairs == (0,) and all(np.isnan(v) for v in lone.correlation[0])
 
 
+def test_view_of_measures_the_edge_out_of_view_and_the_clipped_window_by_brute_force():
+    from filters.ellipse_fit import MARGIN, coverage
+
+    h, w = 60, 80
+    image = np.full((h, w, 3), 120, np.uint8)
+    floor = np.ones((h, w), bool)
+    floor[:, 60:] = False  # a wall from column 60 on
+    image[30:34, 20:23, 1] = 255  # one channel clipped on 12 pixels beside the first ellipse
+    centres = np.array([[20.0, 31.0], [0.0, 10.0], [60.0, 45.0], [40.0, 15.0]])  # clear, at the border, at the wall, clear
+    axes = np.array([[4.0, 2.0], [4.0, 2.0], [3.0, 3.0], [5.0, 1.0]])
+    angle = np.array([0.0, 0.0, 0.3, 0.5])
+    hidden, clipped = view_of(image, floor, centres, axes, angle)
+    np.testing.assert_allclose(hidden[[0, 3]], 0.0, atol=1e-12)
+    for k in (1, 2):  # the share of the edge beyond column -0.5 or on the wall, summed pixel by pixel
+        u, v = np.meshgrid(np.arange(-20, 100), np.arange(-20, 80))
+        _, du, dv = coverage((u - centres[k, 0]).reshape(1, -1), (v - centres[k, 1]).reshape(1, -1),
+                             axes[k:k + 1], angle[k:k + 1])
+        edge = (np.abs(du) + np.abs(dv)).reshape(u.shape)
+        seen = (u >= 0) & (u < w) & (v >= 0) & (v < h) & (u < 60)
+        assert abs(hidden[k] - (1 - edge[seen].sum() / edge.sum())) < 1e-9
+    assert 0.35 < hidden[1] < 0.65 and 0.35 < hidden[2] < 0.65  # about half of each edge
+    window = np.hypot(*np.meshgrid(np.arange(w) - 20.0, np.arange(h) - 31.0)) <= 4.0 + MARGIN
+    assert clipped[0] == window[30:34, 20:23].sum() / window.sum() > 0
+    assert clipped[1] == clipped[2] == clipped[3] == 0.0
+    assert view_of(image, floor, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))[0].shape == (0,)
+
+
+def test_the_tail_anatomy_puts_each_observation_in_one_group_and_finds_a_planted_tail(samples):
+    s = samples[(1.0, 0)]
+    groups = tail_groups(s)
+    member = np.array([k for _, k in groups])
+    assert np.all(member.sum(axis=0) == 1)  # every observation in exactly one group
+    anatomy = tail_anatomy(s)
+    assert sum(g.calibration.count for g in anatomy) == len(s.frame)
+    assert abs(sum(g.share for g in anatomy) - 1) < 1e-12
+    # plant a tail: errors ten sigmas long on the first 40 observations, marked as cut
+    d2 = s.mahalanobis()
+    far = np.argsort(d2)[:40]  # the best-covered ones, so the planted errors are all the cut group's tail
+    error = s.floor - s.truth
+    error[far] *= 10.0 * np.sqrt(CHI2_999 / np.maximum(d2[far], 1e-12))[:, None]
+    hidden = np.zeros(len(s.frame))
+    hidden[far] = 0.5
+    planted = tail_anatomy(replace(s, floor=s.truth + error, hidden=hidden))
+    cut = planted[0]
+    assert cut.name.startswith("cut") and cut.calibration.count == 40 and cut.calibration.beyond_999 == 1.0
+    assert abs(sum(g.tail_share for g in planted) - 1) < 1e-12
+    tails = int(np.sum(d2 > CHI2_999)) - int(np.sum(d2[far] > CHI2_999)) + 40
+    assert abs(cut.tail_share - 40 / tails) < 1e-12
+
+
+def test_a_noise_model_told_the_input_the_errors_depend_on_covers_them_and_without_it_does_not(samples):
+    rng = np.random.default_rng(11)
+    data = {}
+    for key, s in samples.items():  # pixel errors ten times larger wherever the window holds a clipped pixel
+        sigma = np.where(s.clipped > 0, 0.3, 0.03)
+        along, across = rng.normal(0, 1, (2, len(s.frame))) * sigma
+        c, n = np.cos(s.angle), np.sin(s.angle)
+        data[key] = replace(s, pixel_error=np.column_stack([along * c - across * n, along * n + across * c]))
+    assert 0.1 < np.mean(samples[(1.0, 0)].clipped > 0) < 0.9
+    r = richer_noise(data, lights=(1.0,))
+    assert r.features.count == r.with_view.count > 1000
+    assert 1.8 < r.with_view.mean < 2.2 and 1.25 < r.with_view.median < 1.55, r.with_view
+    assert r.features.median < r.with_view.median - 0.1, r  # a scale mixture to the features alone
+    assert r.features.beyond_999 > r.with_view.beyond_999, r
+
+
 def test_gate_ids_take_the_nearest_landmark_within_the_gate():
     from bench.sim.render import World
 
@@ -245,7 +312,8 @@ def test_the_report_states_every_target(tmp_path):
                  "the features and the oracle", "The circle score, fitted and held out", "score >= 0.9",
                  "score >= 0.9, unrefined beyond 7 m aside (handed over)",
                  "Why the unrefined detections beyond 7 m are set aside whatever their score",
-                 "Do the errors repeat from frame to frame?", "| frames apart | pairs |"):
+                 "Do the errors repeat from frame to frame?", "| frames apart | pairs |",
+                 "## Where the tail is", "| the rest, b >= 1.5 px |", "the features and where the tail lies"):
         assert word in text
     written = write_calibration(result, tmp_path / "calibration.md", "vslam-bench calibrate")
     assert all(p.stat().st_size > 0 for p in written)

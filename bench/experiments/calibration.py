@@ -20,6 +20,11 @@ chi-square distribution with 2 degrees of freedom. With `Optics` (a blurring len
 front-end made for it) the frames are rendered and detected that way, and scored with the model
 and circle score fitted now: what a stream with those optics would state once they are baked.
 
+Where the tail is (`tail_anatomy`): the main job's stream in groups the truth of each frame can
+name (a circle cut by a wall or the image border, a clipped pixel in the fit's window, a fit not
+refined, the rest by how thin the circle's image is), and whether a noise model told those
+places covers it (`richer_noise`).
+
 Association: the stream up to frontend-7 gave each detection the nearest true landmark within
 0.3 m on the floor (`gate_ids`, kept here to count what changed); since frontend-8 a detection
 has an id only when it is the image of that circle (`bench.frontend.pipeline.associate`).
@@ -39,6 +44,7 @@ from bench.frontend.pipeline import (FEATURES, MIN_CIRCLE_SCORE, CircleScore, No
 from bench.frontend.scenario import Scenario
 from bench.frontend.stream import render_frame, stream_exposures
 from bench.sim.render import World
+from filters.ellipse_fit import MARGIN, coverage
 from estimators.models import inverse_observe_many, observe_many
 
 LIGHTS = (0.0, 1.0, 2.0)
@@ -80,7 +86,8 @@ class Samples:
 
     Per identified detection (N): frame, features (N, F), angle of its ellipse, pixel_error
     (N, 2) of its centre against the true circle's image, floor (N, 2) and truth (N, 2) floor
-    centres in the robot frame, cov (N, 2, 2) the stated covariance. Per detection (D):
+    centres in the robot frame, cov (N, 2, 2) the stated covariance, hidden and clipped (N,) what
+    the truth says of its circle's image (`view_of`). Per detection (D):
     det_frame, det_range (m, its floor centre's; NaN off the floor), det_true (the image of a
     circle), det_gate_id and det_id (frontend-7's and today's ground truth, -1 clutter). Per
     circle in view (V): vis_frame, vis_range (m, true), vis_found; det_features (D, F) what the
@@ -96,6 +103,8 @@ class Samples:
     floor: np.ndarray
     truth: np.ndarray
     cov: np.ndarray
+    hidden: np.ndarray
+    clipped: np.ndarray
     det_frame: np.ndarray
     det_range: np.ndarray
     det_true: np.ndarray
@@ -122,6 +131,12 @@ class Samples:
     def reach(self) -> np.ndarray:
         """The true range (m) of each identified detection's circle from the camera's foot point."""
         return StreamConfig().camera.foot_range(self.truth)
+
+    @property
+    def true_axes(self) -> np.ndarray:
+        """The semi-axes (N, 2) px (major, minor) of each identified detection's true circle image."""
+        config = StreamConfig()
+        return config.camera.circle_images(self.truth, config.circle_radius)[1]
 
     @property
     def quality(self) -> np.ndarray:
@@ -155,6 +170,35 @@ class Samples:
         return np.einsum("ni,ni->n", self.floor - self.truth, self.truth) / rng**2
 
 
+def view_of(image: np.ndarray, floor: np.ndarray, centres: np.ndarray, axes: np.ndarray, angle: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """What the camera truly saw of some circles' images (ellipses with `centres` (N, 2) px,
+    semi-axes (N, 2), `angle` (N,)) in a frame `image` (H, W, 3 uint8) whose visible floor is
+    `floor` (H, W bool, the renderer's): per ellipse the share of its edge (its pixels weighed by
+    how much the edge crosses them) that lies outside the image or on no visible floor (a wall,
+    the robot's body): `hidden`; and the share of its ellipse fit's window (within MARGIN px of
+    the ellipse's major semi-axis) where the sensor clipped a channel at 255: `clipped`."""
+    n = len(centres)
+    if n == 0:
+        return np.zeros(0), np.zeros(0)
+    h, w = floor.shape
+    half = int(np.ceil(np.nanmax(axes[:, 0]))) + MARGIN + 1
+    offs = np.arange(-half, half + 1)
+    ou, ov = (g.ravel()[None, :] for g in np.meshgrid(offs, offs))
+    base = np.round(centres).astype(int)
+    pu, pv = base[:, :1] + ou, base[:, 1:] + ov
+    inside = (pu >= 0) & (pu < w) & (pv >= 0) & (pv < h)
+    du, dv = pu - centres[:, :1], pv - centres[:, 1:]
+    _, cu, cv = coverage(du, dv, axes, angle)
+    edge = np.abs(cu) + np.abs(cv)
+    row, col = np.clip(pv, 0, h - 1), np.clip(pu, 0, w - 1)
+    seen = floor[row, col] & inside
+    hidden = 1.0 - (edge * seen).sum(axis=1) / np.maximum(edge.sum(axis=1), 1e-12)
+    window = inside & (np.hypot(du, dv) <= axes[:, :1] + MARGIN)
+    full = (image[row, col] == 255).any(axis=-1) & window
+    return hidden, full.sum(axis=1) / np.maximum(window.sum(axis=1), 1)
+
+
 def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence[int],
                    optics: Optics | None = None) -> dict:
     """The raw arrays of `Samples` for some frames of one (light, seed)."""
@@ -163,6 +207,7 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
     exposure = stream_exposures(len(truth_poses), config)
     index = {int(i): k for k, i in enumerate(world.ids)}
     out: dict[str, list] = {k: [] for k in ("frame", "features", "angle", "pixel_error", "floor", "truth", "cov",
+                                            "hidden", "clipped",
                                             "det_frame", "det_range", "det_true", "det_gate_id", "det_id",
                                             "det_features",
                                             "vis_frame", "vis_range", "vis_found")}
@@ -187,7 +232,10 @@ def _sample_frames(scenario: Scenario, light: float, seed: int, frames: Sequence
         good = np.flatnonzero(ids >= 0)
         truth = observe_many(np.broadcast_to(pose, (len(good), 3)),
                              world.landmarks[[index[int(ids[i])] for i in good]]).reshape(-1, 2)
-        images, _, _ = camera.circle_images(truth, config.circle_radius)
+        images, axes, angle = camera.circle_images(truth, config.circle_radius)
+        hidden, clipped = view_of(frame.image, frame.floor, images, axes, angle)
+        out["hidden"].append(hidden)
+        out["clipped"].append(clipped)
         chosen = [dets[i] for i in good]
         out["frame"].append(np.full(len(good), t))
         out["features"].append(detection_features(chosen, xy[good], camera, config.circle_radius).reshape(-1, len(FEATURES)))
@@ -462,6 +510,91 @@ def track_correlation(frame: np.ndarray, landmark: np.ndarray, values: np.ndarra
     return TrackCorrelation(tuple(int(v) for v in lags), tuple(pairs), tuple(correlation))
 
 
+CUT_SHARE = 0.01  # of a circle image's edge out of view: the circle is cut (a wall, the image border, the body)
+THIN_BOUNDS = (0.5, 0.75, 1.5)  # px: the bounds of the bins of the true image's minor semi-axis
+
+
+@dataclass(frozen=True)
+class TailGroup:
+    """One group of a stream's observations (`tail_anatomy`): its name, its calibration under
+    the stated covariance, its share of the observations and its share of the tail (those
+    beyond the chi-square 99.9 % point)."""
+
+    name: str
+    calibration: Calibration
+    share: float
+    tail_share: float
+
+
+def tail_groups(samples: Samples) -> list[tuple[str, np.ndarray]]:
+    """The observations of `samples` in exclusive groups, each detection in the first that
+    holds it: its circle cut (CUT_SHARE of the edge out of view), a clipped pixel in its fit's
+    window, its centre not refined by the ellipse fit, then the rest by the minor semi-axis of
+    the circle's true image (THIN_BOUNDS): the places the truth can name where a detector's
+    error may not be what its features say."""
+    cut = samples.hidden > CUT_SHARE
+    clipped = ~cut & (samples.clipped > 0)
+    unrefined = ~cut & ~clipped & (samples.features[:, FEATURES.index("not refined")] > 0.5)
+    rest = ~(cut | clipped | unrefined)
+    b = samples.true_axes[:, 1]
+    edges = (0.0, *THIN_BOUNDS, np.inf)
+    groups = [("cut: part of its edge out of view", cut), ("a clipped pixel in its window", clipped),
+              ("not refined by the ellipse fit", unrefined)]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        span = f"b {lo:g}-{hi:g} px" if np.isfinite(hi) else f"b >= {lo:g} px"
+        groups.append((f"the rest, {span}", rest & (b >= lo) & (b < hi)))
+    return groups
+
+
+def tail_anatomy(samples: Samples) -> tuple[TailGroup, ...]:
+    """Where the tail of `samples`' squared Mahalanobis errors lies (`tail_groups`)."""
+    d2 = samples.mahalanobis()
+    tail = d2 > CHI2_999
+    return tuple(TailGroup(name, Calibration.of(d2[k]), float(k.mean()) if len(k) else 0.0,
+                           float(tail[k].sum() / max(tail.sum(), 1))) for name, k in tail_groups(samples))
+
+
+def view_inputs(samples: Samples) -> np.ndarray:
+    """(N, 5) inputs the detector's features lack, for `richer_noise`: log of the minor
+    semi-axis a circle at the detection's own floor point would image as (px), whether that is
+    under THIN_BOUNDS[0], whether its window holds a clipped pixel, the share clipped, and the
+    share of the circle's edge out of view (from the truth: a detector could only estimate it)."""
+    config = StreamConfig()
+    b = config.camera.circle_images(samples.floor, config.circle_radius)[1][:, 1]
+    return np.column_stack([np.log(b), b < THIN_BOUNDS[0], samples.clipped > 0, samples.clipped, samples.hidden])
+
+
+@dataclass(frozen=True)
+class RicherNoise:
+    """Would a noise model that knew where the tail lies cover it? Fitted on the training
+    blocks (image seed 0, every light) and scored on the held-out ones (image seed 1; pixel-space
+    squared Mahalanobis), with the detector's features alone and with `view_inputs` added."""
+
+    features: Calibration
+    with_view: Calibration
+
+
+def richer_noise(data: dict[tuple[float, int], Samples], lights: Sequence[float] = LIGHTS) -> RicherNoise:
+    parts = [split(data[(light, 0)], "train") for light in lights] + [split(data[(light, 1)], "held-out") for light in lights]
+    train = np.concatenate([np.full(len(s.frame), k < len(lights)) for k, s in enumerate(parts)])
+    errors = np.concatenate([np.column_stack(_axis_errors(s)) for s in parts])
+    plain = np.concatenate([s.features for s in parts])
+    richer = np.column_stack([plain, np.concatenate([view_inputs(s) for s in parts])])
+    return RicherNoise(features=held_out_fit([plain, plain], errors, train),
+                       with_view=held_out_fit([richer, richer], errors, train))
+
+
+def held_out_fit(designs: Sequence[np.ndarray], errors: np.ndarray, train: np.ndarray) -> Calibration:
+    """The pixel-space squared Mahalanobis errors of the rows not in `train` under the noise
+    model fitted to the rows in it: per axis k, log sigma = designs[k] . w by maximum
+    likelihood of errors[:, k] (`fit_log_sigma`)."""
+    total = np.zeros(int((~train).sum()))
+    for k, z in enumerate(designs):
+        w = fit_log_sigma(z[train], errors[train, k])
+        total += (errors[~train, k] * np.exp(-(z[~train] @ w))) ** 2
+    return Calibration.of(total)
+
+
 def _paired(a: Samples, b: Samples) -> tuple[np.ndarray, np.ndarray]:
     """Indices into a's and b's identified detections of the same (frame, circle)."""
     def keys(s: Samples) -> list[tuple[int, int]]:
@@ -491,14 +624,7 @@ def repeatability(data: dict[tuple[float, int], Samples], lights: Sequence[float
         "oracle": (lambda axis: np.column_stack([x, np.log(np.abs(o[:, axis]) + 1e-3)]), e),
         "noise_part": (lambda axis: x, noise),
     }
-    d2 = {}
-    for name, (design, errors) in cases.items():
-        total = np.zeros(int((~train).sum()))
-        for axis in (0, 1):
-            z = design(axis)
-            w = fit_log_sigma(z[train], errors[train, axis])
-            total += (errors[~train, axis] * np.exp(-(z[~train] @ w))) ** 2
-        d2[name] = Calibration.of(total)
+    d2 = {name: held_out_fit([design(0), design(1)], errors, train) for name, (design, errors) in cases.items()}
 
     def sd(v: np.ndarray) -> float:
         return float(1.4826 * np.median(np.abs(v)))
@@ -575,7 +701,6 @@ class Associations:
     relabelled: int
     now_clutter: int
     now_identified: int
-    correct_before: int
     observations_before: int
     observations_now: int
 
@@ -624,6 +749,8 @@ class CalibrationResult:
     doubt_streams: dict[float, Doubt] = field(default_factory=dict)
     optics: Optics | None = None  # set: the frames went through these optics, scored with the fit now
     tracks: TrackCorrelation | None = None  # the main job's stream; None: not measured
+    anatomy: tuple[TailGroup, ...] = ()  # the main job's stream; (): not measured
+    richer: RicherNoise | None = None
 
     @property
     def largest_difference(self) -> float:
@@ -678,6 +805,8 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         n_frames=main.n_frames,
         repeats=repeatability(data),
         tracks=track_correlation(main.frame, main.landmark, main.whitened()),
+        anatomy=tail_anatomy(main),
+        richer=richer_noise(data),
         score_fitted=score,
         score_used=score_used,
         score_train=sorting(score, train),

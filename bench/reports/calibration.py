@@ -12,8 +12,8 @@ from scipy import stats
 from bench.core.machine import machine_line
 from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONTEND_7_CORRECT, FRONTEND_7_OBSERVATIONS,
                                            FRONTEND_8_PIXELS, LIGHTS, MAIN_LIGHT, OLD_GATE, Bin, Calibration,
-                                           CalibrationResult, Doubt, PixelErrors, Repeatability, Sorting,
-                                           TrackCorrelation)
+                                           CUT_SHARE, THIN_BOUNDS, CalibrationResult, Doubt, PixelErrors, Repeatability,
+                                           RicherNoise, Sorting, TailGroup, TrackCorrelation)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE, Optics
 from bench.reports.files import save_figure, write_report
 
@@ -174,6 +174,47 @@ def _repeats_section(r: Repeatability) -> list[str]:
     ]
 
 
+def _anatomy_section(groups: tuple[TailGroup, ...], overall: Calibration, richer: RicherNoise | None) -> list[str]:
+    """Where the tail the noise model leaves lies, and whether a model told those places covers it."""
+    if not groups:
+        return []
+    rows = [f"| {g.name} | {_calibration_cells(g.calibration)} | {_pct(g.share)} | {_pct(g.tail_share)} |" for g in groups]
+    heavy = [g for g in groups if (g.calibration.beyond_999 or 0.0) > TARGET_TAIL]
+    share, tail_share = sum(g.share for g in heavy), sum(g.tail_share for g in heavy)
+    others = (1.0 - tail_share) * (overall.beyond_999 or 0.0) / max(1.0 - share, 1e-12)
+    lines = ["", "## Where the tail is", "",
+             f"The main job's stream (light {MAIN_LIGHT:g}), each observation in the first group that holds it, "
+             f"from the truth of its frame: its circle cut by a wall, the image border or the robot's body (over "
+             f"{100 * CUT_SHARE:g} % of its image's edge out of view); a pixel the sensor clipped (a channel at "
+             "255) in its ellipse fit's window; its centre not refined by the ellipse fit; the rest by the minor "
+             "semi-axis b of the circle's true image (px).", "",
+             "| group | observations | mean | median | beyond 99.9 % | share of the observations | share of the tail |",
+             "|---|---|---|---|---|---|---|", *rows, "",
+             f"The groups beyond the target ({', '.join(g.name for g in heavy) or 'none'}) hold {_pct(share)} of "
+             f"the observations and {_pct(tail_share)} of the tail; the other {_pct(1.0 - share)} have "
+             f"{_pct(others)} beyond the 99.9 % point (target {100 * TARGET_TAIL:.1f} %)."]
+    if richer is not None:
+        lines += ["",
+                  f"A noise model told where the tail lies, fitted on the training blocks and scored on the held-out "
+                  "blocks (as above; pixel-space squared Mahalanobis), with five inputs added to the detector's "
+                  f"features: the minor semi-axis a circle at the detection's floor point images as (its log, and "
+                  f"whether under {THIN_BOUNDS[0]:g} px), whether its window holds a clipped pixel and the share "
+                  "clipped, and the share of its edge out of view (from the truth: a detector could only estimate "
+                  "it).", "",
+                  "| model | observations | mean | median | beyond 99.9 % |", "|---|---|---|---|---|",
+                  f"| the detector's features | {_calibration_cells(richer.features)} |",
+                  f"| the features and where the tail lies | {_calibration_cells(richer.with_view)} |"]
+    if richer is not None and richer.with_view.count:
+        reached = _within(richer.with_view.median, TARGET_MEDIAN), (richer.with_view.beyond_999 or 0.0) <= TARGET_TAIL
+        lines += ["", "Told where the tail lies, the model's median " + ("reaches" if reached[0] else "still misses")
+                  + f" its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) and its share beyond the 99.9 % point "
+                  + ("reaches" if reached[1] else "still misses") + f" its ({100 * TARGET_TAIL:.1f} %)"
+                  + (": naming those places would calibrate the stream." if all(reached) else
+                     ": within those groups the errors' size varies in ways none of these inputs names, so no "
+                     "Gaussian covariance per observation made from them covers the tail.")]
+    return lines
+
+
 def _optics_text(o: Optics) -> str:
     b = o.blobs
     return (f"every frame rendered through a lens whose point-spread function is a Gaussian of sd {o.psf:g} px, "
@@ -239,7 +280,8 @@ def markdown(result: CalibrationResult, command: str, figure: str = "calibration
               "|---|---|---|---|---|",
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
     lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
-    lines += ["", *_score_section(result), *_repeats_section(result.repeats), *_tracks_section(result.tracks)]
+    lines += ["", *_score_section(result), *_repeats_section(result.repeats),
+              *_anatomy_section(result.anatomy, main, result.richer), *_tracks_section(result.tracks)]
     lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
               "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
               "mean error along the line of sight as a fraction of the range.", "",
