@@ -184,6 +184,8 @@ ENTRY_POINTS = (
     "remove_light(image, roi)",
     "specular_to_diffuse(image), the first rule alone",
 )
+# the first rule alone, shown for comparison: not held to the no-harm target
+FIRST_RULE = ENTRY_POINTS.index("specular_to_diffuse(image), the first rule alone")
 _KINDS = ("white", "grey", "near-grey", "coloured")
 
 

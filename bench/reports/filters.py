@@ -13,7 +13,7 @@ import numpy as np
 from bench.core.machine import machine_line
 from bench.experiments.frontend_eval import RenderedResult
 from bench.experiments.light_filter import (
-    BEST_PUBLISHED, ENTRY_POINTS, FAST, FRAME_POSES, FRAME_RUNS, MOONSHOT, NAMES, NO_HARM_DB, NO_HARM_LIGHTS,
+    BEST_PUBLISHED, ENTRY_POINTS, FAST, FIRST_RULE, FRAME_POSES, FRAME_RUNS, MOONSHOT, NAMES, NO_HARM_DB, NO_HARM_LIGHTS,
     COLOURED_SEEDS, SIHR_YANG, TEST_SEEDS, TUNE_SEEDS, HighlightResult, NoHarmResult,
 )
 from bench.reports.files import write_report
@@ -205,7 +205,7 @@ def no_harm_section(result: NoHarmResult) -> list[str]:
     worst = [result.worst("test", k, rule=False)[0] for k in range(len(ENTRY_POINTS))]
     below = [sum(r.unruled_change[k] < -NO_HARM_DB for r in test) for k in range(len(ENTRY_POINTS))]
     failing = [f"{r.group} {r.name}" for g in ("test", "tune", "coloured") for r in result.group(g)
-               if min(r.change[:-1]) < -NO_HARM_DB]  # the last entry point is the first rule, for comparison
+               if min(c for k, c in enumerate(r.change) if k != FIRST_RULE) < -NO_HARM_DB]
     lines += [
         "- Without the rule (the filter as designed on the four standard images) the worst "
         "changes on the held-out scenes are " + ", ".join(f"{w:+.2f}" for w in worst) + " dB ("
