@@ -140,9 +140,19 @@ def _tracks_section(t: TrackCorrelation | None) -> list[str]:
             "| frames apart | pairs | correlation x | correlation y |", "|---|---|---|---|", *cells]
 
 
+def _median_and_tail(c: Calibration, whose: str) -> tuple[str, bool]:
+    """'median reaches / still misses its target ... and `whose` share beyond the 99.9 % point
+    reaches / still misses its (...)' for `c`, and whether both are reached."""
+    median, tail = _within(c.median, TARGET_MEDIAN), (c.beyond_999 or 0.0) <= TARGET_TAIL
+    text = (f"median {'reaches' if median else 'still misses'} its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) "
+            f"and {whose} share beyond the 99.9 % point {'reaches' if tail else 'still misses'} its "
+            f"({100 * TARGET_TAIL:.1f} %)")
+    return text, median and tail
+
+
 def _repeats_section(r: Repeatability) -> list[str]:
     """Why the median and the tail resist the noise model: the errors repeat under fresh noise."""
-    reached = _within(r.oracle.median, TARGET_MEDIAN), (r.oracle.beyond_999 or 0.0) <= TARGET_TAIL
+    verdict, reached = _median_and_tail(r.oracle, "the")
     return [
         "## Do the errors repeat under fresh image noise?", "",
         f"The same detections (frame and circle) under image seeds 0 and 1, every light ({r.pairs} pairs): "
@@ -160,11 +170,8 @@ def _repeats_section(r: Repeatability) -> list[str]:
         f"| the detector's features | {_calibration_cells(r.features)} |",
         f"| the features and the oracle | {_calibration_cells(r.oracle)} |",
         f"| the noise part alone, the features | {_calibration_cells(r.noise_part)} |", "",
-        "With the oracle the median "
-        + ("reaches" if reached[0] else "still misses") + f" its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) "
-        "and the share beyond the 99.9 % point " + ("reaches" if reached[1] else "still misses")
-        + f" its ({100 * TARGET_TAIL:.1f} %)"
-        + (": a Gaussian covariance that knew each error's size would cover the errors." if all(reached) else
+        "With the oracle the " + verdict
+        + (": a Gaussian covariance that knew each error's size would cover the errors." if reached else
            f". What the oracle cannot know is the part of each error that changes with the noise, and that "
            f"part is itself heavy-tailed ({_pct(r.noise_part.beyond_999)} beyond the 99.9 % point, median "
            f"{_f(r.noise_part.median)}, under a model fitted to it): the detector's decisions (which pixels "
@@ -204,14 +211,12 @@ def _anatomy_section(groups: tuple[TailGroup, ...], overall: Calibration, richer
                   "| model | observations | mean | median | beyond 99.9 % |", "|---|---|---|---|---|",
                   f"| the detector's features | {_calibration_cells(richer.features)} |",
                   f"| the features and where the tail lies | {_calibration_cells(richer.with_view)} |"]
-    if richer is not None and richer.with_view.count:
-        reached = _within(richer.with_view.median, TARGET_MEDIAN), (richer.with_view.beyond_999 or 0.0) <= TARGET_TAIL
-        lines += ["", "Told where the tail lies, the model's median " + ("reaches" if reached[0] else "still misses")
-                  + f" its target ({TARGET_MEDIAN[0]}-{TARGET_MEDIAN[1]}) and its share beyond the 99.9 % point "
-                  + ("reaches" if reached[1] else "still misses") + f" its ({100 * TARGET_TAIL:.1f} %)"
-                  + (": naming those places would calibrate the stream." if all(reached) else
-                     ": within those groups the errors' size varies in ways none of these inputs names, so no "
-                     "Gaussian covariance per observation made from them covers the tail.")]
+        if richer.with_view.count:
+            verdict, reached = _median_and_tail(richer.with_view, "its")
+            lines += ["", "Told where the tail lies, the model's " + verdict
+                      + (": naming those places would calibrate the stream." if reached else
+                         ": within those groups the errors' size varies in ways none of these inputs names, so no "
+                         "Gaussian covariance per observation made from them covers the tail.")]
     return lines
 
 
