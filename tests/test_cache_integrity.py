@@ -406,6 +406,7 @@ COMMANDS = {  # command line (OUT: the unwritable place, TMP: a writable one), t
     "export-dlr --cache": (["export-dlr", "--out", "TMP", "--cache", "OUT"], "bench.frontend.scenario.Scenario.dataset"),
     "navigate --out": (["navigate", "--out", "OUT"], "bench.cli.navigate.navigate_all"),
     "calibrate --out": (["calibrate", "--out", "OUT"], "bench.cli.calibrate.calibrate"),
+    "calibrate --cache": (["calibrate", "--out", "TMP", "--cache", "OUT"], "bench.cli.calibrate.calibrate"),
     "filters --out": (["filters", "--out", "OUT"], "bench.cli.filters.evaluate_highlights"),
     "perf --out": (["perf", "--out", "OUT"], "bench.cli.perf.run_perf"),
     "perf --scaling-only --out": (["perf", "--scaling-only", "--out", "OUT"], "bench.cli.perf.run_scaling"),

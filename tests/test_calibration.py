@@ -329,3 +329,69 @@ def test_the_report_says_whether_the_streams_model_is_the_fit():
     assert same.matches and same.largest_difference == 0 and "is the same" in markdown(same, "c")
     assert not replace(result, fitted=result.used).matches  # the circle score's fit differs yet
     assert "CIRCLE_WEIGHTS); the fit now DIFFERS" in markdown(result, "c")
+
+
+def _rmse(trajectory: np.ndarray, truth: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum((trajectory[:, :2] - truth[:, :2]) ** 2, axis=1))))
+
+
+def test_the_estimators_run_the_stream_these_frames_make_as_built_and_redrawn(tmp_path):
+    import estimators.registry
+    from bench.core.runner import run_one
+    from bench.experiments.consistency import REDRAW_SEED, redrawn
+
+    scenario = Scenario(cache_dir=tmp_path / "streams", max_steps=60)
+    result = calibrate(scenario, every=6, workers=1, estimators=("ekf",), seeds=2)
+    checked = result.estimators
+    assert checked is not None and checked.built.seeds == (0, 1) and checked.computed == 4
+    (built,), (again,) = checked.built.rows, checked.redrawn.rows
+    assert built.ok and again.ok
+    truth = scenario.route.truth
+    for seed in (0, 1):  # the default camera's stream is the main job's: each seed's run made again by hand
+        dataset = scenario.dataset(seed)
+        for row, data in ((built, dataset), (again, redrawn(dataset, np.random.default_rng(REDRAW_SEED + seed)))):
+            run = run_one("ekf", lambda: estimators.registry.create_under("ekf", checked.robust), data,
+                          progress="never")
+            assert row.rmse_per_seed[seed] == pytest.approx(_rmse(run.trajectory, truth), rel=1e-9)
+    assert built.rmse_per_seed != again.rmse_per_seed  # the redrawn errors are other errors
+    text = markdown(result, "c")
+    assert "## What the estimators make of this stream" in text and "the main job's stream itself (the default camera)" in text
+    assert "| ekf | " in text.split("## What the estimators make of this stream")[1]
+    assert "## What the estimators make" not in markdown(replace(result, estimators=None), "c")
+
+
+def test_with_optics_the_estimators_run_the_stream_those_optics_make_stating_the_fit_now(tmp_path):
+    import estimators.registry
+    from bench.core.runner import run_one
+    from bench.frontend.pipeline import StreamConfig
+    from bench.frontend.scenario import true_odometry
+    from bench.frontend.stream import build_stream
+
+    scenario = Scenario(cache_dir=tmp_path / "streams", max_steps=40)
+    optics = Optics()
+    result = calibrate(scenario, every=8, workers=1, optics=optics, estimators=("ekf",), seeds=1)
+    truth = scenario.route.truth
+    (row,) = result.estimators.built.rows
+
+    def by_hand(stream) -> float:
+        run = run_one("ekf", lambda: estimators.registry.create_under("ekf", result.estimators.robust),
+                      scenario.dataset(0, stream), progress="never")
+        return _rmse(run.trajectory, truth)
+
+    lens = build_stream(scenario.world, truth, true_odometry(truth),
+                        StreamConfig(light=1.0, seed=0, optics=optics, noise=result.fitted), cache_dir=None, quiet=True)
+    assert row.rmse_per_seed[0] == pytest.approx(by_hand(lens), rel=1e-9)
+    assert row.rmse_per_seed[0] != pytest.approx(by_hand(Scenario(cache_dir=None, max_steps=40).stream(quiet=True)),
+                                                 rel=1e-6)  # not the default camera's stream
+    assert "makes through these optics, stating the noise model fitted now" in markdown(result, "c")
+
+
+def test_calibrate_takes_no_estimator_seeds_and_refuses_negative_ones(capsys):
+    from bench.cli.main import build_parser, main
+
+    argv = ["calibrate", "--seeds", "0"]
+    assert build_parser(argv).parse_args(argv).seeds == 0
+    with pytest.raises(SystemExit) as exited:
+        main(["calibrate", "--seeds", "-1"])
+    assert exited.value.code == 2
+    assert "--seeds: must be an integer >= 0, got -1" in capsys.readouterr().err

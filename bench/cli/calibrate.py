@@ -6,10 +6,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli.options import out_of, positive_float, positive_int, report_option, workers_of, workers_option
-from bench.experiments.calibration import FIT_TOLERANCE, calibrate
+from bench.cli.building import run_cache_of, run_options, scenario_of
+from bench.cli.exits import damaged, failures
+from bench.cli.options import (count, estimator_names, estimator_option, out_of, positive_float, positive_int,
+                               report_option, workers_of)
+from bench.experiments.calibration import ESTIMATORS, ESTIMATOR_SEEDS, FIT_TOLERANCE, calibrate
 from bench.frontend.pipeline import Optics
-from bench.frontend.scenario import Scenario
 from bench.reports.calibration import write_calibration
 
 
@@ -23,13 +25,22 @@ def configure(parser: argparse.ArgumentParser) -> None:
                              "and run the front-end made for it (`bench.frontend.pipeline.Optics`; 0.9 is "
                              "measured in results/calibration_optics.md); the stream then states the model "
                              "fitted now (default: the default camera's sharp pixels)")
-    workers_option(parser, "worker processes of the Dask LocalCluster (default: CPU count)")
+    parser.add_argument("--seeds", type=count, default=ESTIMATOR_SEEDS,
+                        help=f"Monte Carlo seeds of the main job's stream (with these optics) the estimators run on, "
+                             f"as built and redrawn from its stated covariances (default {ESTIMATOR_SEEDS}; 0: none)")
+    estimator_option(parser, ", ".join(ESTIMATORS))
+    run_options(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     out = out_of(args)
     optics = None if args.psf is None else Optics(psf=args.psf)
-    result = calibrate(Scenario(cache_dir=None), every=args.every, workers=workers_of(args), optics=optics)
+    names = estimator_names(args, ESTIMATORS)
+    result = calibrate(scenario_of(args), every=args.every, workers=workers_of(args), optics=optics,
+                       estimators=names, seeds=args.seeds, cache=run_cache_of(args), timeout=args.timeout)
+    checked = result.estimators
+    if checked is not None:
+        damaged(checked.cache_notes)
     written = write_calibration(result, out, args.command)
     print(f"wrote {', '.join(map(str, written))}", file=sys.stderr)
     if optics is None and not result.matches:
@@ -37,4 +48,4 @@ def run(args: argparse.Namespace) -> int:
                                       ("circle score", result.score_difference)) if d > FIT_TOLERANCE]
         print(f"vslam-bench: the {' and the '.join(which)} fitted now differ{'s' if len(which) == 1 else ''} from "
               f"the front-end's; see {out}", file=sys.stderr)
-    return 0
+    return 0 if checked is None else failures(checked.failures)

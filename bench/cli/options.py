@@ -44,14 +44,20 @@ def version_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--version", action=_Version, help="print the version of vslam-bench and exit")
 
 
-def positive_int(text: str) -> int:
+def positive_int(text: str, least: int = 1) -> int:
+    what = "a positive integer" if least == 1 else f"an integer >= {least}"
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
     return value
+
+
+def count(text: str) -> int:
+    """An integer >= 0 (0: none)."""
+    return positive_int(text, least=0)
 
 
 def number(text: str, fits: Callable[[float], bool], not_a_number: str, out_of_range: str) -> float:

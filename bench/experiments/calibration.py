@@ -25,6 +25,12 @@ name (a circle cut by a wall or the image border, a clipped pixel in the fit's w
 refined, the rest by how thin the circle's image is), and whether a noise model told those
 places covers it (`richer_noise`).
 
+What the estimators make of it (`calibrate(..., estimators=...)`): the main job's stream with these
+optics and the model it states (for the default camera, the main job's stream itself), its
+Monte Carlo seeds run by each estimator as built and with its observations redrawn from their
+stated covariances (`bench.experiments.consistency`): how far a calibration the targets judge
+one observation at a time carries into the estimates, which also feel how the errors repeat.
+
 Association: the stream up to frontend-7 gave each detection the nearest true landmark within
 0.3 m on the floor (`gate_ids`, kept here to count what changed); since frontend-8 a detection
 has an id only when it is the image of that circle (`bench.frontend.pipeline.associate`).
@@ -39,6 +45,9 @@ import numpy as np
 from scipy import optimize, stats
 
 from bench.core import engine
+from bench.core.jobs import EstimatorSpec
+from bench.core.run_cache import RunCache
+from bench.experiments.consistency import ConsistencyResult, run_consistency
 from bench.frontend.pipeline import (FEATURES, MIN_CIRCLE_SCORE, CircleScore, NoiseModel, Optics, StreamConfig,
                                      detection_features, floor_covariance, process_frame)
 from bench.frontend.scenario import Scenario
@@ -55,6 +64,8 @@ QUALITY_BINS = (0.0, 0.1, 0.2, 0.4, 1.0)
 OLD_GATE = 0.3  # m: frontend-7's association gate on the floor
 FRONTEND_7_OBSERVATIONS = 40124  # frontend-7's main stream, when issue 10 was filed
 FRONTEND_7_CORRECT = 38057  # of them right (the image of the circle they named), counted by frontend-8
+ESTIMATORS = ("ekf", "isam2")  # run on the stream these frames make (`calibrate(..., estimators=...)`)
+ESTIMATOR_SEEDS = 3
 CHI2_999 = float(stats.chi2(2).ppf(0.999))
 FIT_TOLERANCE = 0.002  # weights this close are the same fit (rounding to 3 decimals, BFGS's tolerance)
 
@@ -751,6 +762,7 @@ class CalibrationResult:
     tracks: TrackCorrelation | None = None  # the main job's stream; None: not measured
     anatomy: tuple[TailGroup, ...] = ()  # the main job's stream; (): not measured
     richer: RicherNoise | None = None
+    estimators: ConsistencyResult | None = None  # the main job's stream with these optics; None: not run
 
     @property
     def largest_difference(self) -> float:
@@ -771,8 +783,11 @@ class CalibrationResult:
 
 
 def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1,
-              optics: Optics | None = None) -> CalibrationResult:
-    """Sample, fit and score (see the module docstring)."""
+              optics: Optics | None = None, estimators: Sequence[EstimatorSpec] = (), seeds: int = 0,
+              cache: RunCache | None = None, timeout: float | None = None) -> CalibrationResult:
+    """Sample, fit and score (see the module docstring); with `estimators` and `seeds`, run them
+    on `seeds` Monte Carlo seeds of the main job's stream made through `optics` (its stream and
+    run caches those of `scenario` and `cache`)."""
     scenario = scenario or Scenario(cache_dir=None)
     data = sample(scenario, LIGHTS, SEEDS, every, workers, optics)
     train = [split(data[(light, 0)], "train") for light in LIGHTS]
@@ -785,6 +800,10 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         train = [split(data[(light, 0)], "train") for light in LIGHTS]
     held = {light: split(data[(light, 1)], "held-out") for light in LIGHTS}
     main = data[(MAIN_LIGHT, 0)]
+    checked = None
+    if estimators and seeds:
+        stream_of = replace(scenario, light=MAIN_LIGHT, image_seed=SEEDS[0], optics=optics, noise=used)
+        checked = run_consistency(estimators, seeds, stream_of, workers=workers, cache=cache, timeout=timeout)
     streams = {light: data[(light, 0)] for light in LIGHTS}
     return CalibrationResult(
         fitted=fitted,
@@ -815,4 +834,5 @@ def calibrate(scenario: Scenario | None = None, every: int = 1, workers: int = 1
         doubt_held_out={light: doubt(score_used, [s]) for light, s in held.items()},
         doubt_streams={light: doubt(score_used, [s]) for light, s in streams.items()},
         optics=optics,
+        estimators=checked,
     )

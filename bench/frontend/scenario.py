@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.core.dataset import Dataset
-from bench.frontend.pipeline import StreamConfig
+from bench.frontend.pipeline import NoiseModel, Optics, StreamConfig
 from bench.frontend.stream import DEFAULT_CACHE, Stream, build_stream, to_dataset
 from bench.sim.building import CEILING, CIRCLE_RADIUS, DATASET_NAME, DEFAULT_LIGHT, Building, build
 from bench.sim.render import World
@@ -63,7 +63,9 @@ def true_odometry(truth: np.ndarray) -> list[Odometry]:
 
 @dataclass(frozen=True)
 class Scenario:
-    """The building, the route driven through it and one camera configuration."""
+    """The building, the route driven through it and one camera configuration: by default the
+    default camera and the noise model baked into the front-end; `optics` and `noise` set
+    another camera and the model its stream states (`vslam-bench calibrate --psf`)."""
 
     light: float = DEFAULT_LIGHT
     use_filter: bool = True
@@ -71,6 +73,8 @@ class Scenario:
     image_seed: int = 0
     cache_dir: Path | None = DEFAULT_CACHE
     max_steps: int | None = None  # drive only the first steps of the route (quick runs, tests)
+    optics: Optics | None = None
+    noise: NoiseModel = NoiseModel()
 
     @cached_property
     def building(self) -> Building:
@@ -89,7 +93,8 @@ class Scenario:
 
     @property
     def stream_config(self) -> StreamConfig:
-        return StreamConfig(light=self.light, use_filter=self.use_filter, seed=self.image_seed)
+        return StreamConfig(light=self.light, use_filter=self.use_filter, seed=self.image_seed, noise=self.noise,
+                            optics=self.optics)
 
     def stream(self, quiet: bool = False) -> Stream:
         """The observation stream (built once, then read from the cache)."""

@@ -15,7 +15,10 @@ from bench.experiments.calibration import (BLOCK, CHI2_999, FIT_TOLERANCE, FRONT
                                            CUT_SHARE, THIN_BOUNDS, CalibrationResult, Doubt, PixelErrors, Repeatability,
                                            RicherNoise, Sorting, TailGroup, TrackCorrelation)
 from bench.frontend.pipeline import FEATURES, MIN_CIRCLE_SCORE, UNREFINED_RANGE, Optics
+from bench.experiments.consistency import REDRAW_SEED, ConsistencyResult
+from bench.reports.consistency import side_by_side
 from bench.reports.files import save_figure, write_report
+from bench.reports.table2 import runs_text
 
 # The targets the stream is held to (the observations issue): mean and median squared
 # Mahalanobis error, the share beyond the 99.9 % point, every range bin's mean, radial bias.
@@ -138,6 +141,29 @@ def _tracks_section(t: TrackCorrelation | None) -> list[str]:
             "errors that repeat over many frames carry the information of far fewer sightings, which a "
             "per-sighting covariance cannot say, however well it covers each error.", "",
             "| frames apart | pairs | correlation x | correlation y |", "|---|---|---|---|", *cells]
+
+
+def _estimators_section(e: ConsistencyResult | None, optics: Optics | None) -> list[str]:
+    """What the calibration above carries into the estimates: the estimators on the stream these
+    frames make, as built and redrawn from its stated covariances."""
+    if e is None:
+        return []
+    seeds = e.built.seeds
+    which = ("the main job's stream itself (the default camera)" if optics is None else
+             "the stream the main job's route makes through these optics, stating the noise model fitted now")
+    hashes = ", ".join(f"`{h}`" for h in e.built.stream_hashes)
+    lines = ["", "## What the estimators make of this stream", "",
+             f"The targets above judge one observation at a time. Here each estimator runs on {which}: light "
+             f"{MAIN_LIGHT:g}, image seed 0, filter on, given ids, Monte Carlo seeds {seeds[0]}-{seeds[-1]} (stream "
+             f"hashes with each seed's odometry: {hashes}); once as built and once with each observation's error "
+             "redrawn from its stated covariance (independent Gaussian errors, the model every estimator assumes; "
+             f"seed s draws with default_rng({REDRAW_SEED} + s), as `vslam-bench consistency` does). The gap "
+             "between the two is what the built errors do that their covariances do not say: their tail, and how "
+             "they repeat from frame to frame (the section above). Redrawn errors are as large as stated, so where "
+             "the covariances over-cover the bulk of the errors (a median below 1.39) the stream as built can give "
+             "the better RMSE and still the worse NEES.", "",
+             f"Outlier policy: `{e.robust}`. " + runs_text(e.computed, e.cached, e.cache_notes), ""]
+    return lines + side_by_side(e)[:-1]  # its closing blank line is the next section's opening one
 
 
 def _median_and_tail(c: Calibration, whose: str) -> tuple[str, bool]:
@@ -286,7 +312,8 @@ def markdown(result: CalibrationResult, command: str, figure: str = "calibration
               f"| training (all lights) | {_calibration_cells(result.train)} |"]
     lines += [f"| held out, light {light:g} | {_calibration_cells(c)} |" for light, c in result.held_out.items()]
     lines += ["", *_score_section(result), *_repeats_section(result.repeats),
-              *_anatomy_section(result.anatomy, main, result.richer), *_tracks_section(result.tracks)]
+              *_anatomy_section(result.anatomy, main, result.richer), *_tracks_section(result.tracks),
+              *_estimators_section(result.estimators, result.optics)]
     lines += ["", f"## The main job's stream (light {MAIN_LIGHT:g}) per range and quality bin", "",
               "Range from the camera's foot point (m); quality 0-1 as the detector rates it; radial bias: the "
               "mean error along the line of sight as a fraction of the range.", "",

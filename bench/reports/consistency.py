@@ -18,7 +18,7 @@ def _number(value: float | None, fmt: str) -> str:
     return "n/a" if value is None else format(value, fmt)
 
 
-def _side_by_side(result: ConsistencyResult) -> list[str]:
+def side_by_side(result: ConsistencyResult) -> list[str]:
     """Each estimator's NEES and NIS on the two streams, next to each other."""
     again = {r.name: r for r in result.redrawn.rows}
     lines = ["| estimator | NEES, as built | NEES, redrawn | 95% bounds | steps inside, as built | steps inside, "
@@ -48,7 +48,7 @@ def markdown(result: ConsistencyResult, command: str) -> str:
              "input; one inconsistent on both, by its own approximations.", "",
              f"Outlier policy: `{result.robust}`. " + runs_text(result.computed, result.cached, result.cache_notes), "",
              "## Side by side", ""]
-    lines += _side_by_side(result)
+    lines += side_by_side(result)
     lines += ["## The stream as built", "", f"![NEES over time](figures/{FIGURES['built']})", ""]
     lines += section_md(result.built)
     lines += ["## Its observations redrawn from their stated covariances", "",
