@@ -331,13 +331,16 @@ def test_the_report_says_whether_the_streams_model_is_the_fit():
     assert "CIRCLE_WEIGHTS); the fit now DIFFERS" in markdown(result, "c")
 
 
-def _rmse(trajectory: np.ndarray, truth: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.sum((trajectory[:, :2] - truth[:, :2]) ** 2, axis=1))))
+def _ekf_rmse(dataset, robust: str, truth: np.ndarray) -> float:
+    """The RMSE (m) of the EKF run by hand on `dataset` under `robust`, measured here."""
+    import estimators.registry
+    from bench.core.runner import run_one
+
+    run = run_one("ekf", lambda: estimators.registry.create_under("ekf", robust), dataset, progress="never")
+    return float(np.sqrt(np.mean(np.sum((run.trajectory[:, :2] - truth[:, :2]) ** 2, axis=1))))
 
 
 def test_the_estimators_run_the_stream_these_frames_make_as_built_and_redrawn(tmp_path):
-    import estimators.registry
-    from bench.core.runner import run_one
     from bench.experiments.consistency import REDRAW_SEED, redrawn
 
     scenario = Scenario(cache_dir=tmp_path / "streams", max_steps=60)
@@ -350,9 +353,7 @@ def test_the_estimators_run_the_stream_these_frames_make_as_built_and_redrawn(tm
     for seed in (0, 1):  # the default camera's stream is the main job's: each seed's run made again by hand
         dataset = scenario.dataset(seed)
         for row, data in ((built, dataset), (again, redrawn(dataset, np.random.default_rng(REDRAW_SEED + seed)))):
-            run = run_one("ekf", lambda: estimators.registry.create_under("ekf", checked.robust), data,
-                          progress="never")
-            assert row.rmse_per_seed[seed] == pytest.approx(_rmse(run.trajectory, truth), rel=1e-9)
+            assert row.rmse_per_seed[seed] == pytest.approx(_ekf_rmse(data, checked.robust, truth), rel=1e-9)
     assert built.rmse_per_seed != again.rmse_per_seed  # the redrawn errors are other errors
     text = markdown(result, "c")
     assert "## What the estimators make of this stream" in text and "the main job's stream itself (the default camera)" in text
@@ -361,8 +362,6 @@ def test_the_estimators_run_the_stream_these_frames_make_as_built_and_redrawn(tm
 
 
 def test_with_optics_the_estimators_run_the_stream_those_optics_make_stating_the_fit_now(tmp_path):
-    import estimators.registry
-    from bench.core.runner import run_one
     from bench.frontend.pipeline import StreamConfig
     from bench.frontend.scenario import true_odometry
     from bench.frontend.stream import build_stream
@@ -374,9 +373,7 @@ def test_with_optics_the_estimators_run_the_stream_those_optics_make_stating_the
     (row,) = result.estimators.built.rows
 
     def by_hand(stream) -> float:
-        run = run_one("ekf", lambda: estimators.registry.create_under("ekf", result.estimators.robust),
-                      scenario.dataset(0, stream), progress="never")
-        return _rmse(run.trajectory, truth)
+        return _ekf_rmse(scenario.dataset(0, stream), result.estimators.robust, truth)
 
     lens = build_stream(scenario.world, truth, true_odometry(truth),
                         StreamConfig(light=1.0, seed=0, optics=optics, noise=result.fitted), cache_dir=None, quiet=True)
